@@ -54,17 +54,19 @@ fn run_with(l: &Log, o: &CorrectOptions, map: Option<&RadioMap>) -> (f64, f64, c
 }
 
 /// Measured IPIN scores (m) per trial, in file order (01, 04, 22, 25, 52); the asserts allow
-/// 10 % over them. Issue target: fused ≤ 5 m on every trial: MISSED on trial 25 (6.86 m:
-/// GNSS only from t = 139 s, a basement floor, and no leave-one-out WiFi coverage: its path
-/// is 20 m on average from the other trials' fingerprints).
+/// 10 % over them. Issue target: fused ≤ 5 m on every trial: MISSED on trial 25 (8.41 m:
+/// GNSS only from t = 56 s, on a basement floor where the fixes are 8–17 m off while
+/// claiming 8 m, and no WiFi: the five trials walk different parts of the museum (their
+/// checkpoints are 18–70 m apart on a shared floor), so a leave-one-out map's own
+/// cross-validation says its fixes would be 20–35 m off and it gives none; wifi = pdr and
+/// fused = gnss on every trial).
 const IPIN_PDR: [f64; 5] = [7.61, 1.56, 2.81, 11.11, 2.95];
-#[allow(clippy::approx_constant)] // 3.14 is a measured score, not π
-const IPIN_GNSS: [f64; 5] = [4.82, 1.93, 3.04, 8.45, 3.14];
-const IPIN_WIFI: [f64; 5] = [7.61, 1.56, 2.61, 9.00, 2.93];
-const IPIN_FUSED: [f64; 5] = [4.82, 1.93, 2.40, 6.86, 3.12];
+const IPIN_GNSS: [f64; 5] = [4.75, 1.92, 3.11, 8.41, 3.16];
+const IPIN_WIFI: [f64; 5] = IPIN_PDR;
+const IPIN_FUSED: [f64; 5] = IPIN_GNSS;
 const IPIN_RAW: [f64; 5] = [3.10, 6.90, 10.60, 16.18, 7.62];
 /// `fused` with the live (forward-only) filter.
-const IPIN_FUSED_LIVE: [f64; 5] = [6.07, 1.57, 3.09, 7.92, 2.79];
+const IPIN_FUSED_LIVE: [f64; 5] = [6.03, 1.57, 3.76, 8.92, 3.34];
 
 #[test]
 fn ipin_trials_scores_per_strategy() {
@@ -80,6 +82,7 @@ fn ipin_trials_scores_per_strategy() {
         let (gnss, _, cg) = run(l, Strategy::Gnss, None);
         let (wifi, ..) = run(l, Strategy::Wifi, Some(&map));
         let (fused, _, cf) = run(l, Strategy::Fused, Some(&map));
+        assert!(cf.wifi.is_empty(), "{}: {} WiFi fixes from a map that does not cover the trial", l.name, cf.wifi.len());
         let (cp, ..) = run(l, Strategy::Checkpoints, None);
         let (cpr, ..) = run(l, Strategy::CheckpointsReset, None);
         let (fcp, ..) = run(l, Strategy::FusedCheckpoints, Some(&map));
@@ -119,16 +122,21 @@ fn ipin_trials_scores_per_strategy() {
     assert!(mean(&fused_all) < mean(&IPIN_PDR), "fused beats PDR on average");
 }
 
-/// The SM-A520F trials' cached-provider fixes (UTC ~19 s older) are refused as stale.
+/// The SM-A520F trials' cached-provider fixes (UTC ~19 s older) are refused as stale, and
+/// held positions (the same coordinates again at a newer time) as frozen.
 #[test]
-fn ipin_stale_cached_fixes_are_rejected() {
+fn ipin_stale_cached_and_frozen_fixes_are_rejected() {
     use krok_engine::correct::RejectReason;
     let l = logs("ipin2023/logs").into_iter().next().unwrap();
     assert!(l.session.meta.device.as_deref().is_some_and(|d| d.contains("SM-A520F")));
     let c = correct::correct(&l.session, &l.pdr, None, &CorrectOptions { strategy: Strategy::Gnss, ..Default::default() }).unwrap();
-    let stale = c.gnss.iter().filter(|v| v.reason == Some(RejectReason::StaleClock)).count();
-    println!("trial 01: {stale} stale of {} fixes", c.gnss.len());
-    assert!(stale >= 5, "{stale} stale fixes");
+    let count = |r| c.gnss.iter().filter(|v| v.reason == Some(r)).count();
+    let (stale, frozen) = (count(RejectReason::StaleClock), count(RejectReason::Frozen));
+    println!("trial 01: {stale} stale and {frozen} frozen of {} fixes", c.gnss.len());
+    // Measured: 11 stale, 90 frozen of 243.
+    assert!(stale >= 5 && frozen >= 50, "{stale} stale, {frozen} frozen");
+    let used: Vec<_> = c.gnss.iter().filter(|v| v.used).collect();
+    assert!(used.windows(2).all(|w| (w[0].lat, w[0].lon) != (w[1].lat, w[1].lon)), "a held position used twice in a row");
 }
 
 /// Strategies other than the checkpoint ones must not see the checkpoints after the first:
@@ -154,22 +162,75 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 }
 
 /// MSFT mean error at the waypoints per floor, leave-one-out radio maps (no GNSS indoors,
-/// so fused = wifi). Measured (m): pdr 3.29 / 4.38 / 4.18, wifi and fused 3.23 / 4.28 /
-/// 4.03 for site1/F1, site2/F4, site2/F8. Issue target ≤ 3 m: MISSED. The other paths of a
-/// floor cover little of each path (fixes are on average 13–25 m from the nearest
-/// fingerprint), so leave-one-out WiFi fixes are 5–30 m off and the filter must mostly
-/// discount them; asserted: within 10 % of the measurement, and never worse than PDR by more
-/// than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.29, 3.23), ("site2/F4", 4.38, 4.28), ("site2/F8", 4.18, 4.03)];
+/// so fused = wifi). Measured (m): pdr 3.29 / 4.38 / 4.18, wifi and fused 3.16 / 4.40 /
+/// 4.05 for site1/F1, site2/F4, site2/F8. Issue target ≤ 3 m: MISSED, and out of reach of
+/// any fingerprinting on these maps: the other paths of a floor pass within 3 m of only a
+/// few paths, and even a perfect fix at every scan taken within 3 m of a fingerprint gives
+/// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
+/// sets its fixes' σ (F4 and F8: 10 m and more) and refuses those it expects over 20 m off. Asserted: within 10 % of
+/// the measurement, and never worse than PDR by more than 10 % on a floor.
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.29, 3.16), ("site2/F4", 4.38, 4.40), ("site2/F8", 4.18, 4.05)];
+
+fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
+    let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
+    for l in all {
+        by_site.entry(l.name.split(' ').next().unwrap().to_string()).or_default().push(l);
+    }
+    by_site
+}
+
+/// Measurement (not a check): the best a leave-one-out map could do. Each scan taken within
+/// `r` metres of a map fingerprint gets a perfect fix (the checkpoint-corrected position,
+/// sd 1.5 m) through the same filter. `cargo test --release -p krok-tests --test
+/// corrections msft_coverage_bound -- --ignored --nocapture`; measured: r = 3 m 2.44 /
+/// 3.40 / 3.29 m, r = 6 m 2.36 / 3.39 / 3.29 m, every scan (a map covering every path)
+/// 0.97 / 1.19 / 0.91 m.
+#[test]
+#[ignore]
+fn msft_coverage_bound() {
+    use correct::ekf;
+    let all = logs("msft-indoor");
+    for r in [3.0, 6.0, f64::INFINITY] {
+        let mut line = vec![];
+        for (site, ls) in msft_floors(&all) {
+            let mut errs = vec![];
+            for (i, l) in ls.iter().enumerate() {
+                let map = loo_map(&ls, i);
+                let frame = correct::TrackFrame::of(&l.pdr);
+                let fps: Vec<(f64, f64)> = map.fingerprints.iter().filter_map(|f| frame.place(&f.pos)).collect();
+                let truth = run(l, Strategy::Checkpoints, None).2.track;
+                let cps = &l.session.checkpoints;
+                let (t0, t1) = (cps[0].t, cps[cps.len() - 1].t);
+                let meas: Vec<ekf::Measurement> = l
+                    .session
+                    .wifi
+                    .iter()
+                    .filter(|w| w.t >= t0 && w.t <= t1)
+                    .filter_map(|w| {
+                        let (e, n) = truth.position_at(w.t)?;
+                        let near = fps.iter().map(|(a, b)| (a - e).hypot(b - n)).fold(f64::INFINITY, f64::min);
+                        (near <= r).then_some(ekf::Measurement { t: w.t, east_m: e, north_m: n, sd_m: 1.5, gate: false, source: 2 })
+                    })
+                    .collect();
+                let gate = ekf::Gate { chi2: f64::INFINITY, reopen_after_s: 0.0 };
+                let fusion = ekf::fuse(&l.pdr.points, &meas, &Default::default(), gate, ekf::Smoothing::Rts);
+                let mut t = l.pdr.clone();
+                for (p, e) in t.points.iter_mut().zip(&fusion.estimates) {
+                    (p.east_m, p.north_m) = (e.east_m, e.north_m);
+                }
+                errs.push(evaluate(&t, cps).unwrap().errors.mean);
+            }
+            line.push(format!("{site} {:.2}", errs.iter().sum::<f64>() / errs.len() as f64));
+        }
+        println!("perfect fixes within {r} m of a fingerprint: mean error {}", line.join(", "));
+    }
+}
 
 #[test]
 fn msft_paths_wifi_leave_one_out() {
     let all = logs("msft-indoor");
     assert_eq!(all.len(), 27);
-    let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
-    for l in &all {
-        by_site.entry(l.name.split(' ').next().unwrap().to_string()).or_default().push(l);
-    }
+    let by_site = msft_floors(&all);
     for (site, pdr_m, wifi_m) in MSFT_WIFI {
         let ls = &by_site[site];
         let (mut p, mut w, mut f) = (vec![], vec![], vec![]);
@@ -185,6 +246,65 @@ fn msft_paths_wifi_leave_one_out() {
         assert!((p - pdr_m).abs() < 0.05, "{site}: pdr {p:.2} m, measured {pdr_m}");
         assert!(w <= 1.1 * wifi_m && f <= 1.1 * wifi_m, "{site}: wifi {w:.2} m fused {f:.2} m, measured {wifi_m}");
         assert!(w <= 1.1 * p, "{site}: wifi {w:.2} m vs pdr {p:.2} m");
+    }
+}
+
+/// The floor plan of an MSFT floor (lon/lat, placed in the waypoint frame by floor_info.json).
+fn msft_plan(site: &str) -> correct::FloorPlan {
+    let dir = krok_tests::data_dir().join("msft-indoor").join(site);
+    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("floor_info.json")).unwrap()).unwrap();
+    let size = (info["map_info"]["width"].as_f64().unwrap(), info["map_info"]["height"].as_f64().unwrap());
+    correct::FloorPlan::from_geojson(&std::fs::read_to_string(dir.join("geojson_map.json")).unwrap(), Some(size)).unwrap()
+}
+
+/// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
+/// (walls + the leave-one-out radio map). Measured (m), site1/F1, site2/F4, site2/F8, seed 1:
+/// plan 3.14 / 3.33 / 1.91, fused 2.56 / 3.34 / 1.94 (pdr 3.29 / 4.38 / 4.18, wifi 3.16 /
+/// 4.40 / 4.05). The particle filter's seed matters on a few paths whose cloud splits
+/// between corridors: over seeds 1–5 fused is 2.30–2.56 / 2.91–3.56 / 1.38–1.96
+/// (`KROK_PARTICLE_SEEDS=1,2,3,4,5` runs them; 3000 particles spread as much). The ≤ 3 m
+/// target is met by `fused` on F1 and F8 on every seed and MISSED on F4 on four of five
+/// (two short paths start 40° and 63° off in heading, beyond what the walls undo; a wider
+/// heading prior made other paths take wrong corridors).
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 3.14, 2.56), ("site2/F4", 3.33, 3.34), ("site2/F8", 1.91, 1.94)];
+
+#[test]
+fn msft_paths_floor_plan_map_matching() {
+    let all = logs("msft-indoor");
+    let seeds: Vec<u64> = std::env::var("KROK_PARTICLE_SEEDS").ok().map_or(vec![1], |v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
+    for seed in seeds {
+        for (site, plan_m, fused_m) in MSFT_PLAN {
+            let ls = &msft_floors(&all)[site];
+            let plan = msft_plan(site);
+            let (mut p, mut pl, mut f) = (vec![], vec![], vec![]);
+            for (i, l) in ls.iter().enumerate() {
+                let map = loo_map(ls, i);
+                let aids = correct::Aids { radio_map: Some(&map), floor_plan: Some(&plan) };
+                let mean = |s: Strategy| {
+                    let mut o = CorrectOptions { strategy: s, ..Default::default() };
+                    o.particles.seed = seed;
+                    let c = correct::correct_with(&l.session, &l.pdr, aids, &o).unwrap();
+                    if s != Strategy::Pdr {
+                        let w = c.walls.expect("walls used");
+                        assert!(w.steps_constrained > 0, "{}: {s} never met a wall", l.name);
+                    }
+                    evaluate(&c.track, &l.session.checkpoints).unwrap().errors.mean
+                };
+                p.push(mean(Strategy::Pdr));
+                pl.push(mean(Strategy::Plan));
+                f.push(mean(Strategy::Fused));
+            }
+            let m = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+            let (p, pl, f) = (m(&p), m(&pl), m(&f));
+            println!("seed {seed} {site}: mean error pdr {p:.2} m, plan {pl:.2} m, fused (plan + wifi) {f:.2} m ({} paths)", ls.len());
+            if seed == 1 {
+                assert!(pl <= 1.1 * plan_m && f <= 1.1 * fused_m, "{site}: plan {pl:.2} m fused {f:.2} m, measured {plan_m} / {fused_m}");
+            }
+            assert!(pl < p && f < p, "{site}: the walls must help: pdr {p:.2} plan {pl:.2} fused {f:.2}");
+            if site != "site2/F4" {
+                assert!(f <= 3.0, "seed {seed} {site}: fused {f:.2} m, target ≤ 3 m");
+            }
+        }
     }
 }
 

@@ -40,11 +40,13 @@ struct Report {
 pub fn run(a: &EvalArgs) -> Result<()> {
     let opts = a.engine.track_options()?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
+    let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
+    let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
     let mut logs = Vec::new();
     for path in &a.logs {
         let ing = load(path, &a.engine)?;
         let out = pipeline::track(&ing.session, &opts).with_context(|| path.display().to_string())?;
-        let track = crate::radiomap_cmd::apply(&a.engine, map.as_ref(), &ing.session, out.track).with_context(|| path.display().to_string())?;
+        let track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| path.display().to_string())?;
         let ev = eval::evaluate(&track, &ing.session.checkpoints).with_context(|| path.display().to_string())?;
         logs.push(LogResult { log: path.display().to_string(), eval: ev });
     }

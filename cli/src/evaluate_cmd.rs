@@ -33,6 +33,10 @@ pub struct EvaluateArgs {
     /// and floor (their scans placed by their checkpoints), instead of --radio-map.
     #[arg(long, conflicts_with = "radio_map")]
     pub leave_one_out_maps: bool,
+    /// For plan and fused: give each log the floor plan beside it (MSFT layout:
+    /// `<floor>/geojson_map.json` with `floor_info.json`), instead of --floor-plan.
+    #[arg(long, conflicts_with = "floor_plan")]
+    pub plans_beside_logs: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -45,6 +49,7 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
         }
     }
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
+    let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
     let mut logs = Vec::new();
     for p in &a.paths {
         find_logs(p, &mut logs).with_context(|| p.display().to_string())?;
@@ -53,6 +58,7 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
         bail!("no logs found under the given paths");
     }
     let loo = if a.leave_one_out_maps { leave_one_out_maps(&logs, &a.engine) } else { Vec::new() };
+    let plans = if a.plans_beside_logs { plans_beside(&logs)? } else { Vec::new() };
     let bar = ProgressBar::new((logs.len() * a.systems.len() * a.strategies.len()) as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     let runs = Mutex::new(Vec::new());
@@ -61,7 +67,9 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
     crate::parallel::for_each(logs.len(), a.jobs, |i| {
         let log = &logs[i];
         let map = if a.leave_one_out_maps { loo.get(i).and_then(Option::as_ref) } else { map.as_ref() };
-        match runs_of(log, &base, a, map, &bar) {
+        let own_plan = if a.plans_beside_logs { plans.get(i).and_then(Option::as_ref) } else { plan.as_ref() };
+        let aids = krok_engine::correct::Aids { radio_map: map, floor_plan: own_plan };
+        match runs_of(log, &base, a, aids, &bar) {
             Ok(rs) => runs.lock().unwrap_or_else(|e| e.into_inner()).extend(rs),
             Err(e) => failures.lock().unwrap_or_else(|e| e.into_inner()).push(format!("{}: {e:#}", log.display())),
         }
@@ -86,7 +94,7 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
 }
 
 /// Every strategy × system of one log (parsed once).
-fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, map: Option<&krok_engine::correct::RadioMap>, bar: &ProgressBar) -> Result<Vec<Run>> {
+fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, aids: krok_engine::correct::Aids<'_>, bar: &ProgressBar) -> Result<Vec<Run>> {
     let wifi = a.strategies.iter().any(|s| s.parse::<Strategy>().is_ok_and(Strategy::uses_wifi));
     let ing = if wifi { crate::radiomap_cmd::load_with_radio(log, &a.engine)? } else { load(log, &a.engine)? };
     let name = log.file_name().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
@@ -95,13 +103,32 @@ fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, map: Option<&krok_
         let out = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?;
         for strategy in &a.strategies {
             let st: Strategy = strategy.parse().map_err(anyhow::Error::msg)?;
-            let track = crate::radiomap_cmd::correct_with(st, map, &ing.session, out.track.clone())?;
+            // A strategy short of its aid (no floor plan, no radio map) skips this log only.
+            if (st == Strategy::Plan && aids.floor_plan.is_none()) || (st == Strategy::Wifi && aids.radio_map.is_none()) {
+                bar.inc(1);
+                continue;
+            }
+            let track = crate::radiomap_cmd::correct_with(st, aids, &ing.session, out.track.clone())?;
             let ev = eval::evaluate(&track, &ing.session.checkpoints)?;
             rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ing.session.checkpoints.clone(), eval: ev });
             bar.inc(1);
         }
     }
     Ok(rs)
+}
+
+/// For each log, the floor plan beside it (read once per plan file).
+fn plans_beside(logs: &[PathBuf]) -> Result<Vec<Option<krok_engine::correct::FloorPlan>>> {
+    let mut read: std::collections::HashMap<PathBuf, krok_engine::correct::FloorPlan> = Default::default();
+    logs.iter()
+        .map(|l| {
+            let Some(p) = crate::floor_plan_file::beside(l) else { return Ok(None) };
+            if !read.contains_key(&p) {
+                read.insert(p.clone(), crate::floor_plan_file::load(&p, None)?);
+            }
+            Ok(read.get(&p).cloned())
+        })
+        .collect()
 }
 
 /// For each log, a radio map from the other logs with the same site and floor (format,

@@ -37,13 +37,21 @@ pub struct EngineArgs {
     /// Make the first malformed line fatal instead of skipping it.
     #[arg(long)]
     pub strict: bool,
-    /// Correction: pdr (none), checkpoints, checkpoints-reset, gnss, wifi, fused or
+    /// Correction: pdr (none), checkpoints, checkpoints-reset, gnss, wifi, plan, fused or
     /// fused+checkpoints (docs/corrections.md).
     #[arg(long, default_value = "pdr")]
     pub strategy: Strategy,
     /// WiFi radio map (JSON from `krok radiomap build`) for wifi, fused, fused+checkpoints.
     #[arg(long)]
     pub radio_map: Option<PathBuf>,
+    /// Floor plan (GeoJSON; every polygon ring and line is a wall) for plan and fused.
+    /// WGS84, or with a floor_info.json beside it (MSFT) in the log's
+    /// local metres.
+    #[arg(long)]
+    pub floor_plan: Option<PathBuf>,
+    /// The floor plan is in the log's local metres, this WIDTH,HEIGHT (overrides floor_info.json).
+    #[arg(long, value_parser = crate::floor_plan_file::parse_size, requires = "floor_plan")]
+    pub floor_size: Option<(f64, f64)>,
 }
 
 impl EngineArgs {

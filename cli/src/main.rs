@@ -1,6 +1,7 @@
 //! `krok`: dead reckoning from phone logs on the command line.
 
 mod eval_cmd;
+mod floor_plan_file;
 mod evaluate_cmd;
 mod logfile;
 mod parallel;

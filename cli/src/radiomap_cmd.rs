@@ -1,9 +1,9 @@
-//! `krok radiomap build`, and applying `--strategy` / `--radio-map` for track and eval.
+//! `krok radiomap build`, and applying `--strategy` / `--radio-map` / `--floor-plan` for track and eval.
 
 use crate::logfile::{EngineArgs, read_log};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use krok_engine::correct::{self, CorrectOptions, RadioMap};
+use krok_engine::correct::{self, Aids, CorrectOptions, FloorPlan, RadioMap};
 use krok_engine::ingest::{self, Ingested};
 use krok_engine::pipeline;
 use krok_engine::{Session, Track};
@@ -79,19 +79,24 @@ pub fn map_of(args: &EngineArgs) -> Result<Option<RadioMap>> {
     args.radio_map.as_deref().map(load_map).transpose()
 }
 
+/// The floor plan the engine args name.
+pub fn plan_of(args: &EngineArgs) -> Result<Option<FloorPlan>> {
+    args.floor_plan.as_deref().map(|p| crate::floor_plan_file::load(p, args.floor_size)).transpose()
+}
+
 /// Correct a PDR track with the engine args' `--strategy`.
-pub fn apply(args: &EngineArgs, map: Option<&RadioMap>, session: &Session, pdr: Track) -> Result<Track> {
-    correct_with(args.strategy, map, session, pdr)
+pub fn apply(args: &EngineArgs, aids: Aids<'_>, session: &Session, pdr: Track) -> Result<Track> {
+    correct_with(args.strategy, aids, session, pdr)
 }
 
 /// Correct a PDR track with `strategy` (default options).
-pub fn correct_with(strategy: correct::Strategy, map: Option<&RadioMap>, session: &Session, pdr: Track) -> Result<Track> {
+pub fn correct_with(strategy: correct::Strategy, aids: Aids<'_>, session: &Session, pdr: Track) -> Result<Track> {
     if strategy == correct::Strategy::Pdr {
         return Ok(pdr);
     }
     let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
-    let c = correct::correct(session, &pdr, map, &opts)?;
+    let c = correct::correct_with(session, &pdr, aids, &opts)?;
     let used = c.gnss.iter().filter(|v| v.used).count();
-    tracing::info!(strategy = %strategy, gnss_used = used, gnss = c.gnss.len(), wifi_fixes = c.wifi.len(), "corrected");
+    tracing::info!(strategy = %strategy, gnss_used = used, gnss = c.gnss.len(), wifi_fixes = c.wifi.len(), walls = ?c.walls, "corrected");
     Ok(c.track)
 }

@@ -69,8 +69,10 @@ fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     let ing = load(log, &a.engine)?;
     let out = pipeline::track(&ing.session, &a.engine.track_options()?).with_context(|| log.display().to_string())?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
+    let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
+    let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
     let mut out = out;
-    out.track = crate::radiomap_cmd::apply(&a.engine, map.as_ref(), &ing.session, out.track).with_context(|| log.display().to_string())?;
+    out.track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| log.display().to_string())?;
     tracing::info!(log = %log.display(), steps = out.track.steps(), distance_m = out.track.distance_m(), "track made");
     match out_path {
         Some(p) => {

@@ -1,9 +1,11 @@
-//! Fusion speed: ns per step for the EKF (forward) and EKF + RTS smoothing, and the whole
-//! pipeline (ingest → PDR → fused correction) on a simulated 1-hour outdoor walk.
+//! Fusion speed: ns per step for the EKF (forward) and EKF + RTS smoothing, the whole
+//! pipeline (ingest → PDR → fused correction) on a simulated 1-hour outdoor walk, and the
+//! particle filter of the floor-plan strategies (on that walk inside a walled box, and on
+//! the MSFT site2/F4 paths with their plan).
 //!
 //! `cargo run --release -p krok-engine --example correct_bench`
 
-use krok_engine::correct::{self, CorrectOptions, Smoothing, Strategy};
+use krok_engine::correct::{self, Aids, CorrectOptions, FloorPlan, Smoothing, Strategy};
 use krok_engine::ingest::{IngestOptions, LogFile, LogInput, ingest};
 use krok_engine::pipeline::{TrackOptions, track};
 use krok_engine::simulate::{SimOptions, simulate};
@@ -45,5 +47,47 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let ns = t.elapsed().as_secs_f64() * 1e9 / (reps * steps) as f64;
         println!("{label}: {ns:.0} ns per step ({steps} steps, gates included)");
     }
+
+    // The same walk inside a box 10 m wider than it on every side (the walls are met only
+    // if the walk strays): the particle filter's own cost per step.
+    let frame = correct::TrackFrame::of(&pdr);
+    let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
+    for p in &pdr.points {
+        lo = (lo.0.min(p.east_m), lo.1.min(p.north_m));
+        hi = (hi.0.max(p.east_m), hi.1.max(p.north_m));
+    }
+    let corner = |e: f64, n: f64| frame.to_geodetic(e, n).map(|(lat, lon)| format!("[{lon},{lat}]")).ok_or("no anchor");
+    let ring = [corner(lo.0 - 10.0, lo.1 - 10.0)?, corner(hi.0 + 10.0, lo.1 - 10.0)?, corner(hi.0 + 10.0, hi.1 + 10.0)?, corner(lo.0 - 10.0, hi.1 + 10.0)?];
+    let gj = format!(r#"{{"type":"Polygon","coordinates":[[{},{},{},{},{}]]}}"#, ring[0], ring[1], ring[2], ring[3], ring[0]);
+    let plan = FloorPlan::from_geojson(&gj, None)?;
+    let aids = Aids { radio_map: None, floor_plan: Some(&plan) };
+    for (label, smoothing) in [("particle filter, forward only", Smoothing::ForwardOnly), ("particle filter + ancestry smoothing", Smoothing::Rts)] {
+        let o = CorrectOptions { smoothing, ..fused.clone() };
+        let t = Instant::now();
+        let c = correct::correct_with(&s, &pdr, aids, &o)?;
+        let el = t.elapsed().as_secs_f64();
+        println!(
+            "{label} ({} particles, 1 h walk in a box): {:.1} µs per step, {:.2} s for {steps} steps; {:?}",
+            o.particles.count,
+            el * 1e6 / steps as f64,
+            el,
+            c.walls
+        );
+    }
+
+    // Real walls: the MSFT site2/F4 paths (a 328-polygon plan) with the plan strategy.
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F4");
+    let plan = FloorPlan::from_geojson(&std::fs::read_to_string(dir.join("geojson_map.json"))?, Some((236.71181213998395, 219.74676479990106)))?;
+    let (mut n_steps, mut secs) = (0usize, 0.0);
+    for e in std::fs::read_dir(dir.join("path_data_files"))? {
+        let path = e?.path();
+        let s = ingest(LogInput::single(path.display().to_string(), std::fs::read(&path)?), &IngestOptions::default())?.session;
+        let pdr = track(&s, &TrackOptions::default())?.track;
+        let t = Instant::now();
+        std::hint::black_box(correct::correct_with(&s, &pdr, Aids { radio_map: None, floor_plan: Some(&plan) }, &CorrectOptions { strategy: Strategy::Plan, ..CorrectOptions::default() })?);
+        secs += t.elapsed().as_secs_f64();
+        n_steps += pdr.steps();
+    }
+    println!("plan strategy on the MSFT site2/F4 paths: {:.1} µs per step ({n_steps} steps, {:.0} ms)", secs * 1e6 / n_steps.max(1) as f64, secs * 1e3);
     Ok(())
 }

@@ -7,7 +7,7 @@ import { tilesFor } from "./tiles.js";
 
 // The track endpoint takes `?strategy=` for everything but plain PDR (servers that do not
 // know a strategy say so in a problem+json, which is shown).
-const STRATEGIES = ["pdr", "checkpoints", "checkpoints-reset", "gnss", "wifi", "fused", "fused+checkpoints"];
+const STRATEGIES = ["pdr", "checkpoints", "checkpoints-reset", "gnss", "wifi", "plan", "fused", "fused+checkpoints"];
 
 const $ = (sel) => document.querySelector(sel);
 

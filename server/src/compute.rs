@@ -8,7 +8,7 @@ use krok_engine::ingest::{self, IngestOptions, LogInput};
 use krok_engine::live::{self, Batch};
 use krok_engine::pipeline::{self, Start, TrackOptions, TrackOutput};
 use krok_engine::step_length::StepLengthModel;
-use krok_engine::correct::{self, CorrectOptions, Corrected, RadioMap, Strategy};
+use krok_engine::correct::{self, Aids, CorrectOptions, Corrected, FloorPlan, RadioMap, Strategy};
 use krok_engine::{Session, System};
 use std::io::Read;
 use std::sync::Arc;
@@ -91,12 +91,32 @@ pub async fn corrected(
 ) -> Result<(Arc<Session>, Arc<TrackOutput>, Corrected), ApiError> {
     let (ses, out) = track(state, rec, system).await?;
     let map = if strategy.uses_wifi() { radio_map(state, rec).await? } else { None };
+    let plan = if strategy.uses_plan() { floor_plan(state, rec).await? } else { None };
     let (s2, o2) = (ses.clone(), out.clone());
     let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
-    let c = blocking(move || correct::correct(&s2, &o2.track, map.as_ref(), &opts))
+    let c = blocking(move || correct::correct_with(&s2, &o2.track, Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() }, &opts))
         .await?
         .map_err(|e| ApiError::invalid_field("strategy", format!("{strategy}: {e}")))?;
     Ok((ses, out, c))
+}
+
+/// The plan of the session's floor (`site` and `floor`), if the tenant has one with walls.
+pub async fn floor_plan(state: &AppState, rec: &SessionRec) -> Result<Option<FloorPlan>, ApiError> {
+    let (Some(site), Some(floor)) = (rec.site.as_deref(), rec.floor.as_deref()) else { return Ok(None) };
+    let stored = match state.store.get_floor_plan(&rec.tenant_id, site, floor).await {
+        Ok(p) => p,
+        Err(crate::store::StoreError::NotFound(_)) => return Ok(None),
+        Err(e) => return Err(e.into()),
+    };
+    let size = stored.width_m.zip(stored.height_m);
+    match FloorPlan::from_geojson(&stored.geojson, size) {
+        Ok(p) => Ok(Some(p)),
+        // A plan can be fine to draw (points, labels) and have no wall to match against.
+        Err(e) => {
+            tracing::warn!(site, floor, error = %e, "floor plan not usable for map matching");
+            Ok(None)
+        }
+    }
 }
 
 /// The radio map of the session's site, if the tenant has one.

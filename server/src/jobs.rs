@@ -20,7 +20,6 @@ pub struct EvaluationRequest {
 }
 
 /// Strategies the server can run (`wifi` needs a radio map of the session's site).
-pub const STRATEGIES: [&str; 7] = ["pdr", "checkpoints", "checkpoints-reset", "gnss", "wifi", "fused", "fused+checkpoints"];
 
 /// A finished job's tables and plots.
 #[derive(Debug, Serialize, Deserialize)]

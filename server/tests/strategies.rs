@@ -63,3 +63,31 @@ async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
     let names: Vec<&str> = v["groups"].as_array().unwrap().iter().map(|g| g["strategy"].as_str().unwrap()).collect();
     assert_eq!(names, ["pdr", "gnss", "checkpoints"]);
 }
+
+/// `plan` map-matches to the floor plan stored for the session's site and floor; without one
+/// it is a 422 naming the field.
+#[tokio::test]
+async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("lab").await;
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8");
+    let sid = srv.session(&key, json!({"device": "oppo", "site": "site2", "floor": "F8"})).await;
+    let log = std::fs::read(dir.join("path_data_files/5dd5f976d48f840006f14b95.txt.gz")).unwrap();
+    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log).send().await.unwrap();
+    ok_json(r, 200).await;
+    let p = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 422).await;
+    assert_eq!(p["field"], "strategy");
+    // floor_info.json: 236.71 × 219.75 m, so the plan is in the waypoints' frame.
+    let url = "/v1/sites/site2/floors/F8/plan?width_m=236.71181213998395&height_m=219.74676479990106";
+    let plan = std::fs::read(dir.join("geojson_map.json")).unwrap();
+    let r = srv.req(Method::PUT, url, Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.unwrap();
+    assert_eq!(r.status(), 204);
+    let mean = |v: &serde_json::Value| v["evaluation"]["errors"]["mean"].as_f64().unwrap();
+    let pdr = ok_json(srv.get(&format!("/v1/sessions/{sid}/report"), &key).await, 200).await;
+    let plan = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 200).await;
+    let fused = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=fused"), &key).await, 200).await;
+    println!("mean error pdr {:.2} m, plan {:.2} m, fused {:.2} m", mean(&pdr), mean(&plan), mean(&fused));
+    // Measured with `krok eval --floor-plan`: 7.42 → 1.90 m (no radio map: fused = plan).
+    assert!(mean(&plan) < 2.1 && mean(&pdr) > 7.0, "pdr {} plan {}", mean(&pdr), mean(&plan));
+    assert_eq!(mean(&fused), mean(&plan));
+}

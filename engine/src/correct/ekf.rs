@@ -58,7 +58,7 @@ impl Default for EkfParams {
             scale_band: (0.6, 1.5),
             gnss_bias_sd_m: 3.0,
             gnss_bias_tau_s: 60.0,
-            wifi_bias_sd_m: 6.0,
+            wifi_bias_sd_m: 3.0,
             wifi_bias_tau_s: 120.0,
         }
     }
@@ -123,15 +123,32 @@ fn step_of(a: &TrackPoint, b: &TrackPoint) -> (f64, f64) {
     (de.hypot(dn), de.atan2(dn))
 }
 
-/// Run the filter over `points` (the PDR track) with `meas` (any order).
-pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing) -> Fusion {
-    let n = points.len();
-    let mut accepted = vec![false; meas.len()];
-    let mut gated = vec![false; meas.len()];
-    if n == 0 {
-        return Fusion { estimates: Vec::new(), accepted, gated };
+/// The innovation gate over a run: per source, the time of the first refusal since the
+/// last accepted fix (after `reopen_after_s` of refusals the filter, not the source, is
+/// probably lost, and the next fix is let in).
+#[derive(Debug, Default)]
+pub(super) struct GateState {
+    refused_since: [Option<f64>; 3],
+}
+
+impl GateState {
+    /// Whether measurement `z`, at squared Mahalanobis distance `d2`, is let in.
+    pub(super) fn admit(&mut self, gate: &Gate, z: &Measurement, d2: f64) -> bool {
+        let src = (z.source as usize).min(2);
+        if z.gate && d2 > gate.chi2 {
+            let since = *self.refused_since[src].get_or_insert(z.t);
+            if z.t - since <= gate.reopen_after_s {
+                return false;
+            }
+        }
+        self.refused_since[src] = None;
+        true
     }
-    // Each measurement goes to the track point nearest in time.
+}
+
+/// Measurement indices per track point: each goes to the point nearest in time, in time order.
+pub(super) fn buckets(points: &[TrackPoint], meas: &[Measurement]) -> Vec<Vec<usize>> {
+    let n = points.len();
     let mut order: Vec<usize> = (0..meas.len()).collect();
     order.sort_by(|&a, &b| meas[a].t.total_cmp(&meas[b].t));
     let nearest = |t: f64| {
@@ -150,6 +167,18 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
     for &m in &order {
         buckets[nearest(meas[m].t)].push(m);
     }
+    buckets
+}
+
+/// Run the filter over `points` (the PDR track) with `meas` (any order).
+pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing) -> Fusion {
+    let n = points.len();
+    let mut accepted = vec![false; meas.len()];
+    let mut gated = vec![false; meas.len()];
+    if n == 0 {
+        return Fusion { estimates: Vec::new(), accepted, gated };
+    }
+    let buckets = buckets(points, meas);
 
     let d2r = std::f64::consts::PI / 180.0;
     let mut x = Vec6::from_column_slice(&[points[0].east_m, points[0].north_m, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0]);
@@ -180,8 +209,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
     let (mut xp, mut pp, mut xf, mut pf, mut fs) =
         (Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap));
     let mut estimates = Vec::with_capacity(n);
-    // Per source: time of the first gate refusal since the last accepted measurement.
-    let mut refused_since: [Option<f64>; 3] = [None; 3];
+    let mut gates = GateState::default();
     let mut h_pos = Mat2x6::zeros();
     h_pos[(0, 0)] = 1.0;
     h_pos[(1, 1)] = 1.0;
@@ -240,15 +268,10 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             let s = h * pm * h.transpose() + r;
             let Some(si) = s.try_inverse() else { continue };
             let d2 = (y.transpose() * si * y)[(0, 0)];
-            let src = (z.source as usize).min(2);
-            if z.gate && d2 > gate.chi2 {
-                let since = *refused_since[src].get_or_insert(z.t);
-                if z.t - since <= gate.reopen_after_s {
-                    gated[m] = true;
-                    continue;
-                }
+            if !gates.admit(&gate, z, d2) {
+                gated[m] = true;
+                continue;
             }
-            refused_since[src] = None;
             let kg = pm * h.transpose() * si;
             x += kg * y;
             // Joseph form: stays symmetric positive definite.

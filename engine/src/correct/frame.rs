@@ -23,6 +23,22 @@ impl TrackFrame {
         }
     }
 
+    /// A frame for a set of positions of its own (a radio map's): the log's local metres if
+    /// `pos` is local, else the ENU plane tangent at `pos`.
+    pub fn around(pos: &CheckpointPos) -> Self {
+        match *pos {
+            CheckpointPos::Local { .. } => TrackFrame { enu: None, height_m: 0.0, offset: (0.0, 0.0), local: true },
+            CheckpointPos::Geodetic { lat, lon } => {
+                TrackFrame { enu: EnuFrame::new(lat, lon, 0.0).ok(), height_m: 0.0, offset: (0.0, 0.0), local: false }
+            }
+        }
+    }
+
+    /// Whether the track is in its log's own local metres (MSFT waypoint frame).
+    pub fn is_local(&self) -> bool {
+        self.local
+    }
+
     /// Whether WGS84 positions can be placed (the track has a geodetic anchor).
     pub fn is_geodetic(&self) -> bool {
         self.enu.is_some()

@@ -25,6 +25,10 @@ pub struct GnssGates {
     /// Reject a fix whose own UTC time is not newer than the previous fix's (stale cached
     /// provider fixes, duplicates with a new log time).
     pub reject_stale_clock: bool,
+    /// Reject a fix at exactly the coordinates of the previous one but a newer time: the
+    /// receiver holding its last position (a third of the IPIN fixes indoors), which would
+    /// otherwise count as fresh, independent evidence.
+    pub reject_frozen: bool,
     /// Innovation gate: squared Mahalanobis distance of the fix from the filter's prediction,
     /// 2 degrees of freedom. Default 13.8 (χ² 99.9 %): a correct fix fails 1 in 1000.
     pub innovation_chi2: f64,
@@ -32,7 +36,8 @@ pub struct GnssGates {
     /// is accepted (the filter, not the receiver, is probably lost), seconds.
     pub reopen_after_s: f64,
     /// Multiply the reported accuracy by this before use (phones report optimistic indoor
-    /// accuracies). Default 2 (best of 1–4 on the IPIN trials).
+    /// accuracies). Default 1: 2 scored a little better on the IPIN indoor trials but let
+    /// simulated outdoor multipath jumps through the innovation gate.
     pub accuracy_inflation: f64,
 }
 
@@ -43,6 +48,7 @@ impl Default for GnssGates {
             default_accuracy_m: 20.0,
             max_speed_mps: 3.0,
             reject_stale_clock: true,
+            reject_frozen: true,
             innovation_chi2: 13.8,
             reopen_after_s: 30.0,
             accuracy_inflation: 1.0,
@@ -62,6 +68,8 @@ pub enum RejectReason {
     Duplicate,
     /// Its UTC time is older than (or equal to) the previous fix's.
     StaleClock,
+    /// The same coordinates as the previous fix, at a newer time (a held position).
+    Frozen,
     /// Implies walking faster than `max_speed_mps` from the last accepted fix.
     ImpliedSpeed,
     /// Too far from the filter's prediction (Mahalanobis).
@@ -106,6 +114,7 @@ pub fn sigma_m(accuracy_m: Option<f64>, g: &GnssGates) -> f64 {
 pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: &GnssGates) -> Vec<FixVerdict> {
     let mut out = Vec::with_capacity(fixes.len());
     let mut last_fix_time: Option<f64> = None;
+    let mut last_pos: Option<(u64, u64)> = None;
     let mut seen = std::collections::HashSet::new();
     // (t, east, north, sigma) of the last fixes that passed. A fix may be consistent with
     // any of them: one bad fix that slipped through must not lock out the good ones after.
@@ -135,6 +144,8 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
             v.reject(RejectReason::Duplicate);
         } else if g.reject_stale_clock && matches!((f.fix_time_unix, last_fix_time), (Some(a), Some(b)) if a <= b) {
             v.reject(RejectReason::StaleClock);
+        } else if g.reject_frozen && last_pos == Some((f.lat.to_bits(), f.lon.to_bits())) {
+            v.reject(RejectReason::Frozen);
         } else if f.accuracy_m.is_some_and(|a| a.is_nan() || a > g.max_accuracy_m) {
             v.reject(RejectReason::AccuracyOverLimit);
         } else if placed.is_none() {
@@ -144,6 +155,10 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
         }
         if let (true, Some(ft)) = (valid, f.fix_time_unix) {
             last_fix_time = Some(last_fix_time.map_or(ft, |l: f64| l.max(ft)));
+        }
+        // Cached-provider and duplicate lines do not end a frozen run.
+        if valid && !matches!(v.reason, Some(RejectReason::Duplicate | RejectReason::StaleClock)) {
+            last_pos = Some((f.lat.to_bits(), f.lon.to_bits()));
         }
         if v.used {
             let (e, n) = placed.unwrap_or_default();
@@ -217,14 +232,15 @@ mod tests {
             zero,
             fix(6.0, 200.0, 106.0, 5.0),  // 200 m in 4 s
             fix(7.0, 4.0, 107.0, 5.0),
-            fix(99.0, 4.0, 199.0, 5.0),   // after the track
+            fix(8.0, 4.0, 108.0, 5.0),    // held: the same position a second later
+            fix(99.0, 5.0, 199.0, 5.0),   // after the track
         ];
         let v = static_gates(&fixes, &frame(), (0.0, 50.0), &GnssGates::default());
         let reasons: Vec<_> = v.iter().map(|v| v.reason).collect();
         use RejectReason::*;
         assert_eq!(
             reasons,
-            vec![None, Some(Duplicate), None, Some(StaleClock), Some(AccuracyOverLimit), Some(InvalidCoordinates), Some(ImpliedSpeed), None, Some(OutsideTrack)]
+            vec![None, Some(Duplicate), None, Some(StaleClock), Some(AccuracyOverLimit), Some(InvalidCoordinates), Some(ImpliedSpeed), None, Some(Frozen), Some(OutsideTrack)]
         );
         assert!(v[0].used && !v[1].used);
     }

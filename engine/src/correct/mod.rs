@@ -8,16 +8,20 @@
 pub mod calibrate;
 pub mod checkpoints;
 pub mod ekf;
+pub mod floor_plan;
 pub mod floors;
 pub mod frame;
 pub mod gnss_gate;
+pub mod particles;
 pub mod radiomap;
 pub mod score;
 pub mod wknn;
 
 pub use calibrate::{StepCalibration, calibrate};
 pub use ekf::{EkfParams, Estimate, Smoothing};
+pub use floor_plan::{FloorPlan, FloorPlanError, Walls};
 pub use floors::FloorParams;
+pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
 pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
 pub use radiomap::{Fingerprint, RadioMap, RadioMapError, ScanFilter};
@@ -48,22 +52,27 @@ pub enum Strategy {
     /// WiFi fingerprint fixes (needs a radio map) through the EKF.
     #[serde(rename = "wifi")]
     Wifi,
-    /// Every external source except checkpoints: GNSS and WiFi (when a map is given).
+    /// The floor plan alone: map matching (walls) with a particle filter.
+    #[serde(rename = "plan")]
+    Plan,
+    /// Every external source except checkpoints: GNSS, WiFi (when a radio map is given) and
+    /// the floor plan's walls (when a plan is given).
     #[serde(rename = "fused")]
     Fused,
-    /// Fused plus every checkpoint as a precise fix.
+    /// Fused plus every checkpoint as a precise fix (EKF; the floor plan is not used).
     // A `+` in a URL query decodes to a space.
     #[serde(rename = "fused+checkpoints", alias = "fused checkpoints")]
     FusedCheckpoints,
 }
 
 impl Strategy {
-    pub const ALL: [Strategy; 7] = [
+    pub const ALL: [Strategy; 8] = [
         Strategy::Pdr,
         Strategy::Checkpoints,
         Strategy::CheckpointsReset,
         Strategy::Gnss,
         Strategy::Wifi,
+        Strategy::Plan,
         Strategy::Fused,
         Strategy::FusedCheckpoints,
     ];
@@ -75,6 +84,7 @@ impl Strategy {
             Strategy::CheckpointsReset => "checkpoints-reset",
             Strategy::Gnss => "gnss",
             Strategy::Wifi => "wifi",
+            Strategy::Plan => "plan",
             Strategy::Fused => "fused",
             Strategy::FusedCheckpoints => "fused+checkpoints",
         }
@@ -92,6 +102,14 @@ impl Strategy {
     pub fn uses_wifi(self) -> bool {
         matches!(self, Strategy::Wifi | Strategy::Fused | Strategy::FusedCheckpoints)
     }
+
+    /// Map-matches to a floor plan when one is given. Not `fused+checkpoints`: its
+    /// checkpoints pin the track to 0.3 m, finer than a particle cloud resolves (on the
+    /// MSFT paths the particle filter's error at the checkpoints was 0.8 m against the
+    /// EKF's 0.5 m, median), and the walls add little between checkpoints a few metres apart.
+    pub fn uses_plan(self) -> bool {
+        matches!(self, Strategy::Plan | Strategy::Fused)
+    }
 }
 
 impl std::fmt::Display for Strategy {
@@ -104,7 +122,7 @@ impl std::str::FromStr for Strategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         Strategy::ALL.into_iter().find(|x| x.name().eq_ignore_ascii_case(s.trim())).ok_or_else(|| {
-            format!("unknown strategy `{s}` (expected pdr, checkpoints, checkpoints-reset, gnss, wifi, fused or fused+checkpoints)")
+            format!("unknown strategy `{s}` (expected pdr, checkpoints, checkpoints-reset, gnss, wifi, plan, fused or fused+checkpoints)")
         })
     }
 }
@@ -117,6 +135,8 @@ pub struct CorrectOptions {
     pub gates: GnssGates,
     pub ekf: EkfParams,
     pub wknn: WknnParams,
+    /// Map matching (strategies on a floor plan).
+    pub particles: ParticleParams,
     pub floors: FloorParams,
     /// `Rts` for uploaded sessions, `ForwardOnly` for live ones.
     pub smoothing: Smoothing,
@@ -131,6 +151,10 @@ pub enum CorrectError {
     EmptyTrack,
     #[error("strategy `{0}` needs a radio map (--radio-map)")]
     NoRadioMap(Strategy),
+    #[error("strategy `{0}` needs a floor plan (--floor-plan)")]
+    NoFloorPlan(Strategy),
+    #[error("the floor plan cannot be placed in the track's frame (a plan in local metres needs a log in local metres, a WGS84 plan a track with a geodetic start)")]
+    PlanUnplaceable,
     #[error("checkpoint {0} cannot be placed in the track's frame")]
     Unplaceable(usize),
 }
@@ -151,6 +175,15 @@ pub struct Corrected {
     pub estimates: Vec<Estimate>,
     /// WiFi floor votes that overruled the barometer (stretches changed).
     pub floor_stretches_changed: usize,
+    /// What the floor plan's walls did (map-matched strategies).
+    pub walls: Option<WallStats>,
+}
+
+/// What a correction may use besides the session: a site's radio map, the floor's plan.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Aids<'a> {
+    pub radio_map: Option<&'a RadioMap>,
+    pub floor_plan: Option<&'a FloorPlan>,
 }
 
 /// What a strategy may see. Only [`Sources::for_strategy`] builds one (the fields are
@@ -178,10 +211,16 @@ impl<'a> Sources<'a> {
     }
 }
 
-/// Correct `pdr` (the pipeline's track of `session`) with the chosen strategy.
+/// Correct `pdr` (the pipeline's track of `session`) with the chosen strategy and a radio
+/// map; [`correct_with`] takes a floor plan as well.
 pub fn correct(session: &Session, pdr: &Track, map: Option<&RadioMap>, opts: &CorrectOptions) -> Result<Corrected, CorrectError> {
+    correct_with(session, pdr, Aids { radio_map: map, floor_plan: None }, opts)
+}
+
+/// Correct `pdr` (the pipeline's track of `session`) with the chosen strategy.
+pub fn correct_with(session: &Session, pdr: &Track, aids: Aids<'_>, opts: &CorrectOptions) -> Result<Corrected, CorrectError> {
     let src = Sources::for_strategy(session, opts.strategy);
-    let mut out = correct_sources(&src, pdr, map, opts)?;
+    let mut out = correct_sources(&src, pdr, aids, opts)?;
     // Fixes the strategy does not use are still listed (the API shows them), as unused.
     if !opts.strategy.uses_gnss() {
         let frame = TrackFrame::of(pdr);
@@ -202,8 +241,9 @@ fn span(pdr: &Track) -> Result<(f64, f64), CorrectError> {
 }
 
 /// [`correct`] on sources already cut for `opts.strategy`.
-fn correct_sources(src: &Sources<'_>, pdr: &Track, map: Option<&RadioMap>, opts: &CorrectOptions) -> Result<Corrected, CorrectError> {
+fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &CorrectOptions) -> Result<Corrected, CorrectError> {
     let s = opts.strategy;
+    let map = aids.radio_map;
     let span = span(pdr)?;
     let frame = TrackFrame::of(pdr);
     // Only the checkpoint strategies place checkpoints (the others start where the PDR does).
@@ -219,6 +259,19 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, map: Option<&RadioMap>, opts:
     if s == Strategy::Wifi && map.is_none() {
         return Err(CorrectError::NoRadioMap(s));
     }
+    let walls = match aids.floor_plan.filter(|_| s.uses_plan()) {
+        Some(plan) => match plan.place(&frame) {
+            Some(w) => Some(w),
+            None if s == Strategy::Plan => return Err(CorrectError::PlanUnplaceable),
+            None => {
+                tracing::warn!("the floor plan cannot be placed in this track's frame; correcting without it");
+                None
+            }
+        },
+        None if s == Strategy::Plan => return Err(CorrectError::NoFloorPlan(s)),
+        None => None,
+    };
+    let mut wall_stats = None;
     let mut wifi: Vec<WifiFix> = Vec::new();
     if let Some(m) = map.filter(|_| s.uses_wifi()) {
         let loc = wknn::Locator::new(m, &frame, opts.wknn);
@@ -241,7 +294,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, map: Option<&RadioMap>, opts:
             alternative = Some(Track { points: other, ..pdr.clone() });
             main
         }
-        Strategy::Gnss | Strategy::Wifi | Strategy::Fused | Strategy::FusedCheckpoints => {
+        Strategy::Gnss | Strategy::Wifi | Strategy::Plan | Strategy::Fused | Strategy::FusedCheckpoints => {
             let mut meas = Vec::new();
             let mut back: Vec<(u8, usize)> = Vec::new();
             for (i, v) in gnss.iter().enumerate().filter(|(_, v)| v.used) {
@@ -261,7 +314,14 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, map: Option<&RadioMap>, opts:
                 }
             }
             let gate = ekf::Gate { chi2: opts.gates.innovation_chi2, reopen_after_s: opts.gates.reopen_after_s };
-            let fusion = ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing);
+            let fusion = match &walls {
+                Some(w) => {
+                    let (f, stats) = particles::match_plan(&pdr.points, &meas, w, &opts.particles, gate, opts.smoothing);
+                    wall_stats = Some(stats);
+                    f
+                }
+                None => ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing),
+            };
             for (j, &(src_kind, i)) in back.iter().enumerate() {
                 match src_kind {
                     0 if !fusion.accepted[j] => gnss[i].reject(RejectReason::Innovation),
@@ -285,7 +345,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, map: Option<&RadioMap>, opts:
     let votes: Vec<(f64, i32, f64)> = wifi.iter().filter_map(|w| w.floor.map(|f| (w.t, f, w.floor_confidence))).collect();
     let floor_stretches_changed = if s.uses_wifi() && !s.reads_checkpoints() { floors::apply_wifi_votes(&mut points, &votes, &opts.floors) } else { 0 };
     tracing::debug!(strategy = %s, gnss_used = gnss.iter().filter(|v| v.used).count(), wifi_fixes = wifi.len(), "corrected");
-    Ok(Corrected { strategy: s, track: Track { points, ..pdr.clone() }, alternative, gnss, wifi, estimates, floor_stretches_changed })
+    Ok(Corrected { strategy: s, track: Track { points, ..pdr.clone() }, alternative, gnss, wifi, estimates, floor_stretches_changed, walls: wall_stats })
 }
 
 /// Step-length calibration from a session's checkpoints (for the walker profile): runs of

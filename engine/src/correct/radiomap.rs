@@ -7,6 +7,7 @@
 
 use super::checkpoints::{self, Anchor};
 use super::frame::TrackFrame;
+use super::wknn::{ErrorModel, Locator, WknnParams};
 use crate::session::{CheckpointPos, Session, WifiScan};
 use crate::track::Track;
 use serde::{Deserialize, Serialize};
@@ -62,6 +63,22 @@ pub struct RadioMap {
     pub site: Option<String>,
     pub filter: ScanFilter,
     pub fingerprints: Vec<Fingerprint>,
+    /// The map's measured fix errors, made on first use (not stored: it follows the
+    /// fingerprints and the lookup parameters).
+    #[serde(skip)]
+    errors: ErrorCache,
+}
+
+/// The first [`ErrorModel`] made for a map, with the parameters and the fingerprint count it
+/// was made with (`fingerprints` is public: a count that changed means a stale model).
+#[derive(Debug, Clone, Default)]
+struct ErrorCache(std::sync::OnceLock<(WknnParams, usize, Option<ErrorModel>)>);
+
+impl PartialEq for ErrorCache {
+    /// A cache says nothing about the map it caches for.
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 /// Why a map could not be built or read.
@@ -77,7 +94,18 @@ pub enum RadioMapError {
 
 impl RadioMap {
     pub fn new(site: Option<String>) -> Self {
-        RadioMap { site, filter: ScanFilter::default(), fingerprints: Vec::new() }
+        RadioMap { site, filter: ScanFilter::default(), fingerprints: Vec::new(), errors: ErrorCache::default() }
+    }
+
+    /// The map's cross-validated fix errors under `params` (see [`ErrorModel`]), measured
+    /// in the map's own frame once and reused by every track it is placed in.
+    pub fn error_model(&self, params: &WknnParams) -> Option<ErrorModel> {
+        let fit = || {
+            let frame = self.fingerprints.first().map_or_else(|| TrackFrame::around(&CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }), |f| TrackFrame::around(&f.pos));
+            Locator::without_model(self, &frame, *params).fit_errors()
+        };
+        let (p, n, m) = self.errors.0.get_or_init(|| (*params, self.fingerprints.len(), fit()));
+        if p == params && *n == self.fingerprints.len() { m.clone() } else { fit() }
     }
 
     pub fn from_json(s: &str) -> Result<Self, RadioMapError> {
@@ -100,6 +128,7 @@ impl RadioMap {
     pub fn add_survey_point(&mut self, pos: CheckpointPos, floor: Option<i32>, scan: &WifiScan, source: Option<String>) {
         let rssi = scan_vector(scan, &self.filter);
         if !rssi.is_empty() {
+            self.errors = ErrorCache::default();
             self.fingerprints.push(Fingerprint { pos, floor, rssi, source });
         }
     }
@@ -123,6 +152,7 @@ impl RadioMap {
         let corrected = Track { points: pts, ..pdr.clone() };
         let (t0, t1) = (cps[0].t, cps[cps.len() - 1].t);
         let before = self.fingerprints.len();
+        self.errors = ErrorCache::default();
         for scan in session.wifi.iter().filter(|s| s.t >= t0 && s.t <= t1) {
             let Some((e, n)) = corrected.position_at(scan.t) else { continue };
             let i = cps.partition_point(|c| c.t <= scan.t).saturating_sub(1);

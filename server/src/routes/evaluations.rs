@@ -4,7 +4,8 @@
 use crate::auth::Auth;
 use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path};
-use crate::jobs::{EvaluationRequest, EvaluationResult, STRATEGIES};
+use crate::jobs::{EvaluationRequest, EvaluationResult};
+use krok_engine::correct::Strategy;
 use crate::model::EvaluationRec;
 use crate::state::AppState;
 use axum::extract::State;
@@ -115,8 +116,9 @@ pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(b
         return Err(ApiError::invalid_field("strategies", "give at least one strategy"));
     }
     for (i, s) in strategies.iter().enumerate() {
-        if !STRATEGIES.contains(&s.as_str()) {
-            return Err(ApiError::invalid_field(format!("strategies[{i}]"), format!("unknown strategy `{s}` (known: {})", STRATEGIES.join(", "))));
+        if !Strategy::ALL.iter().any(|x| x.name() == s) {
+            let known: Vec<&str> = Strategy::ALL.iter().map(|x| x.name()).collect();
+            return Err(ApiError::invalid_field(format!("strategies[{i}]"), format!("unknown strategy `{s}` (known: {})", known.join(", "))));
         }
     }
     let systems: Vec<System> = match body.systems {

@@ -49,9 +49,9 @@ pub struct TrackQuery {
     /// session has an accelerometer, else a.
     #[param(inline)]
     pub system: Option<SystemParam>,
-    /// Correction: pdr (default, none), checkpoints, checkpoints-reset, gnss, wifi, fused,
-    /// fused+checkpoints. wifi needs a radio map of the session's site (else 422); fused
-    /// uses it when there is one.
+    /// Correction: pdr (default, none), checkpoints, checkpoints-reset, gnss, wifi, plan,
+    /// fused, fused+checkpoints. wifi needs a radio map of the session's site and plan a floor
+    /// plan of its floor (else 422); fused uses each when there is one.
     #[param(inline)]
     pub strategy: Option<Strategy>,
 }

@@ -1,0 +1,228 @@
+//! Floor plans as walls for map matching: every polygon ring and line of a GeoJSON plan is
+//! a wall a walker does not walk through (shop and room outlines, the building's outline).
+//!
+//! A plan's coordinates are WGS84 longitude/latitude. Plans drawn for a log's own local
+//! frame (MSFT: metres from the south-west corner of the plan's bounding box, the size in
+//! `floor_info.json`) are placed by that size instead: x = (lon − west) / (east − west) · width.
+
+use super::frame::TrackFrame;
+use geojson::{GeoJson, Geometry, GeometryValue};
+
+/// Why a plan could not be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FloorPlanError {
+    #[error("floor plan GeoJSON: {0}")]
+    Json(String),
+    #[error("the floor plan has no polygon or line to use as a wall")]
+    NoWalls,
+    #[error("floor plan size must be two positive numbers of metres, got {0} × {1}")]
+    Size(f64, f64),
+}
+
+/// A plan as read: wall polylines in its own coordinates.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FloorPlan {
+    /// Polylines (closed rings repeat their first point), (lon, lat).
+    lines: Vec<Vec<(f64, f64)>>,
+    /// West, south, east, north of every coordinate.
+    bbox: [f64; 4],
+    /// Width × height in metres when the plan is in a log's local frame (MSFT).
+    size_m: Option<(f64, f64)>,
+}
+
+impl FloorPlan {
+    /// Read a GeoJSON plan (FeatureCollection, Feature or bare geometry). Points are ignored;
+    /// `size_m` places it in a log's local frame (see the module docs).
+    pub fn from_geojson(text: &str, size_m: Option<(f64, f64)>) -> Result<Self, FloorPlanError> {
+        if let Some((w, h)) = size_m.filter(|(w, h)| !(w.is_finite() && h.is_finite() && *w > 0.0 && *h > 0.0)) {
+            return Err(FloorPlanError::Size(w, h));
+        }
+        let gj: GeoJson = text.parse().map_err(|e: geojson::Error| FloorPlanError::Json(e.to_string()))?;
+        let mut lines = Vec::new();
+        match gj {
+            GeoJson::FeatureCollection(fc) => fc.features.iter().filter_map(|f| f.geometry.as_ref()).for_each(|g| collect(g, &mut lines)),
+            GeoJson::Feature(f) => f.geometry.iter().for_each(|g| collect(g, &mut lines)),
+            GeoJson::Geometry(g) => collect(&g, &mut lines),
+        }
+        // The extent counts every coordinate, points too: it is the frame a local plan is
+        // drawn in (the server and the dashboard measure it the same way).
+        let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
+        for &(x, y) in lines.iter().flatten() {
+            bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
+        }
+        lines.retain(|l| l.len() >= 2);
+        if lines.is_empty() || !(bbox[2] > bbox[0] && bbox[3] > bbox[1]) {
+            return Err(FloorPlanError::NoWalls);
+        }
+        Ok(FloorPlan { lines, bbox, size_m })
+    }
+
+    /// West, south, east, north.
+    pub fn bbox(&self) -> [f64; 4] {
+        self.bbox
+    }
+
+    /// The walls in a track's frame; `None` when the frames do not meet (a local plan on a
+    /// geodetic track or the reverse).
+    pub fn place(&self, frame: &TrackFrame) -> Option<Walls> {
+        let b = self.bbox;
+        let to_frame = |(x, y): (f64, f64)| -> Option<(f64, f64)> {
+            match self.size_m {
+                Some((w, h)) => frame.is_local().then(|| ((x - b[0]) / (b[2] - b[0]) * w, (y - b[1]) / (b[3] - b[1]) * h)),
+                None => frame.from_geodetic(y, x),
+            }
+        };
+        let mut edges = Vec::new();
+        for l in &self.lines {
+            let pts: Vec<(f64, f64)> = l.iter().map(|&p| to_frame(p)).collect::<Option<_>>()?;
+            edges.extend(pts.windows(2).filter(|w| w[0] != w[1]).map(|w| [w[0].0, w[0].1, w[1].0, w[1].1]));
+        }
+        Some(Walls::new(edges))
+    }
+}
+
+fn collect(g: &Geometry, out: &mut Vec<Vec<(f64, f64)>>) {
+    let line = |ps: &[geojson::Position]| -> Vec<(f64, f64)> {
+        ps.iter().filter_map(|p| match p.as_slice() {
+            [x, y, ..] if x.is_finite() && y.is_finite() => Some((*x, *y)),
+            _ => None,
+        }).collect()
+    };
+    match &g.value {
+        GeometryValue::LineString { coordinates } => out.push(line(coordinates)),
+        GeometryValue::MultiLineString { coordinates } => out.extend(coordinates.iter().map(|l| line(l))),
+        GeometryValue::Polygon { coordinates } => out.extend(coordinates.iter().map(|r| line(r))),
+        GeometryValue::MultiPolygon { coordinates } => out.extend(coordinates.iter().flatten().map(|r| line(r))),
+        GeometryValue::GeometryCollection { geometries } => geometries.iter().for_each(|g| collect(g, out)),
+        // Points are no walls, but they count in the extent (a one-point "line").
+        GeometryValue::Point { coordinates } => out.push(line(std::slice::from_ref(coordinates))),
+        GeometryValue::MultiPoint { coordinates } => out.extend(coordinates.iter().map(|p| line(std::slice::from_ref(p)))),
+    }
+}
+
+/// Wall segments in track metres, indexed by a grid for the crossing test.
+#[derive(Debug, Clone)]
+pub struct Walls {
+    edges: Vec<[f64; 4]>,
+    origin: (f64, f64),
+    nx: usize,
+    ny: usize,
+    /// Per cell, the edges whose bounding box touches it.
+    cells: Vec<Vec<u32>>,
+}
+
+/// Grid cell size, metres (a step is under 1 m: it touches at most four cells).
+const CELL_M: f64 = 2.0;
+
+impl Walls {
+    pub fn new(edges: Vec<[f64; 4]>) -> Self {
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        for e in &edges {
+            x0 = x0.min(e[0].min(e[2]));
+            y0 = y0.min(e[1].min(e[3]));
+            x1 = x1.max(e[0].max(e[2]));
+            y1 = y1.max(e[1].max(e[3]));
+        }
+        if edges.is_empty() {
+            return Walls { edges, origin: (0.0, 0.0), nx: 0, ny: 0, cells: Vec::new() };
+        }
+        // A plan kilometres wide would make a huge grid: cap the cell count.
+        let (nx, ny) = ((((x1 - x0) / CELL_M) as usize + 1).min(4096), (((y1 - y0) / CELL_M) as usize + 1).min(4096));
+        let mut w = Walls { edges, origin: (x0, y0), nx, ny, cells: vec![Vec::new(); nx * ny] };
+        for (i, e) in w.edges.iter().enumerate() {
+            let (cx0, cy0) = w.cell_of(e[0].min(e[2]), e[1].min(e[3]));
+            let (cx1, cy1) = w.cell_of(e[0].max(e[2]), e[1].max(e[3]));
+            for cy in cy0..=cy1 {
+                for cx in cx0..=cx1 {
+                    w.cells[cy * nx + cx].push(i as u32);
+                }
+            }
+        }
+        w
+    }
+
+    /// Number of wall segments.
+    pub fn len(&self) -> usize {
+        self.edges.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.edges.is_empty()
+    }
+
+    fn cell_of(&self, x: f64, y: f64) -> (usize, usize) {
+        let cx = ((x - self.origin.0) / CELL_M).floor().clamp(0.0, (self.nx - 1) as f64) as usize;
+        let cy = ((y - self.origin.1) / CELL_M).floor().clamp(0.0, (self.ny - 1) as f64) as usize;
+        (cx, cy)
+    }
+
+    /// Whether walking straight from `a` to `b` crosses a wall (touching one end-on does not).
+    pub fn crosses(&self, a: (f64, f64), b: (f64, f64)) -> bool {
+        if self.edges.is_empty() {
+            return false;
+        }
+        let (cx0, cy0) = self.cell_of(a.0.min(b.0), a.1.min(b.1));
+        let (cx1, cy1) = self.cell_of(a.0.max(b.0), a.1.max(b.1));
+        for cy in cy0..=cy1 {
+            for cx in cx0..=cx1 {
+                if self.cells[cy * self.nx + cx].iter().any(|&i| segments_cross(a, b, &self.edges[i as usize])) {
+                    return true;
+                }
+            }
+        }
+        false
+    }
+}
+
+/// Proper intersection of segment a–b with edge e (strict orientation tests).
+fn segments_cross(a: (f64, f64), b: (f64, f64), e: &[f64; 4]) -> bool {
+    let orient = |p: (f64, f64), q: (f64, f64), r: (f64, f64)| (q.0 - p.0) * (r.1 - p.1) - (q.1 - p.1) * (r.0 - p.0);
+    let (c, d) = ((e[0], e[1]), (e[2], e[3]));
+    let (d1, d2) = (orient(c, d, a), orient(c, d, b));
+    let (d3, d4) = (orient(a, b, c), orient(a, b, d));
+    (d1 > 0.0) != (d2 > 0.0) && (d3 > 0.0) != (d4 > 0.0) && d1 != 0.0 && d2 != 0.0 && d3 != 0.0 && d4 != 0.0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::track::{Frame, System, Track};
+
+    fn local_frame() -> TrackFrame {
+        TrackFrame::of(&Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] })
+    }
+
+    #[test]
+    fn walls_from_a_local_plan_block_crossings_only() {
+        // A 100 × 50 "degree" box placed as 200 × 100 m; a shop from (20,10) to (40,30) degrees.
+        let gj = r#"{"type":"FeatureCollection","features":[
+          {"type":"Feature","properties":{},"geometry":{"type":"Polygon","coordinates":[[[0,0],[100,0],[100,50],[0,50],[0,0]]]}},
+          {"type":"Feature","properties":{},"geometry":{"type":"Polygon","coordinates":[[[20,10],[40,10],[40,30],[20,30],[20,10]]]}},
+          {"type":"Feature","properties":{},"geometry":{"type":"Point","coordinates":[5,5]}}]}"#;
+        let plan = FloorPlan::from_geojson(gj, Some((200.0, 100.0))).unwrap();
+        assert_eq!(plan.bbox(), [0.0, 0.0, 100.0, 50.0]);
+        // A point outside the walls widens the extent (the frame), not the walls.
+        let wider = gj.replace("[5,5]", "[-100,5]");
+        assert_eq!(FloorPlan::from_geojson(&wider, Some((200.0, 100.0))).unwrap().bbox(), [-100.0, 0.0, 100.0, 50.0]);
+        let w = plan.place(&local_frame()).unwrap();
+        assert_eq!(w.len(), 8);
+        // The shop spans x 40–80 m, y 20–60 m.
+        assert!(w.crosses((30.0, 40.0), (50.0, 40.0)), "into the shop");
+        assert!(!w.crosses((30.0, 40.0), (30.0, 70.0)), "along the corridor west of it");
+        assert!(!w.crosses((50.0, 30.0), (70.0, 50.0)), "inside the shop");
+        assert!(w.crosses((10.0, 10.0), (-5.0, 10.0)), "out through the outline");
+        // A local plan does not place on a geodetic track, nor a geodetic one on a local.
+        let geo = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] } };
+        assert!(plan.place(&TrackFrame::of(&geo)).is_none());
+        assert!(FloorPlan::from_geojson(gj, None).unwrap().place(&local_frame()).is_none());
+    }
+
+    #[test]
+    fn bad_plans_say_why() {
+        assert!(matches!(FloorPlan::from_geojson("{", None), Err(FloorPlanError::Json(_))));
+        let pt = r#"{"type":"Point","coordinates":[1,2]}"#;
+        assert_eq!(FloorPlan::from_geojson(pt, None), Err(FloorPlanError::NoWalls));
+        let line = r#"{"type":"LineString","coordinates":[[0,0],[1,1]]}"#;
+        assert_eq!(FloorPlan::from_geojson(line, Some((0.0, 5.0))), Err(FloorPlanError::Size(0.0, 5.0)));
+    }
+}
