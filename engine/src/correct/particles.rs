@@ -79,7 +79,9 @@ struct Particle {
     scale: f64,
 }
 
-/// Run the particle filter over `points` (the PDR track) inside `walls`, with `meas`.
+/// Run the particle filter over `points` (the PDR track) inside `walls`, with `meas`. The
+/// walls hold only for points on the plan's floor: the first point's (a plan is one floor's;
+/// after a floor change the walk is dead-reckoned and fixed as the EKF would).
 pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p: &ParticleParams, gate: Gate, smoothing: Smoothing) -> (Fusion, WallStats) {
     let n_pts = points.len();
     let mut accepted = vec![false; meas.len()];
@@ -118,13 +120,14 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
             let (de, dn) = (b.east_m - a.east_m, b.north_m - a.north_m);
             let (l, h) = (de.hypot(dn), de.atan2(dn));
             if l > 1e-3 {
+                let on_plan = b.floor == first.floor;
                 let mut blocked = vec![false; np];
                 for (i, q) in cloud.iter().enumerate() {
                     let bias = q.bias + g_bias.sample(&mut rng);
                     let scale = band(q.scale + g_scale.sample(&mut rng));
                     let (s, c) = (h + bias).sin_cos();
                     let to = Particle { e: q.e + scale * l * s + g_step.sample(&mut rng), n: q.n + scale * l * c + g_step.sample(&mut rng), bias, scale };
-                    blocked[i] = walls.crosses((q.e, q.n), (to.e, to.n));
+                    blocked[i] = on_plan && walls.crosses((q.e, q.n), (to.e, to.n));
                     moved[i] = to;
                 }
                 let n_blocked = blocked.iter().filter(|b| **b).count();
@@ -323,5 +326,16 @@ mod tests {
         // Past the wall, though behind the PDR's 14 m: until the step that every particle
         // would block, the ones with short steps are the survivors.
         assert!(f.estimates.last().is_some_and(|e| e.east_m > 6.0), "{:?}", f.estimates.last());
+    }
+
+    #[test]
+    fn walls_hold_only_on_the_plans_floor() {
+        // The same wall across the walk, but the walk is a floor up by then.
+        let walls = Walls::new(vec![[5.0, -100.0, 5.0, 100.0]]);
+        let pdr: Vec<_> = (0..=20).map(|i| TrackPoint { floor: Some(if i < 3 { 0 } else { 1 }), ..pt(i as f64 * 0.5, 0.7 * i as f64, 0.0) }).collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let (f, stats) = match_plan(&pdr, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        assert_eq!(stats, WallStats::default());
+        assert!(f.estimates.last().is_some_and(|e| (e.east_m - 14.0).abs() < 2.0), "{:?}", f.estimates.last());
     }
 }
