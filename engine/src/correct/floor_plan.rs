@@ -105,36 +105,54 @@ fn collect(g: &Geometry, out: &mut Vec<Vec<(f64, f64)>>) {
 pub struct Walls {
     edges: Vec<[f64; 4]>,
     origin: (f64, f64),
+    cell_m: f64,
     nx: usize,
     ny: usize,
-    /// Per cell, the edges whose bounding box touches it.
+    /// Per cell, the edges passing through it.
     cells: Vec<Vec<u32>>,
 }
 
-/// Grid cell size, metres (a step is under 1 m: it touches at most four cells).
+/// Grid cell size, metres (a step is under 1 m: it touches at most four cells) …
 const CELL_M: f64 = 2.0;
+/// … made coarser for a plan so large (or with so much wall) that the grid would pass
+/// these: an uploaded plan must not cost more than tens of megabytes to index.
+const MAX_CELLS: f64 = 262_144.0;
+const MAX_ENTRIES: f64 = 4_000_000.0;
 
 impl Walls {
     pub fn new(edges: Vec<[f64; 4]>) -> Self {
         let (mut x0, mut y0, mut x1, mut y1) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY);
+        let mut length = 0.0;
         for e in &edges {
             x0 = x0.min(e[0].min(e[2]));
             y0 = y0.min(e[1].min(e[3]));
             x1 = x1.max(e[0].max(e[2]));
             y1 = y1.max(e[1].max(e[3]));
+            length += (e[2] - e[0]).hypot(e[3] - e[1]);
         }
-        if edges.is_empty() {
-            return Walls { edges, origin: (0.0, 0.0), nx: 0, ny: 0, cells: Vec::new() };
+        if edges.is_empty() || !(x1 - x0).is_finite() || !(y1 - y0).is_finite() {
+            return Walls { edges: Vec::new(), origin: (0.0, 0.0), cell_m: CELL_M, nx: 0, ny: 0, cells: Vec::new() };
         }
-        // A plan kilometres wide would make a huge grid: cap the cell count.
-        let (nx, ny) = ((((x1 - x0) / CELL_M) as usize + 1).min(4096), (((y1 - y0) / CELL_M) as usize + 1).min(4096));
-        let mut w = Walls { edges, origin: (x0, y0), nx, ny, cells: vec![Vec::new(); nx * ny] };
-        for (i, e) in w.edges.iter().enumerate() {
-            let (cx0, cy0) = w.cell_of(e[0].min(e[2]), e[1].min(e[3]));
-            let (cx1, cy1) = w.cell_of(e[0].max(e[2]), e[1].max(e[3]));
-            for cy in cy0..=cy1 {
-                for cx in cx0..=cx1 {
-                    w.cells[cy * nx + cx].push(i as u32);
+        // Each edge goes in the cells it passes through (≈ length / cell + 1 of them, ×4 at most).
+        let cell_m = CELL_M.max(((x1 - x0 + CELL_M) * (y1 - y0 + CELL_M) / MAX_CELLS).sqrt()).max(4.0 * (length + edges.len() as f64 * CELL_M) / MAX_ENTRIES);
+        let (nx, ny) = (((x1 - x0) / cell_m) as usize + 1, ((y1 - y0) / cell_m) as usize + 1);
+        let mut w = Walls { edges, origin: (x0, y0), cell_m, nx, ny, cells: vec![Vec::new(); nx * ny] };
+        for i in 0..w.edges.len() {
+            let e = w.edges[i];
+            // Pieces no longer than a cell: the cells of their bounding boxes cover the edge.
+            let pieces = ((e[2] - e[0]).hypot(e[3] - e[1]) / cell_m).ceil().max(1.0) as usize;
+            let at = |t: f64| (e[0] + t * (e[2] - e[0]), e[1] + t * (e[3] - e[1]));
+            for j in 0..pieces {
+                let (a, b) = (at(j as f64 / pieces as f64), at((j + 1) as f64 / pieces as f64));
+                let (cx0, cy0) = w.cell_of(a.0.min(b.0), a.1.min(b.1));
+                let (cx1, cy1) = w.cell_of(a.0.max(b.0), a.1.max(b.1));
+                for cy in cy0..=cy1 {
+                    for cx in cx0..=cx1 {
+                        let c = &mut w.cells[cy * nx + cx];
+                        if c.last() != Some(&(i as u32)) {
+                            c.push(i as u32);
+                        }
+                    }
                 }
             }
         }
@@ -151,8 +169,8 @@ impl Walls {
     }
 
     fn cell_of(&self, x: f64, y: f64) -> (usize, usize) {
-        let cx = ((x - self.origin.0) / CELL_M).floor().clamp(0.0, (self.nx - 1) as f64) as usize;
-        let cy = ((y - self.origin.1) / CELL_M).floor().clamp(0.0, (self.ny - 1) as f64) as usize;
+        let cx = ((x - self.origin.0) / self.cell_m).floor().clamp(0.0, (self.nx - 1) as f64) as usize;
+        let cy = ((y - self.origin.1) / self.cell_m).floor().clamp(0.0, (self.ny - 1) as f64) as usize;
         (cx, cy)
     }
 
@@ -224,5 +242,17 @@ mod tests {
         assert_eq!(FloorPlan::from_geojson(pt, None), Err(FloorPlanError::NoWalls));
         let line = r#"{"type":"LineString","coordinates":[[0,0],[1,1]]}"#;
         assert_eq!(FloorPlan::from_geojson(line, Some((0.0, 5.0))), Err(FloorPlanError::Size(0.0, 5.0)));
+    }
+
+    #[test]
+    fn a_huge_plan_is_indexed_coarsely_not_expensively() {
+        // 20 000 long diagonal walls over a 50 km square: the grid coarsens instead.
+        let edges: Vec<[f64; 4]> = (0..20_000).map(|i| [i as f64, 0.0, 50_000.0, 50_000.0 - i as f64]).collect();
+        let w = Walls::new(edges);
+        let entries: usize = w.cells.iter().map(Vec::len).sum();
+        assert!(w.cells.len() as f64 <= MAX_CELLS * 1.01 && entries as f64 <= MAX_ENTRIES * 1.5, "{} cells, {entries} entries", w.cells.len());
+        // Still exact: the walls are found where they are, and only there.
+        assert!(w.crosses((25_000.0, 24_999.0), (25_000.0, 25_001.0)));
+        assert!(!w.crosses((100.0, 40_000.0), (101.0, 40_000.0)));
     }
 }
