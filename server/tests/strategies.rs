@@ -90,4 +90,8 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     // Measured with `krok eval --floor-plan`: 7.42 → 1.90 m (no radio map: fused = plan).
     assert!(mean(&plan) < 2.1 && mean(&pdr) > 7.0, "pdr {} plan {}", mean(&pdr), mean(&plan));
     assert_eq!(mean(&fused), mean(&plan));
+    // The report says what the walls did; a strategy without a plan has no such field.
+    assert!(plan["walls"]["steps_constrained"].as_u64().unwrap() > 0, "{}", plan["walls"]);
+    assert_eq!(plan["walls"]["steps_through_walls"], 0);
+    assert!(pdr.get("walls").is_none());
 }

@@ -126,6 +126,19 @@ pub struct Report {
     /// Every raw GNSS fix with its verdict: used, or rejected and why.
     #[schema(value_type = Vec<Object>)]
     pub gnss_fixes: serde_json::Value,
+    /// Map-matched strategies (`plan`, `fused` on a floor with a plan): steps where the
+    /// floor plan's walls stopped some of the particles, and steps taken through a wall
+    /// because every particle would have crossed one (a door the plan lacks). Absent
+    /// otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub walls: Option<WallsUsed>,
+}
+
+/// What the floor plan's walls did to a map-matched track.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct WallsUsed {
+    pub steps_constrained: usize,
+    pub steps_through_walls: usize,
 }
 
 #[utoipa::path(get, path = "/v1/sessions/{id}/report", tag = "tracks", security(("bearer" = [])),
@@ -150,6 +163,7 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
         evaluation: to_json(&ev),
         diagnostics: to_json(&out.diagnostics),
         gnss_fixes: to_json(&c.gnss),
+        walls: c.walls.map(|w| WallsUsed { steps_constrained: w.steps_constrained, steps_through_walls: w.steps_through_walls }),
     }))
 }
 
