@@ -22,7 +22,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct ParticleParams {
-    /// Particles. Memory for smoothing: 12 bytes per particle per step.
+    /// Particles. Memory for smoothing: 12 bytes per particle per step; sessions over
+    /// 16 000 steps (about 2.5 hours) get proportionally fewer, at least 100.
     pub count: usize,
     /// Start position spread, metres per axis.
     pub init_pos_sd_m: f64,
@@ -71,6 +72,10 @@ pub struct WallStats {
     pub steps_through_walls: usize,
 }
 
+/// Particle × point entries the smoothing may keep (12 bytes each: 190 MB).
+const MAX_HISTORY: usize = 16_000_000;
+const MIN_PARTICLES: usize = 100;
+
 #[derive(Clone, Copy)]
 struct Particle {
     e: f64,
@@ -87,7 +92,10 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
     let mut stats = WallStats::default();
-    let np = p.count.max(10);
+    let smooth = smoothing == Smoothing::Rts;
+    // Smoothing keeps every particle of every point: a long session gets fewer particles
+    // rather than unbounded memory (a 1-hour walk keeps all 1000).
+    let np = if smooth { p.count.min(MAX_HISTORY / n_pts.max(1)) } else { p.count }.max(MIN_PARTICLES);
     let Some(first) = points.first() else {
         return (Fusion { estimates: Vec::new(), accepted, gated }, stats);
     };
@@ -107,7 +115,6 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
         })
         .collect();
     let mut w = vec![1.0 / np as f64; np];
-    let smooth = smoothing == Smoothing::Rts;
     // Per point: each particle's position and parent (smoothing only).
     let mut history: Vec<Vec<(f32, f32, u32)>> = Vec::with_capacity(if smooth { n_pts } else { 0 });
     let mut estimates = Vec::with_capacity(n_pts);
