@@ -4,8 +4,7 @@
 mod common;
 use common::{TestServer, ok_json};
 use reqwest::Method;
-use serde_json::{Value, json};
-use std::time::Duration;
+use serde_json::json;
 
 fn msft(name: &str) -> Vec<u8> {
     let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8/path_data_files").join(name);
@@ -19,17 +18,6 @@ async fn uploaded(srv: &TestServer, key: &str, name: &str) -> String {
     sid
 }
 
-async fn wait_done(srv: &TestServer, key: &str, id: &str) -> Value {
-    for _ in 0..200 {
-        let v = ok_json(srv.get(&format!("/v1/evaluations/{id}"), key).await, 200).await;
-        if v["status"] == "done" || v["status"] == "failed" {
-            return v;
-        }
-        tokio::time::sleep(Duration::from_millis(100)).await;
-    }
-    panic!("evaluation {id} did not finish");
-}
-
 #[tokio::test]
 async fn evaluation_job_gives_tables_and_plots() {
     let srv = TestServer::start().await;
@@ -40,7 +28,7 @@ async fn evaluation_job_gives_tables_and_plots() {
     let job = ok_json(r, 202).await;
     assert_eq!(job["total"], 4);
     let id = job["id"].as_str().unwrap().to_string();
-    let v = wait_done(&srv, &key, &id).await;
+    let v = srv.evaluation_finished(&key, &id).await;
     assert_eq!(v["status"], "done", "{v}");
     assert_eq!(v["done"], 4);
     // Two groups (pdr / A, pdr / B), each over two runs, with the thesis's rows.
@@ -90,11 +78,11 @@ async fn evaluations_are_tenant_scoped_and_validated() {
     // of the whole job; a job of only such sessions fails with the reasons.
     let empty = srv.session(&key, json!({"device": "x"})).await;
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [a, empty]})).await, 202).await;
-    let v = wait_done(&srv, &key, job["id"].as_str().unwrap()).await;
+    let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "done");
     assert_eq!(v["skipped"][0]["session_id"], empty.as_str());
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [empty]})).await, 202).await;
-    let v = wait_done(&srv, &key, job["id"].as_str().unwrap()).await;
+    let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "failed");
     assert!(v["error"].as_str().unwrap().contains("no data"), "{v}");
 }
@@ -117,7 +105,7 @@ async fn a_job_interrupted_by_a_crash_runs_after_restart() {
     assert_eq!((claimed.id.as_str(), claimed.status.as_str()), (rec.id.as_str(), "running"));
     store.close().await;
     let srv = TestServer::start_in(srv.dir).await;
-    let v = wait_done(&srv, &key, &rec.id).await;
+    let v = srv.evaluation_finished(&key, &rec.id).await;
     assert_eq!(v["status"], "done", "{v}");
     assert_eq!(v["done"], 1);
 }

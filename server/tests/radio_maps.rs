@@ -51,14 +51,6 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     assert_eq!(srv.post_json("/v1/sites/f8/radiomap/build", &other, json!({"sessions": others})).await.status(), 404);
     // A batch evaluation with wifi now runs.
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [test], "strategies": ["wifi", "fused"], "systems": ["b"]})).await, 202).await;
-    let id = job["id"].as_str().unwrap();
-    let mut v = serde_json::Value::Null;
-    for _ in 0..200 {
-        v = ok_json(srv.get(&format!("/v1/evaluations/{id}"), &key).await, 200).await;
-        if v["status"] == "done" || v["status"] == "failed" {
-            break;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    }
+    let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "done", "{v}");
 }

@@ -50,15 +50,7 @@ async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
     assert_eq!(srv.get(&format!("/v1/sessions/{sid}/track?strategy=magic"), &key).await.status(), 400);
     // A batch evaluation over strategies.
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [sid], "strategies": ["pdr", "gnss", "checkpoints"], "systems": ["b"]})).await, 202).await;
-    let id = job["id"].as_str().unwrap();
-    let mut v = serde_json::Value::Null;
-    for _ in 0..200 {
-        v = ok_json(srv.get(&format!("/v1/evaluations/{id}"), &key).await, 200).await;
-        if v["status"] == "done" || v["status"] == "failed" {
-            break;
-        }
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    }
+    let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "done", "{v}");
     let names: Vec<&str> = v["groups"].as_array().unwrap().iter().map(|g| g["strategy"].as_str().unwrap()).collect();
     assert_eq!(names, ["pdr", "gnss", "checkpoints"]);

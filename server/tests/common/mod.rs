@@ -74,6 +74,18 @@ impl TestServer {
         let s: Value = ok_json(self.post_json("/v1/sessions", key, body).await, 201).await;
         s["id"].as_str().expect("id").to_string()
     }
+
+    /// Poll an evaluation job until it is done or failed (20 s at most); returns its record.
+    pub async fn evaluation_finished(&self, key: &str, id: &str) -> Value {
+        for _ in 0..200 {
+            let v = ok_json(self.get(&format!("/v1/evaluations/{id}"), key).await, 200).await;
+            if v["status"] == "done" || v["status"] == "failed" {
+                return v;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+        }
+        panic!("evaluation {id} did not finish");
+    }
 }
 
 /// Assert the status and parse the JSON body.
