@@ -252,8 +252,7 @@ fn msft_paths_wifi_leave_one_out() {
 /// The floor plan of an MSFT floor (lon/lat, placed in the waypoint frame by floor_info.json).
 fn msft_plan(site: &str) -> correct::FloorPlan {
     let dir = krok_tests::data_dir().join("msft-indoor").join(site);
-    let info: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(dir.join("floor_info.json")).unwrap()).unwrap();
-    let size = (info["map_info"]["width"].as_f64().unwrap(), info["map_info"]["height"].as_f64().unwrap());
+    let size = correct::floor_info_size(&std::fs::read_to_string(dir.join("floor_info.json")).unwrap()).unwrap();
     correct::FloorPlan::from_geojson(&std::fs::read_to_string(dir.join("geojson_map.json")).unwrap(), Some(size)).unwrap()
 }
 

@@ -104,7 +104,7 @@ fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, aids: krok_engine:
         for strategy in &a.strategies {
             let st: Strategy = strategy.parse().map_err(anyhow::Error::msg)?;
             // A strategy short of its aid (no floor plan, no radio map) skips this log only.
-            if (st == Strategy::Plan && aids.floor_plan.is_none()) || (st == Strategy::Wifi && aids.radio_map.is_none()) {
+            if st.missing_aid(&aids).is_some() {
                 bar.inc(1);
                 continue;
             }

@@ -1,7 +1,7 @@
 //! Reading floor plans for `--floor-plan` (and the plans beside MSFT logs for `krok evaluate`).
 
-use anyhow::{Context, Result, bail};
-use krok_engine::correct::FloorPlan;
+use anyhow::{Context, Result};
+use krok_engine::correct::{FloorPlan, floor_info_size};
 use std::path::{Path, PathBuf};
 
 /// `W,H` in metres.
@@ -24,11 +24,7 @@ pub fn load(path: &Path, size: Option<(f64, f64)>) -> Result<FloorPlan> {
 
 fn msft_size(info: &Path) -> Result<Option<(f64, f64)>> {
     let Ok(text) = std::fs::read_to_string(info) else { return Ok(None) };
-    let v: serde_json::Value = serde_json::from_str(&text).with_context(|| info.display().to_string())?;
-    match (v["map_info"]["width"].as_f64(), v["map_info"]["height"].as_f64()) {
-        (Some(w), Some(h)) => Ok(Some((w, h))),
-        _ => bail!("{}: no map_info.width and map_info.height", info.display()),
-    }
+    Ok(Some(floor_info_size(&text).with_context(|| info.display().to_string())?))
 }
 
 /// The plan of an MSFT log's floor: `<floor>/geojson_map.json` for a log in

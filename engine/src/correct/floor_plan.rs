@@ -17,6 +17,44 @@ pub enum FloorPlanError {
     NoWalls,
     #[error("floor plan size must be two positive numbers of metres, got {0} × {1}")]
     Size(f64, f64),
+    #[error("floor_info.json: {0}")]
+    FloorInfo(String),
+}
+
+/// The metric size of an MSFT plan, from its `floor_info.json`
+/// (`{"map_info": {"width": W, "height": H}}`, metres).
+pub fn floor_info_size(text: &str) -> Result<(f64, f64), FloorPlanError> {
+    let v: serde_json::Value = serde_json::from_str(text).map_err(|e| FloorPlanError::FloorInfo(e.to_string()))?;
+    match (v["map_info"]["width"].as_f64(), v["map_info"]["height"].as_f64()) {
+        (Some(w), Some(h)) => Ok((w, h)),
+        _ => Err(FloorPlanError::FloorInfo("no map_info.width and map_info.height".into())),
+    }
+}
+
+/// West, south, east, north of every coordinate of a GeoJSON text, points too: the frame a
+/// local plan is drawn in (the server stores it, the dashboard draws in it). `None`: the
+/// GeoJSON has no coordinate.
+pub fn extent(text: &str) -> Result<Option<[f64; 4]>, FloorPlanError> {
+    Ok(extent_of(&polylines(text)?))
+}
+
+/// Every geometry of a GeoJSON text as polylines in its own coordinates (points as
+/// one-point lines).
+fn polylines(text: &str) -> Result<Vec<Vec<(f64, f64)>>, FloorPlanError> {
+    let gj: GeoJson = text.parse().map_err(|e: geojson::Error| FloorPlanError::Json(e.to_string()))?;
+    let mut lines = Vec::new();
+    match gj {
+        GeoJson::FeatureCollection(fc) => fc.features.iter().filter_map(|f| f.geometry.as_ref()).for_each(|g| collect(g, &mut lines)),
+        GeoJson::Feature(f) => f.geometry.iter().for_each(|g| collect(g, &mut lines)),
+        GeoJson::Geometry(g) => collect(&g, &mut lines),
+    }
+    Ok(lines)
+}
+
+fn extent_of(lines: &[Vec<(f64, f64)>]) -> Option<[f64; 4]> {
+    let mut pts = lines.iter().flatten();
+    let &(x, y) = pts.next()?;
+    Some(pts.fold([x, y, x, y], |b, &(x, y)| [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)]))
 }
 
 /// A plan as read: wall polylines in its own coordinates.
@@ -37,19 +75,8 @@ impl FloorPlan {
         if let Some((w, h)) = size_m.filter(|(w, h)| !(w.is_finite() && h.is_finite() && *w > 0.0 && *h > 0.0)) {
             return Err(FloorPlanError::Size(w, h));
         }
-        let gj: GeoJson = text.parse().map_err(|e: geojson::Error| FloorPlanError::Json(e.to_string()))?;
-        let mut lines = Vec::new();
-        match gj {
-            GeoJson::FeatureCollection(fc) => fc.features.iter().filter_map(|f| f.geometry.as_ref()).for_each(|g| collect(g, &mut lines)),
-            GeoJson::Feature(f) => f.geometry.iter().for_each(|g| collect(g, &mut lines)),
-            GeoJson::Geometry(g) => collect(&g, &mut lines),
-        }
-        // The extent counts every coordinate, points too: it is the frame a local plan is
-        // drawn in (the server and the dashboard measure it the same way).
-        let mut bbox = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        for &(x, y) in lines.iter().flatten() {
-            bbox = [bbox[0].min(x), bbox[1].min(y), bbox[2].max(x), bbox[3].max(y)];
-        }
+        let mut lines = polylines(text)?;
+        let bbox = extent_of(&lines).ok_or(FloorPlanError::NoWalls)?;
         lines.retain(|l| l.len() >= 2);
         if lines.is_empty() || !(bbox[2] > bbox[0] && bbox[3] > bbox[1]) {
             return Err(FloorPlanError::NoWalls);
@@ -233,6 +260,16 @@ mod tests {
         let geo = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] } };
         assert!(plan.place(&TrackFrame::of(&geo)).is_none());
         assert!(FloorPlan::from_geojson(gj, None).unwrap().place(&local_frame()).is_none());
+    }
+
+    #[test]
+    fn floor_info_gives_the_size() {
+        assert_eq!(floor_info_size(r#"{"map_info": {"height": 176.5, "width": 239.8}}"#), Ok((239.8, 176.5)));
+        assert!(matches!(floor_info_size(r#"{"map_info": {"width": 3}}"#), Err(FloorPlanError::FloorInfo(_))));
+        assert!(matches!(floor_info_size("["), Err(FloorPlanError::FloorInfo(_))));
+        // The extent of points alone (a plan to draw, not to match against).
+        assert_eq!(extent(r#"{"type":"MultiPoint","coordinates":[[1,2],[3,-4]]}"#), Ok(Some([1.0, -4.0, 3.0, 2.0])));
+        assert_eq!(extent(r#"{"type":"FeatureCollection","features":[]}"#), Ok(None));
     }
 
     #[test]

@@ -19,7 +19,7 @@ pub mod wknn;
 
 pub use calibrate::{StepCalibration, calibrate};
 pub use ekf::{EkfParams, Estimate, Smoothing};
-pub use floor_plan::{FloorPlan, FloorPlanError, Walls};
+pub use floor_plan::{FloorPlan, FloorPlanError, Walls, floor_info_size};
 pub use floors::FloorParams;
 pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
@@ -109,6 +109,16 @@ impl Strategy {
     /// EKF's 0.5 m, median), and the walls add little between checkpoints a few metres apart.
     pub fn uses_plan(self) -> bool {
         matches!(self, Strategy::Plan | Strategy::Fused)
+    }
+
+    /// Why this strategy cannot run with `aids`: `wifi` needs a radio map, `plan` a floor
+    /// plan (`fused` uses each when given, and runs without).
+    pub fn missing_aid(self, aids: &Aids<'_>) -> Option<CorrectError> {
+        match self {
+            Strategy::Wifi if aids.radio_map.is_none() => Some(CorrectError::NoRadioMap(self)),
+            Strategy::Plan if aids.floor_plan.is_none() => Some(CorrectError::NoFloorPlan(self)),
+            _ => None,
+        }
     }
 }
 
@@ -256,8 +266,8 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     let cp_floors: Vec<(f64, i32)> = placed.iter().filter_map(|c| c.floor.map(|f| (c.t, f))).collect();
 
     let mut gnss = gnss_gate::static_gates(src.gnss, &frame, span, &opts.gates);
-    if s == Strategy::Wifi && map.is_none() {
-        return Err(CorrectError::NoRadioMap(s));
+    if let Some(e) = s.missing_aid(&aids) {
+        return Err(e);
     }
     let walls = match aids.floor_plan.filter(|_| s.uses_plan()) {
         Some(plan) => match plan.place(&frame) {
@@ -268,7 +278,6 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                 None
             }
         },
-        None if s == Strategy::Plan => return Err(CorrectError::NoFloorPlan(s)),
         None => None,
     };
     let mut wall_stats = None;

@@ -152,7 +152,6 @@ impl RadioMap {
         let corrected = Track { points: pts, ..pdr.clone() };
         let (t0, t1) = (cps[0].t, cps[cps.len() - 1].t);
         let before = self.fingerprints.len();
-        self.errors = ErrorCache::default();
         for scan in session.wifi.iter().filter(|s| s.t >= t0 && s.t <= t1) {
             let Some((e, n)) = corrected.position_at(scan.t) else { continue };
             let i = cps.partition_point(|c| c.t <= scan.t).saturating_sub(1);

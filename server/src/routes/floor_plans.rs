@@ -5,6 +5,7 @@ use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path, Query};
 use crate::model::{FloorInfo, FloorPlan, now_ms};
 use crate::state::AppState;
+use krok_engine::correct::FloorPlanError;
 use axum::body::Body;
 use axum::extract::State;
 use axum::http::header::{CONTENT_LENGTH, CONTENT_TYPE};
@@ -53,34 +54,12 @@ fn positive(v: Option<f64>, field: &str) -> Result<Option<f64>, ApiError> {
 /// Check that `text` is GeoJSON (RFC 7946 structure) with at least one position, and return
 /// the extent of its coordinates.
 pub fn validate(text: &str) -> Result<[f64; 4], ApiError> {
-    let gj: geojson::GeoJson = text.parse().map_err(|e| ApiError::unprocessable(format!("not GeoJSON: {e}")))?;
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    let mut add = |p: &[f64]| {
-        if p.len() >= 2 && p[0].is_finite() && p[1].is_finite() {
-            b = [b[0].min(p[0]), b[1].min(p[1]), b[2].max(p[0]), b[3].max(p[1])];
-        }
-    };
-    fn walk(v: &geojson::GeometryValue, add: &mut dyn FnMut(&[f64])) {
-        use geojson::GeometryValue::*;
-        match v {
-            Point { coordinates: p } => add(p.as_slice()),
-            MultiPoint { coordinates: ps } | LineString { coordinates: ps } => ps.iter().for_each(|p| add(p.as_slice())),
-            MultiLineString { coordinates: ls } | Polygon { coordinates: ls } => ls.iter().flatten().for_each(|p| add(p.as_slice())),
-            MultiPolygon { coordinates: pss } => pss.iter().flatten().flatten().for_each(|p| add(p.as_slice())),
-            GeometryCollection { geometries: gs } => gs.iter().for_each(|g| walk(&g.value, add)),
-        }
+    match krok_engine::correct::floor_plan::extent(text) {
+        Ok(Some(b)) => Ok(b),
+        Ok(None) => Err(ApiError::unprocessable("the GeoJSON has no coordinates to draw")),
+        Err(FloorPlanError::Json(e)) => Err(ApiError::unprocessable(format!("not GeoJSON: {e}"))),
+        Err(e) => Err(ApiError::unprocessable(e.to_string())),
     }
-    match &gj {
-        geojson::GeoJson::Geometry(g) => walk(&g.value, &mut add),
-        geojson::GeoJson::Feature(f) => f.geometry.iter().for_each(|g| walk(&g.value, &mut add)),
-        geojson::GeoJson::FeatureCollection(fc) => {
-            fc.features.iter().flat_map(|f| f.geometry.iter()).for_each(|g| walk(&g.value, &mut add))
-        }
-    }
-    if !b[0].is_finite() {
-        return Err(ApiError::unprocessable("the GeoJSON has no coordinates to draw"));
-    }
-    Ok(b)
 }
 
 #[utoipa::path(put, path = "/v1/sites/{site}/floors/{floor}/plan", tag = "sites", security(("bearer" = [])),
