@@ -10,8 +10,10 @@ known. Usage: python3 bench/check_reference_pdr.py   (exit status 1 on any failu
 from __future__ import annotations
 
 import math
+import os
 import sys
 from collections import deque
+
 from pathlib import Path
 
 import numpy as np
@@ -84,9 +86,10 @@ def strides_one_at_a_time(found):
 
 
 def main() -> int:
-    logs = sorted((ROOT / "data/msft-indoor").glob("*/*/path_data_files/*.txt.gz"))
-    ipin = sorted((ROOT / "data/ipin2023/logs").glob("*.txt.gz"))
-    check(len(logs) == 27 and len(ipin) == 5, f"found the vendored logs ({len(logs)} MSFT, {len(ipin)} IPIN)")
+    data = Path(os.environ.get("KROK_DATA_DIR") or ROOT.parent / "shared" / "data")
+    logs = sorted(p for p in (data / "msft-indoor").glob("*/*/path_data_files/*") if p.name.endswith((".txt", ".txt.gz")))
+    ipin = sorted(p for p in (data / "ipin2023/logs").glob("*") if p.name.endswith((".txt", ".txt.gz")))
+    check(len(logs) == 27 and len(ipin) == 5, f"found the real logs in {data} ({len(logs)} MSFT, {len(ipin)} IPIN; set KROK_DATA_DIR)")
 
     for path in logs + ipin:
         data = ref.read_bytes(path)

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
-# Krok vs. the Indoor Location Competition 2.0 reference PDR: throughput on the 27 vendored MSFT
-# paths, and Krok on a simulated 1-hour 100 Hz native log.
+# Krok vs. the Indoor Location Competition 2.0 reference PDR: throughput on the 27 MSFT paths
+# of the data directory (KROK_DATA_DIR, default ../shared/data), and Krok on a simulated 1-hour 100 Hz native log.
 #
 # Usage: bash bench/run.sh
 # Environment: RUNS (best of, default 5), SIM_RUNS (default 3), SKIP_BUILD=1 (use the existing
@@ -21,6 +21,7 @@ SIM_RUNS=${SIM_RUNS:-3}
 VENV=bench/.venv
 PY=$VENV/bin/python
 KROK=${KROK_BIN:-$ROOT/target/release/krok}
+DATA=${KROK_DATA_DIR:-$ROOT/../shared/data}
 
 say() { printf '== %s\n' "$*" >&2; }
 die() { printf 'error: %s\n' "$*" >&2; exit 1; }
@@ -49,13 +50,13 @@ TMP=$(mktemp -d "${TMPDIR:-/tmp}/krok-bench.XXXXXX")
 if [ "${KEEP_TMP:-0}" = 1 ]; then say "temp dir kept: $TMP"; else trap 'rm -rf "$TMP"' EXIT; fi
 mkdir -p "$TMP/msft"
 shopt -s nullglob
-GZ=(data/msft-indoor/*/*/path_data_files/*.txt.gz)
-[ ${#GZ[@]} -eq 27 ] || die "expected 27 MSFT path files under data/msft-indoor, found ${#GZ[@]}"
-for f in "${GZ[@]}"; do
+SRC=("$DATA"/msft-indoor/*/*/path_data_files/*.txt "$DATA"/msft-indoor/*/*/path_data_files/*.txt.gz)
+[ ${#SRC[@]} -eq 27 ] || die "expected 27 MSFT path files under $DATA/msft-indoor (set KROK_DATA_DIR), found ${#SRC[@]}"
+for f in "${SRC[@]}"; do
     # site_floor_name.txt keeps the names unique and readable
-    rel=${f#data/msft-indoor/}
+    rel=${f#"$DATA"/msft-indoor/}
     site=${rel%%/*}; rest=${rel#*/}; floor=${rest%%/*}
-    gunzip -c "$f" > "$TMP/msft/${site}_${floor}_$(basename "$f" .gz)"
+    gunzip -cf "$f" > "$TMP/msft/${site}_${floor}_$(basename "$f" .gz)"
 done
 TXT=("$TMP"/msft/*.txt)
 MSFT_BYTES=$(cat "${TXT[@]}" | wc -c)

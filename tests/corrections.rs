@@ -8,7 +8,8 @@ use krok_engine::correct::{self, CorrectOptions, RadioMap, Strategy};
 use krok_engine::eval::evaluate;
 use krok_engine::pipeline::{TrackOptions, track};
 use krok_engine::{Session, Track};
-use krok_tests::{data_files, load, msft_site};
+use krok_tests::{data_files, data_or_skip, load, msft_site, stem};
+use std::path::Path;
 use std::collections::BTreeMap;
 
 struct Log {
@@ -17,13 +18,13 @@ struct Log {
     pdr: Track,
 }
 
-fn logs(sub: &str) -> Vec<Log> {
-    data_files(sub, ".txt.gz")
+fn logs(data: &Path, sub: &str) -> Vec<Log> {
+    data_files(data, sub)
         .into_iter()
         .map(|p| {
             let session = load(&p).session;
             let pdr = track(&session, &TrackOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", p.display())).track;
-            let name = p.file_name().unwrap().to_string_lossy().replace(".txt.gz", "");
+            let name = stem(&p);
             Log { name: format!("{}{}", if sub.starts_with("msft") { format!("{} ", msft_site(&p)) } else { String::new() }, name), session, pdr }
         })
         .collect()
@@ -70,7 +71,8 @@ const IPIN_FUSED_LIVE: [f64; 5] = [6.03, 1.57, 3.76, 8.92, 3.34];
 
 #[test]
 fn ipin_trials_scores_per_strategy() {
-    let all = logs("ipin2023/logs");
+    let d = data_or_skip!();
+    let all = logs(&d, "ipin2023/logs");
     assert_eq!(all.len(), 5);
     let refs: Vec<&Log> = all.iter().collect();
     println!("{:<42} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7}", "IPIN score (m)", "raw", "pdr", "gnss", "wifi", "fused", "cp", "cp-rst");
@@ -127,7 +129,8 @@ fn ipin_trials_scores_per_strategy() {
 #[test]
 fn ipin_stale_cached_and_frozen_fixes_are_rejected() {
     use krok_engine::correct::RejectReason;
-    let l = logs("ipin2023/logs").into_iter().next().unwrap();
+    let d = data_or_skip!();
+    let l = logs(&d, "ipin2023/logs").into_iter().next().unwrap();
     assert!(l.session.meta.device.as_deref().is_some_and(|d| d.contains("SM-A520F")));
     let c = correct::correct(&l.session, &l.pdr, None, &CorrectOptions { strategy: Strategy::Gnss, ..Default::default() }).unwrap();
     let count = |r| c.gnss.iter().filter(|v| v.reason == Some(r)).count();
@@ -143,7 +146,8 @@ fn ipin_stale_cached_and_frozen_fixes_are_rejected() {
 /// removing them from the session changes nothing.
 #[test]
 fn non_checkpoint_strategies_ignore_later_checkpoints() {
-    let all = logs("ipin2023/logs");
+    let d = data_or_skip!();
+    let all = logs(&d, "ipin2023/logs");
     let refs: Vec<&Log> = all.iter().collect();
     let map = loo_map(&refs, 0);
     let l = &all[0];
@@ -189,7 +193,8 @@ fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
 #[ignore]
 fn msft_coverage_bound() {
     use correct::ekf;
-    let all = logs("msft-indoor");
+    let d = data_or_skip!();
+    let all = logs(&d, "msft-indoor");
     for r in [3.0, 6.0, f64::INFINITY] {
         let mut line = vec![];
         for (site, ls) in msft_floors(&all) {
@@ -228,7 +233,8 @@ fn msft_coverage_bound() {
 
 #[test]
 fn msft_paths_wifi_leave_one_out() {
-    let all = logs("msft-indoor");
+    let d = data_or_skip!();
+    let all = logs(&d, "msft-indoor");
     assert_eq!(all.len(), 27);
     let by_site = msft_floors(&all);
     for (site, pdr_m, wifi_m) in MSFT_WIFI {
@@ -250,8 +256,8 @@ fn msft_paths_wifi_leave_one_out() {
 }
 
 /// The floor plan of an MSFT floor (lon/lat, placed in the waypoint frame by floor_info.json).
-fn msft_plan(site: &str) -> correct::FloorPlan {
-    let dir = krok_tests::data_dir().join("msft-indoor").join(site);
+fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
+    let dir = data.join("msft-indoor").join(site);
     let size = correct::floor_info_size(&std::fs::read_to_string(dir.join("floor_info.json")).unwrap()).unwrap();
     correct::FloorPlan::from_geojson(&std::fs::read_to_string(dir.join("geojson_map.json")).unwrap(), Some(size)).unwrap()
 }
@@ -269,12 +275,13 @@ const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 3.14, 2.56), ("site2/F4",
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {
-    let all = logs("msft-indoor");
+    let d = data_or_skip!();
+    let all = logs(&d, "msft-indoor");
     let seeds: Vec<u64> = std::env::var("KROK_PARTICLE_SEEDS").ok().map_or(vec![1], |v| v.split(',').filter_map(|x| x.trim().parse().ok()).collect());
     for seed in seeds {
         for (site, plan_m, fused_m) in MSFT_PLAN {
             let ls = &msft_floors(&all)[site];
-            let plan = msft_plan(site);
+            let plan = msft_plan(&d, site);
             let (mut p, mut pl, mut f) = (vec![], vec![], vec![]);
             for (i, l) in ls.iter().enumerate() {
                 let map = loo_map(ls, i);
@@ -317,7 +324,8 @@ fn envf(k: &str, d: f64) -> f64 {
 #[test]
 #[ignore]
 fn sweep_gnss() {
-    let all = logs("ipin2023/logs");
+    let d = data_or_skip!();
+    let all = logs(&d, "ipin2023/logs");
     let refs: Vec<&Log> = all.iter().collect();
     let mut o = CorrectOptions { strategy: Strategy::Gnss, ..Default::default() };
     o.gates.accuracy_inflation = envf("INFL", o.gates.accuracy_inflation);
@@ -451,7 +459,8 @@ fn step_length_calibration_from_gnss_matches_the_simulated_truth() {
 fn ipin_checkpoint_calibration_improves_the_walked_distance() {
     use krok_engine::step_length::StepLengthModel;
     let (mut before, mut after, mut fitted) = (0.0, 0.0, 0);
-    for l in logs("ipin2023/logs") {
+    let d = data_or_skip!();
+    for l in logs(&d, "ipin2023/logs") {
         let Some(cal) = correct::calibrate_from_checkpoints(&l.session, &l.pdr) else {
             println!("{}: no straight stretch of 15 m between checkpoints", l.name);
             continue;

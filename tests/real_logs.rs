@@ -1,17 +1,17 @@
-//! Accuracy on the vendored real logs, with no correction, from the first checkpoint.
+//! Accuracy on the real logs (`KROK_DATA_DIR`), with no correction, from the first checkpoint.
 //!
 //! The bar is the competition's reference PDR run on the same files (`bench/REFERENCE.md`:
 //! a NumPy re-implementation, pooled median of the error at every later checkpoint):
 //! MSFT 27 paths 5.74 m, IPIN 5 trials 5.13 m. The thresholds below are Krok's measured
-//! figures (`krok eval data/msft-indoor/*/*/path_data_files/*.gz`, `krok eval
-//! data/ipin2023/logs/*.gz`) plus about 10 % so that a regression fails and noise does not:
+//! figures (`krok eval $KROK_DATA_DIR/msft-indoor/*/*/path_data_files/*.txt`, `krok eval
+//! $KROK_DATA_DIR/ipin2023/logs/*.txt`) plus about 10 % so that a regression fails and noise does not:
 //! System B measured MSFT median 3.23 m / P75 4.51 m, IPIN median 4.46 m / P75 7.87 m;
 //! System A measured MSFT median 4.45 m, IPIN median 4.40 m.
 
 use krok_engine::eval::evaluate;
 use krok_engine::pipeline::{TrackOptions, track};
 use krok_engine::{System, stats};
-use krok_tests::{data_files, load, msft_site};
+use krok_tests::{data_files, data_or_skip, load, msft_site};
 use std::collections::BTreeMap;
 
 const MSFT_REFERENCE_MEDIAN_M: f64 = 5.74;
@@ -42,7 +42,8 @@ fn median(v: &[f64]) -> f64 {
 
 #[test]
 fn msft_system_b_beats_the_reference_pdr_pooled_and_on_two_of_three_sites() {
-    let files = data_files("msft-indoor", ".txt.gz");
+    let d = data_or_skip!();
+    let files = data_files(&d, "msft-indoor");
     assert_eq!(files.len(), 27, "the 27 vendored MSFT paths");
     let per_log = errors(&files, System::B);
     let all = pooled(&per_log);
@@ -69,7 +70,8 @@ fn msft_system_b_beats_the_reference_pdr_pooled_and_on_two_of_three_sites() {
 
 #[test]
 fn ipin_system_b_beats_the_reference_pdr() {
-    let files = data_files("ipin2023/logs", ".txt.gz");
+    let d = data_or_skip!();
+    let files = data_files(&d, "ipin2023/logs");
     assert_eq!(files.len(), 5);
     let all = pooled(&errors(&files, System::B));
     let m = median(&all);
@@ -80,8 +82,9 @@ fn ipin_system_b_beats_the_reference_pdr() {
 
 #[test]
 fn system_a_runs_on_every_real_log_and_holds_its_measured_accuracy() {
-    let msft = pooled(&errors(&data_files("msft-indoor", ".txt.gz"), System::A));
-    let ipin = pooled(&errors(&data_files("ipin2023/logs", ".txt.gz"), System::A));
+    let d = data_or_skip!();
+    let msft = pooled(&errors(&data_files(&d, "msft-indoor"), System::A));
+    let ipin = pooled(&errors(&data_files(&d, "ipin2023/logs"), System::A));
     let (m, i) = (median(&msft), median(&ipin));
     println!("System A: MSFT median {m:.2} m, IPIN median {i:.2} m");
     // Measured 4.45 m and 4.40 m: the thesis's compass + gyro filter, weaker than System B
@@ -94,7 +97,8 @@ fn system_a_runs_on_every_real_log_and_holds_its_measured_accuracy() {
 fn gnsslogger_excerpts_without_motion_data_are_a_clear_error_not_an_empty_track() {
     // The vendored GnssLogger excerpts hold GNSS and raw measurements, and at most a fraction
     // of a second of IMU: no walk to dead-reckon.
-    let files = data_files("gnsslogger", ".txt");
+    let d = data_or_skip!();
+    let files = data_files(&d, "gnsslogger");
     assert_eq!(files.len(), 3);
     let opts = TrackOptions { start: "37.42,-122.08".parse().unwrap(), ..TrackOptions::default() };
     for p in files {

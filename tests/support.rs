@@ -1,33 +1,17 @@
-//! Shared helpers of the end-to-end tests: where the vendored data is, and loading it.
+//! Shared helpers of the end-to-end tests: where the real data is (`KROK_DATA_DIR`, see
+//! `krok-testdata`), and loading it.
 
 use krok_engine::ingest::{self, IngestOptions, Ingested, LogInput};
 use std::path::{Path, PathBuf};
 
-/// The repository's `data/` folder.
-pub fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").join("data")
+pub use krok_testdata::{data_or_skip, stem};
+
+/// Log files (`.txt`, `.txt.gz`) under `<data>/<sub>`, sorted.
+pub fn data_files(data: &Path, sub: &str) -> Vec<PathBuf> {
+    krok_testdata::logs_under(data, sub)
 }
 
-/// Files under `data/<sub>` whose names end with `suffix`, sorted.
-pub fn data_files(sub: &str, suffix: &str) -> Vec<PathBuf> {
-    fn walk(dir: &Path, suffix: &str, out: &mut Vec<PathBuf>) {
-        let Ok(rd) = std::fs::read_dir(dir) else { return };
-        for e in rd.flatten() {
-            let p = e.path();
-            if p.is_dir() {
-                walk(&p, suffix, out);
-            } else if p.to_string_lossy().ends_with(suffix) {
-                out.push(p);
-            }
-        }
-    }
-    let mut out = Vec::new();
-    walk(&data_dir().join(sub), suffix, &mut out);
-    out.sort();
-    out
-}
-
-/// Parse a vendored log (the engine reads `.gz` itself).
+/// Parse a real log (the engine reads `.gz` itself).
 pub fn load(path: &Path) -> Ingested {
     let data = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();

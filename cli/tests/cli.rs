@@ -14,8 +14,9 @@ fn tmp(name: &str) -> PathBuf {
     d
 }
 
-fn data(rel: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data").join(rel).display().to_string()
+/// A real log in the data directory (`KROK_DATA_DIR`), as stored (`.txt` or `.txt.gz`).
+fn data(d: &Path, rel: &str) -> String {
+    krok_testdata::find(d, rel).display().to_string()
 }
 
 fn stdout(o: &Output) -> String {
@@ -50,7 +51,8 @@ fn simulate_then_track_writes_the_documented_csv() {
 
 #[test]
 fn msft_track_is_in_the_waypoint_frame_without_lat_lon() {
-    let f = data("msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt.gz");
+    let d = krok_testdata::data_or_skip!();
+    let f = data(&d, "msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt.gz");
     let csv = stdout(&krok(&["track", &f]));
     let start: Vec<&str> = csv.lines().nth(1).unwrap().split(',').collect();
     // MSFT: t in unix seconds, no geodetic anchor, east/north = the first waypoint.
@@ -65,7 +67,8 @@ fn msft_track_is_in_the_waypoint_frame_without_lat_lon() {
 
 #[test]
 fn eval_json_has_the_thesis_summary() {
-    let f = data("ipin2023/logs/IPIN2023_T3_TrainingTrial01_repetition01.txt.gz");
+    let d = krok_testdata::data_or_skip!();
+    let f = data(&d, "ipin2023/logs/IPIN2023_T3_TrainingTrial01_repetition01.txt.gz");
     let out = stdout(&krok(&["eval", &f, "--json"]));
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     let log = &v["logs"][0];
@@ -81,10 +84,11 @@ fn eval_json_has_the_thesis_summary() {
 
 #[test]
 fn bad_input_is_a_clear_error_with_the_line_number() {
+    let d = krok_testdata::data_or_skip!();
     let dir = tmp("bad");
     // No motion data at all.
     let f = dir.join("gnss-only.txt");
-    std::fs::copy(data("gnsslogger/pixel6.txt"), &f).unwrap();
+    std::fs::copy(data(&d, "gnsslogger/pixel6.txt"), &f).unwrap();
     let o = krok(&["track", f.to_str().unwrap(), "--start", "37.4,-122.1"]);
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no usable motion data"), "{}", String::from_utf8_lossy(&o.stderr));
@@ -108,9 +112,10 @@ fn bad_input_is_a_clear_error_with_the_line_number() {
 
 #[test]
 fn several_logs_go_to_an_out_dir_in_parallel() {
+    let d = krok_testdata::data_or_skip!();
     let dir = tmp("many");
-    let a = data("msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt.gz");
-    let b = data("msft-indoor/site2/F8/path_data_files/5ddbb8dac5b77e0006b17a3f.txt.gz");
+    let a = data(&d, "msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt.gz");
+    let b = data(&d, "msft-indoor/site2/F8/path_data_files/5ddbb8dac5b77e0006b17a3f.txt.gz");
     let o = krok(&["track", &a, &b]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--out-dir"));
     let out = dir.join("out");
@@ -125,9 +130,10 @@ fn several_logs_go_to_an_out_dir_in_parallel() {
 
 #[test]
 fn radiomap_build_then_eval_with_a_strategy() {
+    let d = krok_testdata::data_or_skip!();
     let dir = tmp("radiomap");
     let map = dir.join("map.json");
-    let trial = |n: &str| data(&format!("ipin2023/logs/IPIN2023_T3_TrainingTrial{n}.txt.gz"));
+    let trial = |n: &str| data(&d, &format!("ipin2023/logs/IPIN2023_T3_TrainingTrial{n}.txt.gz"));
     let (a, b, c) = (trial("04_repetition03"), trial("25_repetition03"), trial("52_repetition01"));
     let o = krok(&["radiomap", "build", &a, &b, "--out", map.to_str().unwrap(), "--site", "ipin"]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));

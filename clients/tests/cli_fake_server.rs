@@ -10,10 +10,11 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::{Duration, Instant};
 
-const LOG: &str = "../data/msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt.gz";
+const LOG: &str = "msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt";
 
-fn log_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(LOG)
+/// A real MSFT walk from the data directory (`KROK_DATA_DIR`).
+fn log_path(d: &Path) -> PathBuf {
+    krok_testdata::find(d, LOG)
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -40,17 +41,18 @@ fn text(b: &[u8]) -> String {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn upload_track_and_report_commands() {
+    let data = krok_testdata::data_or_skip!();
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
 
     let mut c = cmd(&server);
-    c.args(["upload", "--device", "pixel"]).arg(log_path());
+    c.args(["upload", "--device", "pixel"]).arg(log_path(&data));
     let out = run(c).await;
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("report JSON on stdout");
     assert_eq!(report["format"], "msft");
     assert!(text(&out.stderr).contains("session s1"));
-    assert_eq!(f.uploads.lock().unwrap()[0].2, std::fs::read(log_path()).unwrap());
+    assert_eq!(f.uploads.lock().unwrap()[0].2, std::fs::read(log_path(&data)).unwrap());
 
     let d = tmp("track");
     let mut c = cmd(&server);
@@ -75,6 +77,7 @@ async fn upload_track_and_report_commands() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_killed_replay_resumes_and_delivers_every_batch_once() {
+    let data = krok_testdata::data_or_skip!();
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let d = tmp("kill");
@@ -83,7 +86,7 @@ async fn a_killed_replay_resumes_and_delivers_every_batch_once() {
         let mut c = cmd(&server);
         c.args(["replay", "--device", "pixel", "--batch-seconds", "0.5", "--speed", speed, "--state"])
             .arg(&state)
-            .arg(log_path());
+            .arg(log_path(&data));
         c
     };
 
@@ -106,7 +109,7 @@ async fn a_killed_replay_resumes_and_delivers_every_batch_once() {
     assert!(text(&out.stderr).contains("resumed after batch"), "{}", text(&out.stderr));
     assert_eq!(f.sessions_created.load(Ordering::SeqCst), 1);
 
-    let plan = krok_client::replay::prepare(&log_path(), &Default::default(), 0.5).unwrap().plan;
+    let plan = krok_client::replay::prepare(&log_path(&data), &Default::default(), 0.5).unwrap().plan;
     let stored = f.stored.lock().unwrap();
     assert!(stored_at_kill < plan.len(), "killed too late to test a resume");
     assert_eq!(stored.keys().copied().collect::<Vec<_>>(), plan.iter().map(|p| p.batch.seq).collect::<Vec<_>>());
@@ -118,13 +121,14 @@ async fn a_killed_replay_resumes_and_delivers_every_batch_once() {
 
 #[test]
 fn replay_dry_run_prints_the_planned_batches_as_json_lines() {
+    let data = krok_testdata::data_or_skip!();
     let out = Command::new(env!("CARGO_BIN_EXE_krok-client"))
         .args(["--server", "http://127.0.0.1:9", "replay", "--dry-run", "--batch-seconds", "0.5"])
-        .arg(log_path())
+        .arg(log_path(&data))
         .output()
         .expect("run krok-client");
     assert!(out.status.success(), "{}", text(&out.stderr));
-    let plan = krok_client::replay::prepare(&log_path(), &Default::default(), 0.5).unwrap().plan;
+    let plan = krok_client::replay::prepare(&log_path(&data), &Default::default(), 0.5).unwrap().plan;
     let lines: Vec<krok_client::batches::Batch> =
         text(&out.stdout).lines().map(|l| serde_json::from_str(l).expect("a batch per line")).collect();
     assert_eq!(lines, plan.into_iter().map(|p| p.batch).collect::<Vec<_>>());

@@ -10,11 +10,12 @@ use krok_engine::ingest::IngestOptions;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
-const LOG: &str = "../data/msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt.gz";
+const LOG: &str = "msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt";
 const ADMIN_KEY: &str = "krok_client_test_admin_key";
 
-fn log_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(LOG)
+/// A real MSFT walk from the data directory (`KROK_DATA_DIR`).
+fn log_path(d: &Path) -> PathBuf {
+    krok_testdata::find(d, LOG)
 }
 
 fn tmp(tag: &str) -> PathBuf {
@@ -46,13 +47,14 @@ fn client(server: &str) -> Client {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_and_upload_against_the_real_server() {
+    let data = krok_testdata::data_or_skip!();
     let dir = tmp("e2e");
     let running = start(&dir).await;
     let server = format!("http://{}", running.addr);
     let c = client(&server);
 
     // Replay: every batch acked once, then a rewound state resends three as duplicates.
-    let prepared = replay::prepare(&log_path(), &IngestOptions::default(), 1.0).expect("prepare");
+    let prepared = replay::prepare(&log_path(&data), &IngestOptions::default(), 1.0).expect("prepare");
     let plan = prepared.plan;
     let st = dir.join("walk.replay.json");
     let job = ReplayJob {
@@ -86,7 +88,7 @@ async fn replay_and_upload_against_the_real_server() {
 
     // Upload: the same log as a file into a new session, then its track and report.
     let created = c.create_session(&NewSession { device: "pixel".into(), ..NewSession::default() }).await.expect("create");
-    let up = logfile::read_upload(&log_path()).unwrap();
+    let up = logfile::read_upload(&log_path(&data)).unwrap();
     let parse = c
         .upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data))
         .await
@@ -105,12 +107,13 @@ async fn replay_and_upload_against_the_real_server() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_waits_out_a_server_restart() {
+    let data = krok_testdata::data_or_skip!();
     let dir = tmp("restart");
     let running = start(&dir).await;
     let addr = running.addr;
     let server = format!("http://{addr}");
     let c = client(&server);
-    let prepared = replay::prepare(&log_path(), &IngestOptions::default(), 0.5).expect("prepare");
+    let prepared = replay::prepare(&log_path(&data), &IngestOptions::default(), 0.5).expect("prepare");
     let plan = prepared.plan.clone();
     let job = ReplayJob {
         server: server.clone(),

@@ -15,14 +15,15 @@ use std::sync::Arc;
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 
-const LOG: &str = "../data/msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt.gz";
+const LOG: &str = "msft-indoor/site1/F1/path_data_files/5dda0216c5b77e0006b17408.txt";
 
-fn log_path() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join(LOG)
+/// A real MSFT walk from the data directory (`KROK_DATA_DIR`).
+fn log_path(d: &Path) -> PathBuf {
+    krok_testdata::find(d, LOG)
 }
 
-fn plan() -> Vec<Planned> {
-    let p = replay::prepare(&log_path(), &IngestOptions::default(), 0.5).expect("prepare the MSFT log");
+fn plan(d: &Path) -> Vec<Planned> {
+    let p = replay::prepare(&log_path(d), &IngestOptions::default(), 0.5).expect("prepare the MSFT log");
     assert!(p.plan.len() >= 10, "want a plan with some batches, got {}", p.plan.len());
     p.plan
 }
@@ -67,7 +68,8 @@ fn assert_delivered_exactly_once(f: &Fake, plan: &[Planned]) {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn retries_and_a_dropped_connection_deliver_every_batch_exactly_once() {
-    let plan = plan();
+    let data = krok_testdata::data_or_skip!();
+    let plan = plan(&data);
     let f = Arc::new(Fake::default());
     f.fail_next.store(3, Ordering::SeqCst);
     f.drop_at_seq.store(5, Ordering::SeqCst);
@@ -92,7 +94,8 @@ async fn retries_and_a_dropped_connection_deliver_every_batch_exactly_once() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_restart_resumes_from_the_first_unacknowledged_batch() {
-    let plan = plan();
+    let data = krok_testdata::data_or_skip!();
+    let plan = plan(&data);
     let f = Arc::new(Fake::default());
     let crash_at = 7;
     f.refuse_seq_once.store(crash_at, Ordering::SeqCst);
@@ -137,7 +140,8 @@ async fn a_restart_resumes_from_the_first_unacknowledged_batch() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_state_file_for_other_settings_is_refused() {
-    let plan = plan();
+    let data = krok_testdata::data_or_skip!();
+    let plan = plan(&data);
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
@@ -155,7 +159,8 @@ async fn a_state_file_for_other_settings_is_refused() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_wrong_key_fails_at_once_without_retrying() {
-    let plan = plan();
+    let data = krok_testdata::data_or_skip!();
+    let plan = plan(&data);
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, "wrong");
@@ -192,10 +197,14 @@ async fn replay_is_paced_at_session_time_over_speed() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn upload_sends_the_file_bytes_and_a_folder_as_a_zip() {
+    let data = krok_testdata::data_or_skip!();
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let up = krok_client::logfile::read_upload(&log_path()).unwrap();
+    let path = log_path(&data);
+    // The data directory may store the log plain or gzip'd; the type follows the file.
+    let want_type = if path.to_string_lossy().ends_with(".gz") { "application/gzip" } else { "text/plain" };
+    let up = krok_client::logfile::read_upload(&path).unwrap();
     let created = c.create_session(&NewSession { device: "pixel".into(), ..NewSession::default() }).await.unwrap();
     let report = c
         .upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data.clone()))
@@ -205,7 +214,7 @@ async fn upload_sends_the_file_bytes_and_a_folder_as_a_zip() {
     {
         let uploads = f.uploads.lock().unwrap();
         assert_eq!(uploads[0].0, created.id);
-        assert_eq!(uploads[0].1.as_deref(), Some("application/gzip"));
+        assert_eq!(uploads[0].1.as_deref(), Some(want_type));
         assert_eq!(uploads[0].2, up.data);
     }
 
@@ -223,7 +232,8 @@ async fn upload_sends_the_file_bytes_and_a_folder_as_a_zip() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_429_with_retry_after_is_waited_out() {
-    let plan = plan();
+    let data = krok_testdata::data_or_skip!();
+    let plan = plan(&data);
     let f = Arc::new(Fake::default());
     f.throttle_once.store(true, Ordering::SeqCst);
     let server = format!("http://{}", fake::serve(f.clone()).await);

@@ -76,7 +76,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
 
     // Real walls: the MSFT site2/F4 paths (a 328-polygon plan) with the plan strategy.
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F4");
+    let Some(data) = krok_testdata::require("correct_bench (MSFT site2/F4 with its plan)") else { return Ok(()) };
+    let dir = data.join("msft-indoor/site2/F4");
     let plan = FloorPlan::from_geojson(&std::fs::read_to_string(dir.join("geojson_map.json"))?, Some((236.71181213998395, 219.74676479990106)))?;
     let (mut n_steps, mut secs) = (0usize, 0.0);
     for e in std::fs::read_dir(dir.join("path_data_files"))? {

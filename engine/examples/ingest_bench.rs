@@ -1,33 +1,18 @@
 //! MSFT parse throughput: `cargo run --release -p krok-engine --example ingest_bench`.
 //!
-//! Decompresses the 27 vendored MSFT path files first, then times `ingest` alone over them
-//! (best of several rounds, single thread) and prints MB/s of plain text.
+//! Reads the 27 MSFT path files from the data directory (`KROK_DATA_DIR`), decompressed,
+//! then times `ingest` alone over them (best of several rounds, single thread) and prints
+//! MB/s of plain text.
 
 use krok_engine::ingest::{IngestOptions, LogInput, ingest};
-use std::io::Read;
-use std::path::Path;
 use std::time::Instant;
 
-fn gz_files(dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
-    let Ok(rd) = std::fs::read_dir(dir) else { return };
-    let mut entries: Vec<_> = rd.flatten().map(|e| e.path()).collect();
-    entries.sort();
-    for p in entries {
-        if p.is_dir() {
-            gz_files(&p, out);
-        } else if p.extension().is_some_and(|e| e == "gz") {
-            let raw = std::fs::read(&p).expect("read");
-            let mut txt = Vec::new();
-            flate2::read::GzDecoder::new(&raw[..]).read_to_end(&mut txt).expect("gunzip");
-            out.push((p.display().to_string(), txt));
-        }
-    }
-}
-
 fn main() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor");
-    let mut files = Vec::new();
-    gz_files(&root, &mut files);
+    let Some(data) = krok_testdata::require("ingest_bench (the 27 MSFT paths)") else { return };
+    let files: Vec<(String, Vec<u8>)> = krok_testdata::logs_under(&data, "msft-indoor")
+        .into_iter()
+        .map(|p| (p.display().to_string(), krok_testdata::read_plain(&p)))
+        .collect();
     let bytes: usize = files.iter().map(|(_, d)| d.len()).sum();
     let opts = IngestOptions::default();
     let rounds = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(10);

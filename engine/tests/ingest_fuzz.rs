@@ -5,17 +5,12 @@ use krok_engine::ingest::{IngestOptions, LogFile, LogInput, ingest};
 use krok_engine::session::Format;
 use rand::rngs::StdRng;
 use rand::{Rng, SeedableRng};
-use std::io::{Read, Write};
+use std::io::Write;
 use std::path::Path;
 
-fn data(rel: &str) -> Vec<u8> {
-    std::fs::read(Path::new(env!("CARGO_MANIFEST_DIR")).join(rel)).unwrap()
-}
-
-fn gunzip(b: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    flate2::read::GzDecoder::new(b).read_to_end(&mut out).unwrap();
-    out
+/// A real log's text from the data directory (`.txt` or `.txt.gz`), if there is one.
+fn real(d: &Path, rel: &str) -> Vec<u8> {
+    krok_testdata::read_plain(&krok_testdata::find(d, rel))
 }
 
 /// The first `n` lines of a text.
@@ -29,12 +24,15 @@ fn head(b: &[u8], n: usize) -> Vec<u8> {
 
 fn seeds() -> Vec<Vec<LogFile<'static>>> {
     let one = |name: &str, d: Vec<u8>| vec![LogFile { name: name.into(), data: d.into() }];
-    let mut v = vec![
-        one("m.txt", head(&gunzip(&data("../data/msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt.gz")), 400)),
-        one("i.txt", head(&gunzip(&data("../data/ipin2023/logs/IPIN2023_T3_TrainingTrial52_repetition01.txt.gz")), 400)),
-        one("g.txt", head(&data("../data/gnsslogger/Pixel4_GnssLog.txt"), 120)),
-        one("g6.txt", head(&data("../data/gnsslogger/pixel6.txt"), 120)),
-    ];
+    let mut v = Vec::new();
+    // Real lines when the data directory is there (always in CI); the generated seeds below
+    // run either way.
+    if let Some(d) = krok_testdata::require("ingest_fuzz real-log seeds") {
+        v.push(one("m.txt", head(&real(&d, "msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt"), 400)));
+        v.push(one("i.txt", head(&real(&d, "ipin2023/logs/IPIN2023_T3_TrainingTrial52_repetition01.txt"), 400)));
+        v.push(one("g.txt", head(&real(&d, "gnsslogger/Pixel4_GnssLog.txt"), 120)));
+        v.push(one("g6.txt", head(&real(&d, "gnsslogger/pixel6.txt"), 120)));
+    }
     for plat in ["android", "ios"] {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sensorlogger").join(plat);
         let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()).collect();

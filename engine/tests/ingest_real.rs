@@ -1,28 +1,35 @@
-//! Ingest on the vendored real logs under data/. The expected counts were computed once
-//! with shell tools on the source files (commands in the comments), not by this code.
+//! Ingest on the real logs in the data directory (`KROK_DATA_DIR`, see `krok-testdata`).
+//! The expected counts were computed once with shell tools on the source files (commands in
+//! the comments), not by this code.
 
 use krok_engine::ingest::{IngestError, IngestOptions, Ingested, LogInput, ingest};
 use krok_engine::session::{CheckpointPos, Format, Session};
+use krok_testdata::data_or_skip;
 use nalgebra::Vector3;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
-fn data_dir() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../data")
+use krok_testdata::find as path;
+
+/// The file's bytes as stored.
+fn read(d: &Path, rel: &str) -> Vec<u8> {
+    let p = path(d, rel);
+    std::fs::read(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
-fn read(rel: &str) -> Vec<u8> {
-    std::fs::read(data_dir().join(rel)).unwrap_or_else(|e| panic!("{rel}: {e}"))
+/// The file's text, decompressed.
+fn text(d: &Path, rel: &str) -> String {
+    String::from_utf8(krok_testdata::read_plain(&path(d, rel))).unwrap_or_else(|e| panic!("{rel}: {e}"))
 }
 
-/// Ingest one vendored file as is (`.gz` expanded by ingest itself), format detected.
-fn load(rel: &str) -> Ingested {
-    ingest(LogInput::single(rel, read(rel)), &IngestOptions::default()).unwrap_or_else(|e| panic!("{rel}: {e}"))
+/// Ingest one real file as stored (`.gz` expanded by ingest itself), format detected.
+fn load(d: &Path, rel: &str) -> Ingested {
+    ingest(LogInput::single(rel, read(d, rel)), &IngestOptions::default()).unwrap_or_else(|e| panic!("{rel}: {e}"))
 }
 
-fn msft_files() -> Vec<String> {
+fn msft_files(d: &Path) -> Vec<String> {
     let mut out = Vec::new();
     for floor in ["site1/F1", "site2/F4", "site2/F8"] {
-        let dir = data_dir().join("msft-indoor").join(floor).join("path_data_files");
+        let dir = d.join("msft-indoor").join(floor).join("path_data_files");
         let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name()).collect();
         names.sort();
         for n in names {
@@ -50,19 +57,20 @@ fn median(mut v: Vec<f64>) -> f64 {
 
 #[test]
 fn msft_all_27_files_counts_match_grep() {
-    // zcat data/msft-indoor/*/*/path_data_files/*.gz | cut -f2 | grep TYPE | sort | uniq -c
+    let d = data_or_skip!();
+    // zcat -f $KROK_DATA_DIR/msft-indoor/*/*/path_data_files/*.gz | cut -f2 | grep TYPE | sort | uniq -c
     //   46097 of each IMU type and TYPE_ROTATION_VECTOR, 1634 TYPE_BEACON, 96090 TYPE_WIFI,
     //   187 TYPE_WAYPOINT, 14002 TYPE_BLUE, 14002 TYPE_BLU4, 27 each TYPE_DIST1/2 and
     //   TYPE_SENSOR_MAGNETIC_FIELD_ACCURACY_CHANGED.
-    // Scans: for f in …; do zcat $f | grep -P '\tTYPE_WIFI\t' | cut -f1 | sort -u | wc -l; done | paste -sd+ | bc → 426
-    // Exact duplicate lines: zcat … | grep -v '^#' | sort | uniq -d → none.
-    let files = msft_files();
+    // Scans: for f in …; do zcat -f $f | grep -P '\tTYPE_WIFI\t' | cut -f1 | sort -u | wc -l; done | paste -sd+ | bc → 426
+    // Exact duplicate lines: zcat -f … | grep -v '^#' | sort | uniq -d → none.
+    let files = msft_files(&d);
     assert_eq!(files.len(), 27);
     let mut tot = Session::default();
     let mut unknown = std::collections::BTreeMap::<String, u64>::new();
     let mut readings = 0;
     for f in &files {
-        let r = load(f);
+        let r = load(&d, f);
         assert_eq!(r.report.format, Some(Format::Msft), "{f}");
         assert_eq!(r.report.malformed, 0, "{f}: {:?}", r.report.issues);
         assert_eq!(r.report.cleanup.duplicates, 0, "{f}");
@@ -108,9 +116,10 @@ fn msft_all_27_files_counts_match_grep() {
 
 #[test]
 fn msft_first_file_values_meta_and_late_waypoint() {
+    let d = data_or_skip!();
     // 5dd9e7aac5b77e0006b1732b: the last waypoint line (1574559525978, 75.371765 94.800575)
     // is written after IMU lines of 1574559526735 — 0.76 s late in file order.
-    let r = load("msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt.gz");
+    let r = load(&d, "msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt.gz");
     let s = &r.session;
     assert_eq!(s.meta.site.as_deref(), Some("5dd3d7732a57a34356595932"));
     assert_eq!(s.meta.floor_name.as_deref(), Some("F1"));
@@ -135,17 +144,13 @@ fn msft_first_file_values_meta_and_late_waypoint() {
 
 #[test]
 fn msft_out_of_order_waypoints_end_up_sorted() {
+    let d = data_or_skip!();
     // Waypoint lines written after a line with a later time, over all 27 files:
-    // for f in …; do zcat $f | grep -v '^#' | awk -F'\t' '$2=="TYPE_WAYPOINT" && $1<p {c++} {p=$1} END{print c+0}'; done
+    // for f in …; do zcat -f $f | grep -v '^#' | awk -F'\t' '$2=="TYPE_WAYPOINT" && $1<p {c++} {p=$1} END{print c+0}'; done
     // gives a positive count in most files (see the first-file test for one).
     let mut late_files = 0;
-    for f in msft_files() {
-        let text = {
-            use std::io::Read;
-            let mut out = String::new();
-            flate2::read::GzDecoder::new(&read(&f)[..]).read_to_string(&mut out).unwrap();
-            out
-        };
+    for f in msft_files(&d) {
+        let text = text(&d, &f);
         let mut prev = 0i64;
         let mut late = false;
         for line in text.lines().filter(|l| !l.starts_with('#')) {
@@ -156,7 +161,7 @@ fn msft_out_of_order_waypoints_end_up_sorted() {
             }
             prev = prev.max(t);
         }
-        let s = load(&f).session;
+        let s = load(&d, &f).session;
         assert!(sorted(&s.checkpoints, |c| c.t), "{f}");
         late_files += usize::from(late);
     }
@@ -165,11 +170,12 @@ fn msft_out_of_order_waypoints_end_up_sorted() {
 
 #[test]
 fn msft_rotation_vector_azimuth_agrees_with_accel_mag_compass() {
+    let d = data_or_skip!();
     // Independent check of the azimuth convention: a tilt-compensated compass from the same
     // line's accelerometer and magnetometer (E = m × a, N = a × E; azimuth of device +Y =
     // atan2(E_y, N_y)). With NumPy on these files the median difference is 1.6–9.0° per file.
-    for f in msft_files() {
-        let s = load(&f).session;
+    for f in msft_files(&d) {
+        let s = load(&d, &f).session;
         let mut diffs = Vec::new();
         let (mut i, mut j) = (0, 0);
         for o in &s.orientation {
@@ -215,10 +221,10 @@ struct IpinCounts {
     prox: u64,
 }
 
-// zcat $f | grep -v '^%' | cut -d';' -f1 | sort | uniq -c        (lines per tag)
-// zcat $f | grep '^GNSS' | cut -d';' -f3,4,5 | sort -u | wc -l     (fixes by UTC,lat,lon)
-// zcat $f | grep '^WIFI' | cut -d';' -f2 | sort -u | wc -l         (scans)
-// zcat $f | grep -v '^%' | sort | uniq -d                          (no exact duplicates)
+// zcat -f $f | grep -v '^%' | cut -d';' -f1 | sort | uniq -c        (lines per tag)
+// zcat -f $f | grep '^GNSS' | cut -d';' -f3,4,5 | sort -u | wc -l     (fixes by UTC,lat,lon)
+// zcat -f $f | grep '^WIFI' | cut -d';' -f2 | sort -u | wc -l         (scans)
+// zcat -f $f | grep -v '^%' | sort | uniq -d                          (no exact duplicates)
 const IPIN: [IpinCounts; 5] = [
     IpinCounts { file: "IPIN2023_T3_TrainingTrial01_repetition01", model: "samsung SM-A520F", acce: 11521, gyro: 23048, magn: 11522, ahrs: 11521, pres: 1440, gnss_lines: 475, gnss_unique: 243, wifi_lines: 982, wifi_scans: 58, ble: 649, posi: 14, ligh: 1440, soun: 464, prox: 0 },
     IpinCounts { file: "IPIN2023_T3_TrainingTrial04_repetition03", model: "samsung SM-G930F", acce: 8410, gyro: 8410, magn: 8410, ahrs: 8410, pres: 1682, gnss_lines: 338, gnss_unique: 169, wifi_lines: 1157, wifi_scans: 82, ble: 404, posi: 14, ligh: 935, soun: 336, prox: 2 },
@@ -229,8 +235,9 @@ const IPIN: [IpinCounts; 5] = [
 
 #[test]
 fn ipin_counts_match_grep_and_gnss_copies_are_merged() {
+    let d = data_or_skip!();
     for c in &IPIN {
-        let r = load(&format!("ipin2023/logs/{}.txt.gz", c.file));
+        let r = load(&d, &format!("ipin2023/logs/{}.txt.gz", c.file));
         let s = &r.session;
         assert_eq!(r.report.format, Some(Format::Ipin));
         assert_eq!(r.report.malformed, 0, "{}: {:?}", c.file, r.report.issues);
@@ -263,9 +270,10 @@ fn ipin_counts_match_grep_and_gnss_copies_are_merged() {
 
 #[test]
 fn ipin_first_lines_and_posi_floors() {
-    let r = load("ipin2023/logs/IPIN2023_T3_TrainingTrial52_repetition01.txt.gz");
+    let d = data_or_skip!();
+    let r = load(&d, "ipin2023/logs/IPIN2023_T3_TrainingTrial52_repetition01.txt.gz");
     let s = &r.session;
-    // zcat … | grep '^POSI' | cut -d';' -f3,6 → floors 0,-2,-2,-2,-2,0,0,-2,-2,-2,-2,0
+    // zcat -f … | grep '^POSI' | cut -d';' -f3,6 → floors 0,-2,-2,-2,-2,0,0,-2,-2,-2,-2,0
     let floors: Vec<i32> = s.checkpoints.iter().map(|c| c.floor.unwrap()).collect();
     assert_eq!(floors, vec![0, -2, -2, -2, -2, 0, 0, -2, -2, -2, -2, 0]);
     let labels: Vec<&str> = s.checkpoints.iter().map(|c| c.label.as_deref().unwrap()).collect();
@@ -273,7 +281,7 @@ fn ipin_first_lines_and_posi_floors() {
     assert_eq!(labels.last(), Some(&"12"));
     assert!(s.checkpoints.iter().all(|c| matches!(c.pos, CheckpointPos::Geodetic { lat, lon } if (49.4..49.5).contains(&lat) && (11.1..11.2).contains(&lon))));
 
-    let r = load("ipin2023/logs/IPIN2023_T3_TrainingTrial01_repetition01.txt.gz");
+    let r = load(&d, "ipin2023/logs/IPIN2023_T3_TrainingTrial01_repetition01.txt.gz");
     let s = &r.session;
     // ACCE;0.0542;65093.5471;-1.01514;8.26000;6.21535;3
     assert_eq!((s.accel[0].t, s.accel[0].sensor_t), (0.0542, 65093.5471));
@@ -295,10 +303,11 @@ fn ipin_first_lines_and_posi_floors() {
 
 #[test]
 fn ipin_ahrs_yaw_agrees_with_its_rotation_vector() {
+    let d = data_or_skip!();
     // The log's azimuth (−YawZ) and the attitude from its rotation vector are two readings
     // of one estimate: with NumPy they agree to < 0.011° (p99) on all five trials.
     for c in &IPIN {
-        let s = load(&format!("ipin2023/logs/{}.txt.gz", c.file)).session;
+        let s = load(&d, &format!("ipin2023/logs/{}.txt.gz", c.file)).session;
         let mut bad = 0;
         for o in &s.orientation {
             let q = o.quat.unwrap();
@@ -316,9 +325,10 @@ fn ipin_ahrs_yaw_agrees_with_its_rotation_vector() {
 
 #[test]
 fn gnsslogger_pixel4_quirks() {
+    let d = data_or_skip!();
     // grep -v '^#' Pixel4_GnssLog.txt | cut -d, -f1 | sort | uniq -c → 22 Accel, 22 Gyro,
     // 7 Mag, 5 Fix, 29 Raw, 14 Status, and 2 empty (line 31 empty, line 32 a lone `,`).
-    let r = load("gnsslogger/Pixel4_GnssLog.txt");
+    let r = load(&d, "gnsslogger/Pixel4_GnssLog.txt");
     let s = &r.session;
     assert_eq!(r.report.format, Some(Format::Gnsslogger));
     assert_eq!((s.accel.len(), s.gyro.len(), s.mag.len()), (22, 22, 7));
@@ -341,8 +351,9 @@ fn gnsslogger_pixel4_quirks() {
 
 #[test]
 fn gnsslogger_strict_mode_fails_on_the_corrupt_line() {
+    let d = data_or_skip!();
     let rel = "gnsslogger/Pixel4_GnssLog.txt";
-    let e = ingest(LogInput::single(rel, read(rel)), &IngestOptions { format: None, strict: true, ..IngestOptions::default() }).unwrap_err();
+    let e = ingest(LogInput::single(rel, read(&d, rel)), &IngestOptions { format: None, strict: true, ..IngestOptions::default() }).unwrap_err();
     match e {
         IngestError::Malformed(i) => {
             assert_eq!(i.line, 88);
@@ -354,9 +365,10 @@ fn gnsslogger_strict_mode_fails_on_the_corrupt_line() {
 
 #[test]
 fn gnsslogger_pixel6_and_all_sensors() {
+    let d = data_or_skip!();
     // grep '^Fix' pixel6.txt | cut -d, -f2 | sort | uniq -c → 95 FLP, 94 GPS, 54 NLP;
     // 10 each of UncalAccel/UncalGyro/UncalMag/OrientationDeg; 930 Raw, 80 Agc.
-    let r = load("gnsslogger/pixel6.txt");
+    let r = load(&d, "gnsslogger/pixel6.txt");
     let s = &r.session;
     assert_eq!(r.report.malformed, 0, "{:?}", r.report.issues);
     assert_eq!(s.gnss.len(), 243);
@@ -371,7 +383,7 @@ fn gnsslogger_pixel6_and_all_sensors() {
     // OrientationDeg,1699400633245,16175331060713,229.0,1.0,0.0
     assert_eq!((s.orientation[0].azimuth_deg, s.orientation[0].roll_deg, s.orientation[0].pitch_deg), (229.0, Some(1.0), Some(0.0)));
 
-    let r = load("gnsslogger/all_sensors.txt");
+    let r = load(&d, "gnsslogger/all_sensors.txt");
     let s = &r.session;
     assert_eq!(s.meta.device.as_deref(), Some("Google Pixel 7"));
     assert_eq!(r.report.streams.values().sum::<u64>(), 7);
@@ -384,25 +396,26 @@ fn gnsslogger_pixel6_and_all_sensors() {
 // ---------------------------------------------------------------------------- detection
 
 #[test]
-fn detection_picks_the_right_format_for_every_vendored_log() {
-    let mut cases: Vec<(String, Format)> = msft_files().into_iter().map(|f| (f, Format::Msft)).collect();
+fn detection_picks_the_right_format_for_every_real_log() {
+    let d = data_or_skip!();
+    let mut cases: Vec<(String, Format)> = msft_files(&d).into_iter().map(|f| (f, Format::Msft)).collect();
     cases.extend(IPIN.iter().map(|c| (format!("ipin2023/logs/{}.txt.gz", c.file), Format::Ipin)));
     for g in ["Pixel4_GnssLog.txt", "pixel6.txt", "all_sensors.txt"] {
         cases.push((format!("gnsslogger/{g}"), Format::Gnsslogger));
     }
     for (rel, want) in cases {
         // A neutral name: detection must come from content.
-        let got = ingest(LogInput::single("upload.bin", read(&rel)), &IngestOptions::default()).map(|r| r.report.format);
+        let got = ingest(LogInput::single("upload.bin", read(&d, &rel)), &IngestOptions::default()).map(|r| r.report.format);
         assert_eq!(got, Ok(Some(want)), "{rel}");
     }
 }
 
 #[test]
 fn a_zip_holding_one_msft_file_in_a_subfolder() {
-    use std::io::{Read, Write};
+    let d = data_or_skip!();
+    use std::io::Write;
     let rel = "msft-indoor/site2/F8/path_data_files/5dd4da9cd48f840006f144e0.txt.gz";
-    let mut txt = Vec::new();
-    flate2::read::GzDecoder::new(&read(rel)[..]).read_to_end(&mut txt).unwrap();
+    let txt = text(&d, rel).into_bytes();
     let mut buf = std::io::Cursor::new(Vec::new());
     {
         let mut z = zip::ZipWriter::new(&mut buf);
@@ -413,7 +426,7 @@ fn a_zip_holding_one_msft_file_in_a_subfolder() {
         z.finish().unwrap();
     }
     let zipped = ingest(LogInput::single("p.zip", buf.into_inner()), &IngestOptions::default()).unwrap();
-    let plain = load(rel);
+    let plain = load(&d, rel);
     assert_eq!(zipped.report.format, Some(Format::Msft));
     assert_eq!(zipped.report.streams, plain.report.streams);
     assert_eq!(zipped.report.ignored.get("file:paths/README.md"), Some(&1));
@@ -421,12 +434,9 @@ fn a_zip_holding_one_msft_file_in_a_subfolder() {
 
 #[test]
 fn a_log_with_only_wifi_is_no_motion() {
+    let d = data_or_skip!();
     // The WiFi lines of a real MSFT file, nothing else.
-    use std::io::Read;
-    let mut txt = String::new();
-    flate2::read::GzDecoder::new(&read("msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt.gz")[..])
-        .read_to_string(&mut txt)
-        .unwrap();
+    let txt = text(&d, "msft-indoor/site1/F1/path_data_files/5dd9e7aac5b77e0006b1732b.txt.gz");
     let only: String = txt.lines().filter(|l| l.contains("\tTYPE_WIFI\t")).map(|l| format!("{l}\n")).collect();
     let e = ingest(LogInput::single("wifi.txt", only.into_bytes()), &IngestOptions::default()).unwrap_err();
     match e {
@@ -451,10 +461,11 @@ fn empty_and_garbage_inputs_are_clear_errors() {
 
 #[test]
 fn a_forced_format_is_used_as_given() {
+    let d = data_or_skip!();
     let rel = "msft-indoor/site2/F4/path_data_files/5dd3a33227889b0006b76d2d.txt.gz";
-    let forced = ingest(LogInput::single(rel, read(rel)), &IngestOptions { format: Some(Format::Msft), ..IngestOptions::default() }).unwrap();
-    assert_eq!(forced.report.streams, load(rel).report.streams);
+    let forced = ingest(LogInput::single(rel, read(&d, rel)), &IngestOptions { format: Some(Format::Msft), ..IngestOptions::default() }).unwrap();
+    assert_eq!(forced.report.streams, load(&d, rel).report.streams);
     // Read as IPIN, no line is usable (no `TAG;` record), so there is no motion.
-    let e = ingest(LogInput::single(rel, read(rel)), &IngestOptions { format: Some(Format::Ipin), ..IngestOptions::default() }).unwrap_err();
+    let e = ingest(LogInput::single(rel, read(&d, rel)), &IngestOptions { format: Some(Format::Ipin), ..IngestOptions::default() }).unwrap_err();
     assert!(matches!(&e, IngestError::NoMotion(m) if m.contains("ipin") && m.contains("malformed lines")), "{e}");
 }

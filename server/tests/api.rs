@@ -11,13 +11,13 @@ use serde_json::{Value, json};
 
 #[tokio::test]
 async fn whole_flow_upload_track_report() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("acme").await;
     let w: Value = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "ana", "step_a": 0.26, "step_b": 0.22})).await, 201).await;
     let sid = srv.session(&key, json!({"walker_id": w["id"], "device": "pixel", "site": "site1"})).await;
 
-    let path = msft_log();
-    let bytes = std::fs::read(&path).unwrap();
+    let bytes = msft_log();
     let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
         .header("content-type", "application/gzip")
         .body(bytes.clone())
@@ -84,10 +84,11 @@ async fn whole_flow_upload_track_report() {
 
 #[tokio::test]
 async fn geojson_and_gpx_with_a_known_start() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("geo").await;
     let sid = srv.session(&key, json!({"start_lat": 49.2, "start_lon": 16.6})).await;
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).body(std::fs::read(msft_log()).unwrap()).send().await.unwrap();
+    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).body(msft_log()).send().await.unwrap();
     ok_json(r, 200).await;
     let g = srv.get(&format!("/v1/sessions/{sid}/track?format=geojson"), &key).await;
     assert_eq!(g.headers()["content-type"], "application/geo+json");

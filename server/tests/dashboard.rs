@@ -9,6 +9,7 @@ use serde_json::{Value, json};
 
 #[tokio::test]
 async fn root_serves_the_dashboard_and_its_assets() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let r = srv.req(Method::GET, "/", None).send().await.unwrap();
     assert_eq!(r.status(), 200);
@@ -40,7 +41,7 @@ async fn root_serves_the_dashboard_and_its_assets() {
 }
 
 fn msft_plan() -> String {
-    std::fs::read_to_string(repo_root().join("data/msft-indoor/site1/F1/geojson_map.json")).unwrap()
+    real_text("msft-indoor/site1/F1/geojson_map.json")
 }
 
 async fn put_plan(srv: &TestServer, key: Option<&str>, path: &str, ctype: &str, body: impl Into<reqwest::Body>) -> reqwest::Response {
@@ -49,6 +50,7 @@ async fn put_plan(srv: &TestServer, key: Option<&str>, path: &str, ctype: &str, 
 
 #[tokio::test]
 async fn floor_plans_are_stored_per_tenant_and_validated() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let a = srv.tenant("a").await;
     let b = srv.tenant("b").await;
@@ -103,6 +105,7 @@ async fn floor_plans_are_stored_per_tenant_and_validated() {
 
 #[tokio::test]
 async fn sessions_keep_their_floor() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("acme").await;
     let sid = srv.session(&key, json!({"device": "pixel", "site": "site1", "floor": "F1"})).await;
@@ -113,7 +116,7 @@ async fn sessions_keep_their_floor() {
     assert_eq!(p["field"], "floor");
 
     // An MSFT log names its site and floor: they fill what the session left unset.
-    let log = std::fs::read(msft_log()).unwrap();
+    let log = msft_log();
     for (body, site) in [(json!({"device": "oppo"}), "5dd3d7732a57a34356595932"), (json!({"site": "site1"}), "site1")] {
         let sid = srv.session(&key, body).await;
         let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log.clone()).send().await.unwrap();

@@ -7,8 +7,7 @@ use reqwest::Method;
 use serde_json::json;
 
 fn msft(name: &str) -> Vec<u8> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8/path_data_files").join(name);
-    std::fs::read(p).unwrap()
+    common::real(&format!("msft-indoor/site2/F8/path_data_files/{name}"))
 }
 
 async fn uploaded(srv: &TestServer, key: &str, name: &str) -> String {
@@ -20,6 +19,7 @@ async fn uploaded(srv: &TestServer, key: &str, name: &str) -> String {
 
 #[tokio::test]
 async fn evaluation_job_gives_tables_and_plots() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     let a = uploaded(&srv, &key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
@@ -57,6 +57,7 @@ async fn evaluation_job_gives_tables_and_plots() {
 
 #[tokio::test]
 async fn evaluations_are_tenant_scoped_and_validated() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("one").await;
     let other = srv.tenant("two").await;
@@ -89,6 +90,7 @@ async fn evaluations_are_tenant_scoped_and_validated() {
 
 #[tokio::test]
 async fn a_job_interrupted_by_a_crash_runs_after_restart() {
+    krok_testdata::data_or_skip!();
     use krok_server::store::Store;
     let mut srv = TestServer::start().await;
     let key = srv.tenant("crash").await;

@@ -8,15 +8,14 @@ use serde_json::json;
 
 #[tokio::test]
 async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8/path_data_files");
-    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.path()).collect();
-    names.sort();
+    let names = krok_testdata::logs_under(&common::data_dir(), "msft-indoor/site2/F8/path_data_files");
     let mut sids = Vec::new();
     for p in &names {
         let sid = srv.session(&key, json!({"device": "oppo", "site": "f8"})).await;
-        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(std::fs::read(p).unwrap()).send().await.unwrap();
+        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(krok_testdata::read_gzip(p)).send().await.unwrap();
         ok_json(r, 200).await;
         sids.push(sid);
     }

@@ -7,11 +7,12 @@ use reqwest::Method;
 use serde_json::json;
 
 fn ipin() -> Vec<u8> {
-    std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/ipin2023/logs/IPIN2023_T3_TrainingTrial04_repetition03.txt.gz")).unwrap()
+    common::real("ipin2023/logs/IPIN2023_T3_TrainingTrial04_repetition03.txt")
 }
 
 #[tokio::test]
 async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     let sid = srv.session(&key, json!({"device": "phone"})).await;
@@ -60,18 +61,19 @@ async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
 /// it is a 422 naming the field.
 #[tokio::test]
 async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
-    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8");
+    let dir = "msft-indoor/site2/F8";
     let sid = srv.session(&key, json!({"device": "oppo", "site": "site2", "floor": "F8"})).await;
-    let log = std::fs::read(dir.join("path_data_files/5dd5f976d48f840006f14b95.txt.gz")).unwrap();
+    let log = common::real(&format!("{dir}/path_data_files/5dd5f976d48f840006f14b95.txt"));
     let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log).send().await.unwrap();
     ok_json(r, 200).await;
     let p = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 422).await;
     assert_eq!(p["field"], "strategy");
     // floor_info.json: 236.71 × 219.75 m, so the plan is in the waypoints' frame.
     let url = "/v1/sites/site2/floors/F8/plan?width_m=236.71181213998395&height_m=219.74676479990106";
-    let plan = std::fs::read(dir.join("geojson_map.json")).unwrap();
+    let plan = common::real_text(&format!("{dir}/geojson_map.json"));
     let r = srv.req(Method::PUT, url, Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.unwrap();
     assert_eq!(r.status(), 204);
     let mean = |v: &serde_json::Value| v["evaluation"]["errors"]["mean"].as_f64().unwrap();

@@ -7,12 +7,13 @@ use serde_json::json;
 
 #[tokio::test]
 async fn a_walkers_profile_sets_the_step_length_of_its_sessions() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     let w = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "ana"})).await, 201).await;
     let wid = w["id"].as_str().unwrap().to_string();
     let sid = srv.session(&key, json!({"walker_id": wid})).await;
-    let log = std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt.gz")).unwrap();
+    let log = common::real("msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt");
     let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log).send().await.unwrap();
     ok_json(r, 200).await;
     let before = walked(&srv, &key, &sid).await;
@@ -41,6 +42,7 @@ async fn walked(srv: &TestServer, key: &str, sid: &str) -> f64 {
 
 #[tokio::test]
 async fn calibration_from_checkpoints_is_saved_and_used_by_later_sessions() {
+    krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     // A profile that overestimates every step by ~40 %.
@@ -65,8 +67,7 @@ async fn calibration_from_checkpoints_is_saved_and_used_by_later_sessions() {
 
 async fn upload(srv: &TestServer, key: &str, wid: &str, name: &str) -> String {
     let sid = srv.session(key, json!({"walker_id": wid})).await;
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../data/ipin2023/logs").join(name);
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(std::fs::read(p).unwrap()).send().await.unwrap();
+    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(common::real(&format!("ipin2023/logs/{name}"))).send().await.unwrap();
     ok_json(r, 200).await;
     sid
 }

@@ -7,7 +7,7 @@
 //! naming the variable and the test returns early, so a fresh clone still passes; under
 //! `CI=true` a missing directory is a failure, so CI can never skip real data silently.
 
-use std::io::Read;
+use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 /// The environment variable naming the data directory.
@@ -44,13 +44,18 @@ pub fn require(what: &str) -> Option<PathBuf> {
     if let Some(d) = dir() {
         return Some(d);
     }
+    // libtest names a test's thread after the test: a better name than the module.
+    let thread = std::thread::current();
+    let name = thread.name().filter(|n| *n != "main").unwrap_or(what);
     let msg = format!(
-        "{what}: skipped, no real-data directory (set {VAR}, or put the data in ../shared/data beside the workspace)"
+        "{name}: skipped, no real-data directory (set {VAR}, or put the data in ../shared/data beside the workspace)"
     );
     if strict() {
         panic!("{msg}; CI=true requires it");
     }
-    eprintln!("{msg}");
+    // Straight to stderr, not `eprintln!`: the test harness captures the macros' output of
+    // passing tests, and the skip must be seen.
+    let _ = writeln!(std::io::stderr(), "{msg}");
     None
 }
 
@@ -91,6 +96,17 @@ pub fn files_under(root: &Path, sub: &str, suffixes: &[&str]) -> Vec<PathBuf> {
 /// Log files (`.txt` or `.txt.gz`) under `root/sub`, sorted.
 pub fn logs_under(root: &Path, sub: &str) -> Vec<PathBuf> {
     files_under(root, sub, &[".txt", ".txt.gz"])
+}
+
+/// `rel` under `root` as it is stored there: the name as given, or with `.gz` added or
+/// removed (the shared copy keeps some logs compressed and some not). Panics naming the file
+/// when neither exists.
+pub fn find(root: &Path, rel: &str) -> PathBuf {
+    let plain = rel.strip_suffix(".gz").unwrap_or(rel);
+    [root.join(rel), root.join(plain), root.join(format!("{plain}.gz"))]
+        .into_iter()
+        .find(|p| p.is_file())
+        .unwrap_or_else(|| panic!("{rel}: not in {} ({VAR})", root.display()))
 }
 
 /// A file's bytes, decompressed when it is gzip.
@@ -143,6 +159,9 @@ mod tests {
         assert_eq!(read_plain(&p), b"hello");
         assert_eq!(stem(&q), "a");
         assert_eq!(logs_under(&d, ""), vec![p.clone(), q.clone()]);
+        assert_eq!(find(&d, "a.txt"), p);
+        std::fs::remove_file(&p).unwrap();
+        assert_eq!(find(&d, "a.txt"), q);
         std::fs::remove_dir_all(&d).unwrap();
     }
 }

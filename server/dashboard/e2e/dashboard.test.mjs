@@ -7,7 +7,7 @@
 import { test } from "node:test";
 import assert from "node:assert/strict";
 import { spawn } from "node:child_process";
-import { mkdtempSync, readFileSync, readdirSync, rmSync } from "node:fs";
+import { existsSync, mkdtempSync, readFileSync, readdirSync, rmSync } from "node:fs";
 import { createServer as createHttpServer } from "node:http";
 import { createServer } from "node:net";
 import { tmpdir } from "node:os";
@@ -17,7 +17,13 @@ import { chromium } from "playwright-core";
 
 const ROOT = resolve(dirname(fileURLToPath(import.meta.url)), "../../..");
 const BIN = resolve(ROOT, process.env.KROK_BIN ?? "target/debug/krok");
-const FLOOR = join(ROOT, "data/msft-indoor/site1/F1");
+// The real logs are third-party data, read from KROK_DATA_DIR (default ../shared/data
+// beside the workspace), never committed.
+const DATA = resolve(process.env.KROK_DATA_DIR || join(ROOT, "../shared/data"));
+if (!existsSync(DATA)) throw new Error(`no real-data directory at ${DATA}: set KROK_DATA_DIR`);
+const FLOOR = join(DATA, "msft-indoor/site1/F1");
+// A log as stored there (`.txt` or `.txt.gz`).
+const stored = (rel) => [rel, `${rel}.gz`].map((r) => join(DATA, r)).find((p) => existsSync(p)) ?? join(DATA, rel);
 const ADMIN = "krok_e2e_admin_key_00000000000000000000000000000000000000000000";
 
 const freePort = () =>
@@ -109,7 +115,7 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     assert.deepEqual([floors0.items[0].width_m, floors0.items[0].height_m], [info.width, info.height]);
 
     // Upload a real site1/F1 log from the page.
-    const log = readdirSync(join(FLOOR, "path_data_files")).filter((f) => f.endsWith(".txt.gz")).sort()[0];
+    const log = readdirSync(join(FLOOR, "path_data_files")).filter((f) => /\.txt(\.gz)?$/.test(f)).sort()[0];
     await page.click("#tabs [data-tab=upload]");
     await page.setInputFiles("#upload-form [name=file]", join(FLOOR, "path_data_files", log));
     await page.fill("#upload-form [name=device]", "oppo");
@@ -212,8 +218,8 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     // An IPIN log (barometer): height over time and the floor switcher from the track's floors.
     const ipin = await call(base, key, "POST", "/v1/sessions", { device: "ipin-phone" });
     const up = await fetch(`${base}/v1/sessions/${ipin.id}/log`, {
-      method: "POST", headers: { Authorization: `Bearer ${key}`, "content-type": "application/gzip" },
-      body: readFileSync(join(ROOT, "data/ipin2023/logs/IPIN2023_T3_TrainingTrial04_repetition03.txt.gz")),
+      method: "POST", headers: { Authorization: `Bearer ${key}`, "content-type": "application/octet-stream" },
+      body: readFileSync(stored("ipin2023/logs/IPIN2023_T3_TrainingTrial04_repetition03.txt")),
     });
     assert.equal(up.status, 200, await up.text());
     await page.click("#tabs [data-tab=sessions]");

@@ -110,14 +110,25 @@ pub fn repo_root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).parent().expect("workspace root").to_path_buf()
 }
 
-/// The first vendored MSFT path file.
-pub fn msft_log() -> PathBuf {
-    let dir = repo_root().join("data/msft-indoor/site1/F1/path_data_files");
-    let mut files: Vec<_> = std::fs::read_dir(&dir)
-        .expect("vendored MSFT logs")
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.to_string_lossy().ends_with(".txt.gz"))
-        .collect();
-    files.sort();
-    files.into_iter().next().expect("an MSFT log")
+/// The data directory (`KROK_DATA_DIR`); a test calls `krok_testdata::data_or_skip!()`
+/// first, so this is only reached when it exists.
+pub fn data_dir() -> PathBuf {
+    krok_testdata::dir().expect("call krok_testdata::data_or_skip!() at the start of the test")
+}
+
+/// A real log's bytes gzip-compressed (uploads go as `application/gzip`); `rel` as in the
+/// data directory, `.txt` or `.txt.gz`.
+pub fn real(rel: &str) -> Vec<u8> {
+    krok_testdata::read_gzip(&krok_testdata::find(&data_dir(), rel))
+}
+
+/// A real text file of the data directory (a floor plan, say).
+pub fn real_text(rel: &str) -> String {
+    String::from_utf8(krok_testdata::read_plain(&krok_testdata::find(&data_dir(), rel))).expect("UTF-8")
+}
+
+/// The first MSFT path file of site1/F1, gzip-compressed.
+pub fn msft_log() -> Vec<u8> {
+    let files = krok_testdata::logs_under(&data_dir(), "msft-indoor/site1/F1/path_data_files");
+    krok_testdata::read_gzip(files.first().expect("an MSFT log"))
 }
