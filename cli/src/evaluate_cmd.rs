@@ -5,6 +5,7 @@ use crate::logfile::{EngineArgs, load};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use krok_engine::evaluation::folds::{self, FoldBy, FoldReport, StepFit};
 use krok_engine::evaluation::{self, Run};
 use krok_engine::pipeline::{self, TrackOptions};
 use krok_engine::correct::Strategy;
@@ -37,6 +38,11 @@ pub struct EvaluateArgs {
     /// `<floor>/geojson_map.json` with `floor_info.json`), instead of --floor-plan.
     #[arg(long, conflicts_with = "floor_plan")]
     pub plans_beside_logs: bool,
+    /// Leave one group out: track each group (trial, walker, phone, floor, placement, log)
+    /// with the step-length model fitted on the other groups' checkpoints, and report per
+    /// group, pooled, and the in-sample figure beside it.
+    #[arg(long, value_name = "BY")]
+    pub folds: Option<FoldBy>,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -61,46 +67,166 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
     let plans = if a.plans_beside_logs { plans_beside(&logs)? } else { Vec::new() };
     let bar = ProgressBar::new((logs.len() * a.systems.len() * a.strategies.len()) as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
-    let runs = Mutex::new(Vec::new());
-    let failures = Mutex::new(Vec::new());
     let base = a.engine.track_options()?;
-    crate::parallel::for_each(logs.len(), a.jobs, |i| {
-        let log = &logs[i];
+    let aids_of = |i: usize| {
         let map = if a.leave_one_out_maps { loo.get(i).and_then(Option::as_ref) } else { map.as_ref() };
         let own_plan = if a.plans_beside_logs { plans.get(i).and_then(Option::as_ref) } else { plan.as_ref() };
-        let aids = krok_engine::correct::Aids { radio_map: map, floor_plan: own_plan };
-        match runs_of(log, &base, a, aids, &bar) {
-            Ok(rs) => runs.lock().unwrap_or_else(|e| e.into_inner()).extend(rs),
-            Err(e) => failures.lock().unwrap_or_else(|e| e.into_inner()).push(format!("{}: {e:#}", log.display())),
+        krok_engine::correct::Aids { radio_map: map, floor_plan: own_plan }
+    };
+    let (runs, failures, fold_md) = match a.folds {
+        None => {
+            let same = |_: &Path, s: System| TrackOptions { system: s, ..base.clone() };
+            let (runs, failures) = run_all(&logs, a, &aids_of, &same, None, &bar);
+            (runs, failures, None)
         }
-    });
+        Some(by) => leave_one_group_out(by, &logs, a, &base, &aids_of, &bar)?,
+    };
     bar.finish_and_clear();
-    let mut runs = runs.into_inner().unwrap_or_else(|e| e.into_inner());
-    // A stable order whatever the threads did: by log, then strategy as given, then system.
-    let rank = |r: &Run| a.strategies.iter().position(|s| *s == r.strategy).unwrap_or(usize::MAX);
-    runs.sort_by(|x, y| x.log.cmp(&y.log).then(rank(x).cmp(&rank(y))).then(x.system.to_string().cmp(&y.system.to_string())));
-    let failures = failures.into_inner().unwrap_or_else(|e| e.into_inner());
     for f in &failures {
         eprintln!("krok: skipped {f}");
     }
     if runs.is_empty() {
         bail!("no log could be evaluated");
     }
-    write_outputs(&a.out, &runs)?;
+    write_outputs(&a.out, &runs, fold_md.as_deref())?;
     let groups = evaluation::aggregate(&runs);
+    if let Some(md) = &fold_md {
+        print!("{md}");
+    }
     print!("{}", evaluation::markdown(&groups));
     eprintln!("{} runs of {} logs written to {} ({} skipped)", runs.len(), logs.len(), a.out.display(), failures.len());
     Ok(())
 }
 
+type Aids<'a> = krok_engine::correct::Aids<'a>;
+
+/// Every log × strategy × system, in parallel; `opts` gives each log's and system's track
+/// options, `fold` each log's held-out group. Runs sorted by log, strategy as given, system.
+fn run_all<'m>(
+    logs: &[PathBuf],
+    a: &EvaluateArgs,
+    aids_of: &(dyn Fn(usize) -> Aids<'m> + Sync),
+    opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync),
+    fold: Option<&(dyn Fn(&Path) -> Option<String> + Sync)>,
+    bar: &ProgressBar,
+) -> (Vec<Run>, Vec<String>) {
+    let runs = Mutex::new(Vec::new());
+    let failures = Mutex::new(Vec::new());
+    crate::parallel::for_each(logs.len(), a.jobs, |i| {
+        let log = &logs[i];
+        match runs_of(log, opts, a, aids_of(i), bar) {
+            Ok(mut rs) => {
+                let f = fold.and_then(|f| f(log));
+                rs.iter_mut().for_each(|r| r.fold.clone_from(&f));
+                runs.lock().unwrap_or_else(|e| e.into_inner()).extend(rs)
+            }
+            Err(e) => failures.lock().unwrap_or_else(|e| e.into_inner()).push(format!("{}: {e:#}", log.display())),
+        }
+    });
+    let mut runs = runs.into_inner().unwrap_or_else(|e| e.into_inner());
+    // A stable order whatever the threads did: by log, then strategy as given, then system.
+    let rank = |r: &Run| a.strategies.iter().position(|s| *s == r.strategy).unwrap_or(usize::MAX);
+    runs.sort_by(|x, y| x.log.cmp(&y.log).then(rank(x).cmp(&rank(y))).then(x.system.to_string().cmp(&y.system.to_string())));
+    (runs, failures.into_inner().unwrap_or_else(|e| e.into_inner()))
+}
+
+/// `--folds BY`: group the logs, fit the step-length model of each group on the others'
+/// checkpoint stretches (per system: their step detectors differ), run each group with its
+/// model, and the in-sample fit on everything for comparison. Returns the held-out runs,
+/// failures and the fold tables.
+fn leave_one_group_out<'m>(
+    by: FoldBy,
+    logs: &[PathBuf],
+    a: &EvaluateArgs,
+    base: &TrackOptions,
+    aids_of: &(dyn Fn(usize) -> Aids<'m> + Sync),
+    bar: &ProgressBar,
+) -> Result<(Vec<Run>, Vec<String>, Option<String>)> {
+    use std::collections::{BTreeMap, BTreeSet};
+    // Pass 1: each log's group and its stretches of known length under the base model.
+    let stature = krok_engine::step_length::height_scale(base.walker_height_m);
+    let prepared: Vec<Result<(String, Vec<(System, Vec<krok_engine::correct::calibrate::Stretch>)>)>> = {
+        let out = Mutex::new(vec![]);
+        crate::parallel::for_each(logs.len(), a.jobs, |i| {
+            let r = (|| {
+                let log = &logs[i];
+                let ing = load(log, &a.engine)?;
+                let key = folds::group_key(by, &log.display().to_string(), &ing.session)
+                    .with_context(|| format!("the log does not say its {by}"))?;
+                let mut rows = Vec::new();
+                for &system in &a.systems {
+                    let t = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?.track;
+                    rows.push((system, folds::stretches(&ing.session, &t, stature)));
+                }
+                Ok((key, rows))
+            })();
+            out.lock().unwrap_or_else(|e| e.into_inner()).push((i, r));
+        });
+        let mut v = out.into_inner().unwrap_or_else(|e| e.into_inner());
+        v.sort_by_key(|(i, _)| *i);
+        v.into_iter().map(|(_, r)| r).collect()
+    };
+    let mut keys: BTreeMap<PathBuf, String> = BTreeMap::new();
+    let mut failures = Vec::new();
+    let mut rows_of: Vec<(String, System, Vec<krok_engine::correct::calibrate::Stretch>)> = Vec::new();
+    for (log, p) in logs.iter().zip(prepared) {
+        match p {
+            Ok((key, rows)) => {
+                keys.insert(log.clone(), key.clone());
+                rows_of.extend(rows.into_iter().map(|(s, r)| (key.clone(), s, r)));
+            }
+            Err(e) => failures.push(format!("{}: {e:#}", log.display())),
+        }
+    }
+    let groups: BTreeSet<String> = keys.values().cloned().collect();
+    if groups.len() < 2 {
+        let why = failures.first().map(|f| format!("; {f}")).unwrap_or_default();
+        bail!("--folds {by} needs logs of at least two {by}s (found {}){why}", groups.len());
+    }
+    let fit_on = |system: System, keep: &dyn Fn(&str) -> bool| -> StepFit {
+        let rows: Vec<_> = rows_of.iter().filter(|(k, s, _)| *s == system && keep(k)).flat_map(|(_, _, r)| r.iter().copied()).collect();
+        folds::fit_step_model(&rows, base.step_length)
+    };
+    let mut fits: BTreeMap<(String, System), StepFit> = BTreeMap::new();
+    let mut reports = Vec::new();
+    for g in &groups {
+        for &system in &a.systems {
+            let fit = fit_on(system, &|k| k != g);
+            let logs_in = keys.values().filter(|k| *k == g).count();
+            reports.push(FoldReport { group: g.clone(), system, logs: logs_in, training_logs: keys.len() - logs_in, fit });
+            fits.insert((g.clone(), system), fit);
+        }
+    }
+    let in_sample_fits: Vec<(System, StepFit)> = a.systems.iter().map(|&s| (s, fit_on(s, &|_| true))).collect();
+    // Pass 2: the held-out runs, then the in-sample ones.
+    let ok_logs: Vec<PathBuf> = logs.iter().filter(|l| keys.contains_key(*l)).cloned().collect();
+    let index: BTreeMap<&PathBuf, usize> = logs.iter().enumerate().map(|(i, l)| (l, i)).collect();
+    let aids_ok = |j: usize| aids_of(index[&ok_logs[j]]);
+    let held = |log: &Path, system: System| {
+        let model = fits.get(&(keys[log].clone(), system)).map_or(base.step_length, |f| f.model);
+        TrackOptions { system, step_length: model, ..base.clone() }
+    };
+    let fold_of = |log: &Path| keys.get(log).cloned();
+    bar.set_length(bar.length().unwrap_or(0) * 2);
+    let (runs, mut fails) = run_all(&ok_logs, a, &aids_ok, &held, Some(&fold_of), bar);
+    let in_sample = |_: &Path, system: System| {
+        let model = in_sample_fits.iter().find(|(s, _)| *s == system).map_or(base.step_length, |(_, f)| f.model);
+        TrackOptions { system, step_length: model, ..base.clone() }
+    };
+    let (ins, _) = run_all(&ok_logs, a, &aids_ok, &in_sample, None, bar);
+    failures.append(&mut fails);
+    let md = folds::markdown(by, &reports, &runs, &ins, &in_sample_fits);
+    Ok((runs, failures, Some(md)))
+}
+
 /// Every strategy × system of one log (parsed once).
-fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, aids: krok_engine::correct::Aids<'_>, bar: &ProgressBar) -> Result<Vec<Run>> {
+fn runs_of(log: &Path, opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync), a: &EvaluateArgs, aids: Aids<'_>, bar: &ProgressBar) -> Result<Vec<Run>> {
     let wifi = a.strategies.iter().any(|s| s.parse::<Strategy>().is_ok_and(Strategy::uses_wifi));
     let ing = if wifi { crate::radiomap_cmd::load_with_radio(log, &a.engine)? } else { load(log, &a.engine)? };
     let name = log.file_name().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
     let mut rs = Vec::new();
     for &system in &a.systems {
-        let out = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?;
+        let out = pipeline::track(&ing.session, &opts(log, system))?;
         for strategy in &a.strategies {
             let st: Strategy = strategy.parse().map_err(anyhow::Error::msg)?;
             // A strategy short of its aid (no floor plan, no radio map) skips this log only.
@@ -110,7 +236,7 @@ fn runs_of(log: &Path, base: &TrackOptions, a: &EvaluateArgs, aids: krok_engine:
             }
             let track = crate::radiomap_cmd::correct_with(st, aids, &ing.session, out.track.clone())?;
             let ev = eval::evaluate(&track, &ing.session.checkpoints)?;
-            rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ing.session.checkpoints.clone(), eval: ev });
+            rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ing.session.checkpoints.clone(), eval: ev, fold: None });
             bar.inc(1);
         }
     }
@@ -188,12 +314,12 @@ fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-fn write_outputs(dir: &Path, runs: &[Run]) -> Result<()> {
+fn write_outputs(dir: &Path, runs: &[Run], folds_md: Option<&str>) -> Result<()> {
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let groups = evaluation::aggregate(runs);
     let write = |p: PathBuf, s: String| std::fs::write(&p, s).with_context(|| format!("writing {}", p.display()));
-    write(dir.join("report.md"), evaluation::markdown(&groups))?;
+    write(dir.join("report.md"), format!("{}{}", folds_md.unwrap_or(""), evaluation::markdown(&groups)))?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
     let json = serde_json::json!({ "groups": groups, "runs": runs });
     write(dir.join("report.json"), serde_json::to_string_pretty(&json)?)?;

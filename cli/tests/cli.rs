@@ -148,3 +148,33 @@ fn radiomap_build_then_eval_with_a_strategy() {
     let o = krok(&["eval", &c, "--strategy", "wifi"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--radio-map"));
 }
+
+#[test]
+fn evaluate_leave_one_trial_out_fits_on_the_other_trials() {
+    let d = krok_testdata::data_or_skip!();
+    let out = tmp("folds");
+    let logs = d.join("ipin2023/logs");
+    let o = krok(&["evaluate", logs.to_str().unwrap(), "--folds", "trial", "--systems", "b", "--out", out.to_str().unwrap()]);
+    let md = stdout(&o);
+    assert!(md.contains("## Leave one trial out"), "{md}");
+    // The five trials of ipin2023/logs, each held out once, then the pooled and the
+    // labelled in-sample rows.
+    for t in ["01", "04", "22", "25", "52"] {
+        assert!(md.contains(&format!("| trial {t} | 1 |")), "trial {t} missing:\n{md}");
+    }
+    assert!(md.contains("| **all, held out** | 5 |") && md.contains("in-sample (fitted on these logs)"), "{md}");
+    let csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (log, fold) = (0, header.iter().position(|h| *h == "fold").expect("fold column"));
+    for l in lines {
+        let f: Vec<&str> = l.split(',').collect();
+        let trial = &f[log][f[log].find("Trial").unwrap() + 5..][..2];
+        assert_eq!(f[fold], format!("trial {trial}"), "{l}");
+    }
+    // A grouping the logs cannot tell is a clear error naming it.
+    let o = krok(&["evaluate", logs.to_str().unwrap(), "--folds", "walker", "--out", out.to_str().unwrap()]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("walker"), "{err}");
+}

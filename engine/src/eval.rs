@@ -72,6 +72,28 @@ pub struct SegmentReport {
     pub floor_correct: Option<bool>,
 }
 
+/// Walked distance against the truth over the segments where the straight line between
+/// checkpoints is the distance walked: the track walked them straight (chord ≥
+/// [`STRAIGHT_CHORD_RATIO`] of its path) and on one floor. A turn between checkpoints makes
+/// the straight line a lower bound only, so such segments are left out, not scored short.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct DistanceCheck {
+    pub segments: usize,
+    /// Sum of step lengths over those segments.
+    pub measured_m: f64,
+    /// Sum of their straight checkpoint-to-checkpoint lengths.
+    pub truth_m: f64,
+    /// (measured − truth) / truth, %.
+    pub error_pct: f64,
+}
+
+/// A segment counts as walked straight when the track's chord over it is at least this
+/// share of its walked path (the same test step-length calibration uses).
+pub const STRAIGHT_CHORD_RATIO: f64 = crate::correct::calibrate::MIN_STRAIGHTNESS;
+/// Segments shorter than this (m) are left out of the distance check: the checkpoints' own
+/// placement error is a large share of them.
+pub const MIN_DISTANCE_SEGMENT_M: f64 = 2.0;
+
 /// The thesis-style summary of one track.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Evaluation {
@@ -90,6 +112,9 @@ pub struct Evaluation {
     pub ipin_score_m: Option<f64>,
     pub checkpoints: Vec<CheckpointError>,
     pub segments: Vec<SegmentReport>,
+    /// Walked distance against the truth on the straight, one-floor segments; `None` when
+    /// no segment qualifies.
+    pub distance: Option<DistanceCheck>,
 }
 
 /// Where a checkpoint is in the track's frame.
@@ -149,6 +174,7 @@ pub fn evaluate(track: &Track, checkpoints: &[Checkpoint]) -> Result<Evaluation,
     let steps = in_span.clone().count();
     let walked_m: f64 = in_span.filter_map(|p| p.step_length_m).sum();
     let end_error_m = rows.last().map_or(f64::NAN, |r| r.error_m);
+    let distance = distance_check(track, checkpoints, &segments);
     Ok(Evaluation {
         steps,
         walked_m,
@@ -159,7 +185,28 @@ pub fn evaluate(track: &Track, checkpoints: &[Checkpoint]) -> Result<Evaluation,
         ipin_score_m: ipin.and_then(|v| crate::stats::percentile(&v, 75.0)),
         checkpoints: rows,
         segments,
+        distance,
     })
+}
+
+/// [`DistanceCheck`] over the segments that qualify.
+fn distance_check(track: &Track, checkpoints: &[Checkpoint], segments: &[SegmentReport]) -> Option<DistanceCheck> {
+    let (mut n, mut measured, mut truth) = (0, 0.0, 0.0);
+    for g in segments {
+        let (a, b) = (&checkpoints[g.from], &checkpoints[g.to]);
+        let (Some(pa), Some(pb)) = (track.position_at(a.t), track.position_at(b.t)) else { continue };
+        let chord = (pb.0 - pa.0).hypot(pb.1 - pa.1);
+        let one_floor = match (a.floor, b.floor) {
+            (Some(x), Some(y)) => x == y,
+            _ => true,
+        };
+        if one_floor && g.truth_m >= MIN_DISTANCE_SEGMENT_M && g.measured_m > 0.0 && chord >= STRAIGHT_CHORD_RATIO * g.measured_m {
+            n += 1;
+            measured += g.measured_m;
+            truth += g.truth_m;
+        }
+    }
+    (n > 0).then(|| DistanceCheck { segments: n, measured_m: measured, truth_m: truth, error_pct: 100.0 * (measured - truth) / truth })
 }
 
 fn azimuth_deg(de: f64, dn: f64) -> f64 {
@@ -254,6 +301,34 @@ mod tests {
         assert!((ev.checkpoint_path_m - (7.0 + 58f64.sqrt())).abs() < 1e-12);
         // IPIN: P75 of [3 + 0, 4 + 15] = 3 + 0.75·16 = 15.
         assert!((ev.ipin_score_m.unwrap() - 15.0).abs() < 1e-12);
+        // Distance: both segments walked straight (one step each, chord = path), 1 m each
+        // against truths of 7 m and √58 m, all on floor 0.
+        let d = ev.distance.unwrap();
+        assert_eq!(d.segments, 2);
+        assert!((d.measured_m - 2.0).abs() < 1e-12 && (d.truth_m - (7.0 + 58f64.sqrt())).abs() < 1e-12);
+    }
+
+    #[test]
+    fn distance_check_leaves_out_turns_and_floor_changes() {
+        // 0→1: east 4 m then north 4 m (chord 5.66 of 8 walked: a turn, left out);
+        // 1→2: 3 m straight north, truth 3.3 m (scored: −9.09 %); 2→3: 2 m north but the
+        // truth changes floor (left out).
+        let tr = track(&[
+            (0.0, 0.0, 0.0, 0),
+            (1.0, 4.0, 0.0, 0),
+            (2.0, 4.0, 4.0, 0),
+            (3.0, 4.0, 7.0, 0),
+            (4.0, 4.0, 9.0, 0),
+        ]);
+        let mut tr = tr;
+        for (p, l) in tr.points.iter_mut().zip([None, Some(4.0), Some(4.0), Some(3.0), Some(2.0)]) {
+            p.step_length_m = l;
+        }
+        let cps = [local(0.0, 0.0, 0.0, Some(0)), local(2.0, 4.0, 4.0, Some(0)), local(3.0, 4.0, 7.3, Some(0)), local(4.0, 4.0, 9.0, Some(1))];
+        let d = evaluate(&tr, &cps).unwrap().distance.unwrap();
+        assert_eq!(d.segments, 1);
+        assert!((d.measured_m - 3.0).abs() < 1e-12 && (d.truth_m - 3.3).abs() < 1e-9);
+        assert!((d.error_pct - (-0.3 / 3.3 * 100.0)).abs() < 1e-9);
     }
 
     #[test]

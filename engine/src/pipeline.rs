@@ -66,6 +66,10 @@ pub struct TrackOptions {
     pub declination: Declination,
     /// Where the up direction (for vertical acceleration and the compass) comes from.
     pub attitude: AttitudeMode,
+    /// The walker's height, metres: scales the step-length model
+    /// ([`crate::step_length::height_scale`]); `None` is a walker of the reference height.
+    #[serde(default)]
+    pub walker_height_m: Option<f64>,
 }
 
 impl Default for TrackOptions {
@@ -79,6 +83,7 @@ impl Default for TrackOptions {
             heading: HeadingParams::default(),
             declination: Declination::Auto,
             attitude: AttitudeMode::default(),
+            walker_height_m: None,
         }
     }
 }
@@ -265,6 +270,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
 
     // Step lengths and headings; drop steps before the start.
     let typical = typical_period(&step_times);
+    let stature = crate::step_length::height_scale(opts.walker_height_m);
     let mut out_steps = Vec::with_capacity(step_times.len());
     let mut before = 0;
     let idx_at = |t: f64| imu.t.partition_point(|&x| x < t).min(imu.t.len().saturating_sub(1));
@@ -278,7 +284,8 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
             before += 1;
             continue;
         }
-        let len = opts.step_length.length(&StepFeatures { period_s: period, accel_range: ranges[i] });
+        let len = (stature * opts.step_length.length(&StepFeatures { period_s: period, accel_range: ranges[i] }))
+            .clamp(crate::step_length::LENGTH_RANGE_M.0, crate::step_length::LENGTH_RANGE_M.1);
         let lo = idx_at(prev.map_or(t - period, |p| p.max(t - 1.0)));
         let hi = idx_at(t) + 1;
         out_steps.push(Step {

@@ -53,6 +53,20 @@ impl StepLengthModel {
     }
 }
 
+/// The stature the model's constants are for (an adult of unknown height). Step length
+/// grows with leg length, i.e. with stature (at a given cadence, ≈ 0.41–0.45 × height in
+/// gait studies), so a walker of known height `h` gets the model's lengths × h / 1.75.
+pub const REFERENCE_HEIGHT_M: f64 = 1.75;
+/// Heights outside this range (m) are taken for a mistake and ignored.
+pub const PLAUSIBLE_HEIGHT_M: (f64, f64) = (1.0, 2.3);
+
+/// The factor a walker's height puts on the model's step lengths (1 when unknown).
+pub fn height_scale(height_m: Option<f64>) -> f64 {
+    height_m
+        .filter(|h| (PLAUSIBLE_HEIGHT_M.0..=PLAUSIBLE_HEIGHT_M.1).contains(h))
+        .map_or(1.0, |h| h / REFERENCE_HEIGHT_M)
+}
+
 /// Least-squares fit of `L = a + b·f` to (frequency, length) pairs, as the thesis did per
 /// walker. `None` with fewer than two distinct frequencies.
 pub fn fit_linear(samples: &[(f64, f64)]) -> Option<StepLengthModel> {
@@ -89,6 +103,14 @@ mod tests {
         let m = StepLengthModel::Weinberg { k: 0.5 };
         let l = m.length(&StepFeatures { period_s: 0.5, accel_range: 16.0 });
         assert!((l - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn height_scales_relative_to_the_reference_and_ignores_nonsense() {
+        assert_eq!(height_scale(None), 1.0);
+        assert!((height_scale(Some(1.86)) - 1.86 / 1.75).abs() < 1e-12);
+        assert_eq!(height_scale(Some(186.0)), 1.0, "centimetres are not metres");
+        assert_eq!(height_scale(Some(0.0)), 1.0);
     }
 
     #[test]

@@ -4,7 +4,7 @@ use crate::geodesy::Geodetic;
 use serde::{Deserialize, Serialize};
 
 /// Which of the thesis's two systems produced the track.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum System {
     /// Compass + gyro complementary filter; Android step detector when the log has it.

@@ -126,7 +126,7 @@ async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &Evaluatio
             // The same (cached) track and correction as `GET …/track?strategy=`.
             let (ses, _, c) = compute::corrected(state, &rec, Some(system), s).await?;
             let ev = eval::evaluate(&c.track, &ses.checkpoints).map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
-            out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: ev });
+            out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: ev, fold: None });
         }
     }
     Ok(out)

@@ -25,11 +25,26 @@ pub struct StepCalibration {
     pub true_distance_m: f64,
 }
 
+/// A stretch of a walk with a known true length: `steps` detected steps whose step
+/// frequencies sum to `sum_freq_hz`, `pdr_m` long by the model, `truth_m` in fact.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Stretch {
+    pub steps: f64,
+    pub sum_freq_hz: f64,
+    pub pdr_m: f64,
+    pub truth_m: f64,
+}
+
 /// Fit from `anchors` (t, east, north) of known positions along `pts` (the PDR track).
 /// Anchors closer than `min_pair_m` to the previous one used are skipped (GNSS fixes 1 s
 /// apart measure noise, not distance: use ~15 m; checkpoints: 0). `None` without a usable
 /// stretch.
 pub fn calibrate(pts: &[TrackPoint], anchors: &[(f64, f64, f64)], min_pair_m: f64) -> Option<StepCalibration> {
+    fit(&stretches(pts, anchors, min_pair_m))
+}
+
+/// The stretches of known length along `pts` (see [`calibrate`]).
+pub fn stretches(pts: &[TrackPoint], anchors: &[(f64, f64, f64)], min_pair_m: f64) -> Vec<Stretch> {
     let mut kept: Vec<(f64, f64, f64)> = Vec::with_capacity(anchors.len());
     for &a in anchors {
         if kept.last().is_none_or(|k: &(f64, f64, f64)| (a.1 - k.1).hypot(a.2 - k.2) >= min_pair_m) {
@@ -40,8 +55,9 @@ pub fn calibrate(pts: &[TrackPoint], anchors: &[(f64, f64, f64)], min_pair_m: f6
     // Per stretch: steps n, Σ f, PDR length, true length. A stretch is a run of consecutive
     // anchor pairs each walked straight (PDR chord / path ≥ MIN_STRAIGHTNESS, so the true
     // chord is the true distance), closed once its true length reaches MIN_SEGMENT_M.
-    let mut rows: Vec<(f64, f64, f64, f64)> = Vec::new();
-    let mut acc = (0.0, 0.0, 0.0, 0.0);
+    let mut rows: Vec<Stretch> = Vec::new();
+    let zero = Stretch { steps: 0.0, sum_freq_hz: 0.0, pdr_m: 0.0, truth_m: 0.0 };
+    let mut acc = zero;
     for w in anchors.windows(2) {
         let (s, a) = (w[0], w[1]);
         let seg: Vec<&TrackPoint> = pts.iter().filter(|p| p.t > s.0 && p.t <= a.0).collect();
@@ -64,24 +80,31 @@ pub fn calibrate(pts: &[TrackPoint], anchors: &[(f64, f64, f64)], min_pair_m: f6
             _ => 0.0,
         };
         if n < 3.0 || path <= 0.0 || chord / path < MIN_STRAIGHTNESS {
-            acc = (0.0, 0.0, 0.0, 0.0); // a turn or a stop breaks the stretch
+            acc = zero; // a turn or a stop breaks the stretch
             continue;
         }
         let truth = (a.1 - s.1).hypot(a.2 - s.2);
-        acc = (acc.0 + n, acc.1 + sum_f, acc.2 + path, acc.3 + truth);
-        if acc.3 >= MIN_SEGMENT_M {
+        acc = Stretch { steps: acc.steps + n, sum_freq_hz: acc.sum_freq_hz + sum_f, pdr_m: acc.pdr_m + path, truth_m: acc.truth_m + truth };
+        if acc.truth_m >= MIN_SEGMENT_M {
             rows.push(acc);
-            acc = (0.0, 0.0, 0.0, 0.0);
+            acc = zero;
         }
     }
+    rows
+}
+
+/// Fit a calibration to stretches: the scale true / PDR over them all, and `L = a + b·f`
+/// by least squares (truth_j = a·n_j + b·F_j) when their paces differ enough to separate a
+/// and b. `None` without a stretch.
+pub fn fit(rows: &[Stretch]) -> Option<StepCalibration> {
     if rows.is_empty() {
         return None;
     }
-    let pdr: f64 = rows.iter().map(|r| r.2).sum();
-    let truth: f64 = rows.iter().map(|r| r.3).sum();
-    // Least squares truth_j = a·n_j + b·F_j.
+    let pdr: f64 = rows.iter().map(|r| r.pdr_m).sum();
+    let truth: f64 = rows.iter().map(|r| r.truth_m).sum();
     let (mut snn, mut snf, mut sff, mut snt, mut sft) = (0.0, 0.0, 0.0, 0.0, 0.0);
-    for &(n, f, _, t) in &rows {
+    for r in rows {
+        let (n, f, t) = (r.steps, r.sum_freq_hz, r.truth_m);
         snn += n * n;
         snf += n * f;
         sff += f * f;

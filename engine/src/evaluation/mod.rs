@@ -3,6 +3,7 @@
 //! server's evaluation jobs produce the runs and write the outputs.
 
 mod aggregate;
+pub mod folds;
 mod plots;
 mod svg;
 mod tables;
@@ -28,6 +29,9 @@ pub struct Run {
     #[serde(skip)]
     pub checkpoints: Vec<Checkpoint>,
     pub eval: Evaluation,
+    /// The group the run was held out in, under leave-one-group-out evaluation.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fold: Option<String>,
 }
 
 impl Run {

@@ -81,14 +81,14 @@ pub fn markdown(groups: &[Group]) -> String {
 /// One CSV row per run.
 pub fn runs_csv(runs: &[Run]) -> String {
     let mut out = String::from(
-        "log,strategy,system,steps,walked_m,end_error_m,end_error_pct,mean_m,median_m,p75_m,p95_m,rmse_m,ipin_score_m,checkpoints\n",
+        "log,strategy,system,steps,walked_m,end_error_m,end_error_pct,mean_m,median_m,p75_m,p95_m,rmse_m,ipin_score_m,checkpoints,distance_error_pct,fold\n",
     );
     for r in runs {
         let e = &r.eval;
-        let log = if r.log.contains([',', '"']) { format!("\"{}\"", r.log.replace('"', "\"\"")) } else { r.log.clone() };
+        let log = csv_field(&r.log);
         let _ = writeln!(
             out,
-            "{log},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{}",
+            "{log},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{}",
             r.strategy,
             r.system,
             e.steps,
@@ -101,8 +101,15 @@ pub fn runs_csv(runs: &[Run]) -> String {
             e.errors.p95,
             e.errors.rmse,
             e.ipin_score_m.map_or(String::new(), |v| format!("{v:.3}")),
-            e.checkpoints.len()
+            e.checkpoints.len(),
+            e.distance.map_or(String::new(), |d| format!("{:.3}", d.error_pct)),
+            r.fold.as_deref().map(csv_field).unwrap_or_default()
         );
     }
     out
+}
+
+/// A CSV field, quoted when it holds a comma or a quote.
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"']) { format!("\"{}\"", s.replace('"', "\"\"")) } else { s.to_string() }
 }
