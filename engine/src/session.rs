@@ -22,15 +22,19 @@ pub enum Format {
     Gnsslogger,
     /// Sensor Logger (tszheichoi) zip or folder of CSV files.
     Sensorlogger,
+    /// Oxford Step Counter recordings: headerless `accelerometer.csv` and the foot-contact
+    /// truth `stepcounter.csv`.
+    Oxford,
 }
 
 impl Format {
-    pub const ALL: [Format; 5] = [
+    pub const ALL: [Format; 6] = [
         Format::Native,
         Format::Msft,
         Format::Ipin,
         Format::Gnsslogger,
         Format::Sensorlogger,
+        Format::Oxford,
     ];
 
     pub fn name(self) -> &'static str {
@@ -40,6 +44,7 @@ impl Format {
             Format::Ipin => "ipin",
             Format::Gnsslogger => "gnsslogger",
             Format::Sensorlogger => "sensorlogger",
+            Format::Oxford => "oxford",
         }
     }
 }
@@ -51,7 +56,8 @@ impl std::str::FromStr for Format {
             .into_iter()
             .find(|f| f.name().eq_ignore_ascii_case(s))
             .ok_or_else(|| {
-                format!("unknown format `{s}` (expected native, msft, ipin, gnsslogger or sensorlogger)")
+                let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
+                format!("unknown format `{s}` (expected one of {})", names.join(", "))
             })
     }
 }
@@ -203,6 +209,9 @@ pub struct Session {
     pub wifi: Vec<WifiScan>,
     pub ble: Vec<BleReading>,
     pub checkpoints: Vec<Checkpoint>,
+    /// Ground-truth step times (a foot-contact device, the simulator's per-step truth), on
+    /// the session clock; empty when the log has none.
+    pub true_steps: Vec<f64>,
 }
 
 /// Anything with a session-clock time.
@@ -259,6 +268,9 @@ impl Session {
         sort_dedup(&mut self.wifi, &mut c);
         sort_dedup(&mut self.ble, &mut c);
         sort_dedup(&mut self.checkpoints, &mut c);
+        // Two feet can touch down in one foot-contact line: equal true step times are two
+        // steps, so they are sorted but never de-duplicated.
+        self.true_steps.sort_by(f64::total_cmp);
         c
     }
 

@@ -69,6 +69,9 @@ pub(crate) fn sniff(data: &[u8]) -> Option<Format> {
         {
             return Some(Format::Gnsslogger);
         }
+        if super::oxford::sniff_line(line) {
+            return Some(Format::Oxford);
+        }
         // CSV with a header row: the first non-blank line decides.
         split_csv(line, b',', &mut fields);
         let has = |n: &str| fields.iter().any(|f| trim(f).eq_ignore_ascii_case(n.as_bytes()));
@@ -84,7 +87,7 @@ pub(crate) fn sniff(data: &[u8]) -> Option<Format> {
 }
 
 fn is_folder_format(f: Format) -> bool {
-    matches!(f, Format::Native | Format::Sensorlogger)
+    matches!(f, Format::Native | Format::Sensorlogger | Format::Oxford)
 }
 
 /// What to parse: the format and the indices of the files that hold it.
@@ -95,7 +98,8 @@ pub(crate) struct Detected {
 
 pub(crate) const LOOKED_FOR: &str = "looked for MSFT path lines (`unix_ms<TAB>TYPE_…`), IPIN GetSensorData lines \
 (`% … GetSensorData` header, `ACCE;…`), GnssLogger records (`# Header Description`, `# Fix,…`, `Fix,…`), native CSV \
-files (a `timestamp_ns` header column) and Sensor Logger CSV files (a `time,seconds_elapsed` header)";
+files (a `timestamp_ns` header column), Sensor Logger CSV files (a `time,seconds_elapsed` header) and Oxford Step Counter \
+files (headerless `timestamp_ns,accuracy,x,y,z` / `timestamp_ns,left,right`)";
 
 /// Pick the format of the input. Folder formats take every file (their parsers skip and
 /// count the files they do not know); a single-file format takes its one file.
@@ -103,6 +107,9 @@ pub(crate) fn detect(files: &[LogFile<'_>]) -> Result<Detected, IngestError> {
     let kinds: Vec<Option<Format>> = files.iter().map(|f| sniff(&f.data)).collect();
     let count = |fmt: Format| kinds.iter().filter(|k| **k == Some(fmt)).count();
     let (native, sl) = (count(Format::Native), count(Format::Sensorlogger));
+    if native + sl == 0 && count(Format::Oxford) > 0 {
+        return Ok(Detected { format: Format::Oxford, files: (0..files.len()).collect() });
+    }
     if native + sl > 0 {
         // A folder of CSVs; if both kinds appear, the one with more files wins (the other's
         // files are then skipped as unknown).
@@ -168,6 +175,7 @@ mod tests {
         assert_eq!(sniff(b"\xEF\xBB\xBFtimestamp_ns,x,y,z\n1,2,3,4\n"), Some(Format::Native));
         assert_eq!(sniff(b"time,seconds_elapsed,z,y,x\n1,0,1,2,3\n"), Some(Format::Sensorlogger));
         assert_eq!(sniff(b"version,device name,recording epoch time,platform\n"), Some(Format::Sensorlogger));
+        assert_eq!(sniff(b"263239144953734,2,1.9400482,5.161789,10.162003\n"), Some(Format::Oxford));
         assert_eq!(sniff(b"hello,world\n"), None);
         assert_eq!(sniff(b"\x00\x01\x02garbage\xff"), None);
         assert_eq!(sniff(b""), None);

@@ -10,6 +10,7 @@ mod ipin;
 mod lines;
 mod msft;
 mod native;
+mod oxford;
 mod report;
 mod rotation;
 mod sensorlogger;
@@ -101,6 +102,7 @@ pub fn ingest(input: LogInput<'_>, opts: &IngestOptions) -> Result<Ingested, Ing
         match format {
             Format::Native => native::parse(&picked, &mut session, &mut sink)?,
             Format::Sensorlogger => sensorlogger::parse(&picked, &mut session, &mut sink)?,
+            Format::Oxford => oxford::parse(&picked, &mut session, &mut sink)?,
             Format::Msft | Format::Ipin | Format::Gnsslogger => {
                 for f in picked {
                     sink.report.files.push(f.name.clone());
@@ -151,6 +153,7 @@ fn stream_counts(s: &Session) -> std::collections::BTreeMap<String, u64> {
         ("wifi", s.wifi.len()),
         ("ble", s.ble.len()),
         ("checkpoints", s.checkpoints.len()),
+        ("true_steps", s.true_steps.len()),
     ];
     all.into_iter().filter(|(_, n)| *n > 0).map(|(k, n)| (k.to_string(), n as u64)).collect()
 }

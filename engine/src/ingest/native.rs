@@ -12,8 +12,10 @@ use crate::session::{
 };
 use nalgebra::Vector3;
 
-const SENSORS: [&str; 10] =
-    ["accelerometer", "gyroscope", "magnetometer", "pressure", "orientation", "stepdetector", "wifi", "ble", "gnss", "checkpoints"];
+const SENSORS: [&str; 11] = [
+    "accelerometer", "gyroscope", "magnetometer", "pressure", "orientation", "stepdetector", "wifi", "ble", "gnss", "checkpoints",
+    "truth",
+];
 
 pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>) -> Result<(), IngestError> {
     // All files of one folder must share the session-start prefix (the spec's rule): two
@@ -55,6 +57,10 @@ fn known_columns(sensor: &str) -> &'static [&'static str] {
         "pressure" => &["timestamp_ns", "pressure_hpa"],
         "orientation" => &["timestamp_ns", "azimuth_deg", "pitch_deg", "roll_deg"],
         "stepdetector" => &["timestamp_ns", "value"],
+        // The simulator's per-step truth: only the step times are read.
+        "truth" => &[
+            "timestamp_ns", "step", "east_m", "north_m", "up_m", "floor", "heading_deg", "step_length_m", "period_s", "terrain",
+        ],
         "wifi" => &["timestamp_ns", "bssid", "rssi_dbm", "ssid", "frequency_mhz", "age_ms"],
         "ble" => &["timestamp_ns", "mac", "rssi_dbm", "uuid", "major", "minor", "tx_power_dbm"],
         "gnss" => &[
@@ -130,6 +136,10 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_
         }
         "stepdetector" => tb.rows(sink, |f| {
             s.step_events.push(c.ns_to_s(f, ts)?);
+            Ok(true)
+        }),
+        "truth" => tb.rows(sink, |f| {
+            s.true_steps.push(c.ns_to_s(f, ts)?);
             Ok(true)
         }),
         "wifi" => {

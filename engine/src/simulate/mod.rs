@@ -8,7 +8,8 @@
 //! Files (prefix `YYYY-MM-DD--HH-MM-SS-`, the session start in UTC; see docs/native-format.md):
 //! `accelerometer`, `gyroscope`, `magnetometer`, `pressure`, `orientation`, `stepdetector`,
 //! `checkpoints`, `gnss` (outdoor scenarios), and the ground truth `truth` (per step) and
-//! `truthpose` (10 Hz pose, attitude and gyro bias), which ingest skips.
+//! `truthpose` (10 Hz pose, attitude and gyro bias). Ingest reads the step times of `truth`
+//! (`Session::true_steps`) and skips `truthpose`.
 
 mod baro;
 mod csv;
