@@ -3,7 +3,7 @@
 use crate::logfile::{EngineArgs, load};
 use anyhow::{Context, Result};
 use clap::Args;
-use krok_engine::eval::{self, Evaluation};
+use krok_engine::eval::{self, Evaluation, StepCount};
 use krok_engine::pipeline;
 use krok_engine::stats::Summary;
 use serde::Serialize;
@@ -24,8 +24,25 @@ pub struct EvalArgs {
 #[derive(Serialize)]
 struct LogResult {
     log: String,
+    /// Against the checkpoints; absent for a log without them (step truth only).
     #[serde(flatten)]
-    eval: Evaluation,
+    eval: Option<Evaluation>,
+    /// Detected vs true steps, where the log has step truth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    step_count: Option<StepCount>,
+    /// The pipeline's warnings (e.g. motion but no steps).
+    warnings: Vec<String>,
+}
+
+/// Step counts over every log with step truth.
+#[derive(Serialize)]
+struct StepCountSummary {
+    logs: usize,
+    detected: usize,
+    truth: usize,
+    /// Mean and largest |error_pct| over the logs.
+    mean_abs_error_pct: f64,
+    max_abs_error_pct: f64,
 }
 
 #[derive(Serialize)]
@@ -35,6 +52,8 @@ struct Report {
     logs: Vec<LogResult>,
     /// Over every scored checkpoint of every log.
     all_checkpoints: Option<Summary>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    all_steps: Option<StepCountSummary>,
 }
 
 pub fn run(a: &EvalArgs) -> Result<()> {
@@ -45,13 +64,41 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let mut logs = Vec::new();
     for path in &a.logs {
         let ing = load(path, &a.engine)?;
-        let out = pipeline::track(&ing.session, &opts).with_context(|| path.display().to_string())?;
-        let track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| path.display().to_string())?;
-        let ev = eval::evaluate(&track, &ing.session.checkpoints).with_context(|| path.display().to_string())?;
-        logs.push(LogResult { log: path.display().to_string(), eval: ev });
+        let ctx = || path.display().to_string();
+        let s = &ing.session;
+        // A log with step truth and no checkpoints (Oxford) is scored on its steps alone,
+        // from the accelerometer: it needs neither a heading source nor a start.
+        let r = if s.checkpoints.is_empty() && !s.true_steps.is_empty() {
+            let st = pipeline::steps(s, &opts).with_context(ctx)?;
+            LogResult { log: ctx(), eval: None, step_count: eval::step_count(&st.times, &s.true_steps), warnings: st.warnings }
+        } else {
+            let out = pipeline::track(s, &opts).with_context(ctx)?;
+            let step_count = eval::step_count(&out.diagnostics.step_times, &s.true_steps);
+            let track = crate::radiomap_cmd::apply(&a.engine, aids, s, out.track).with_context(ctx)?;
+            let ev = eval::evaluate(&track, &s.checkpoints).with_context(ctx)?;
+            LogResult { log: ctx(), eval: Some(ev), step_count, warnings: out.diagnostics.warnings }
+        };
+        for w in &r.warnings {
+            eprintln!("krok: warning: {}: {w}", r.log);
+        }
+        logs.push(r);
     }
-    let all: Vec<f64> = logs.iter().flat_map(|l| l.eval.checkpoints.iter().map(|c| c.error_m)).collect();
-    let report = Report { system: opts.system.to_string(), strategy: a.engine.strategy.to_string(), all_checkpoints: Summary::of(&all), logs };
+    let all: Vec<f64> = logs.iter().flat_map(|l| l.eval.iter().flat_map(|e| e.checkpoints.iter().map(|c| c.error_m))).collect();
+    let counts: Vec<&StepCount> = logs.iter().filter_map(|l| l.step_count.as_ref()).collect();
+    let all_steps = (!counts.is_empty()).then(|| StepCountSummary {
+        logs: counts.len(),
+        detected: counts.iter().map(|c| c.detected).sum(),
+        truth: counts.iter().map(|c| c.truth).sum(),
+        mean_abs_error_pct: counts.iter().map(|c| c.error_pct.abs()).sum::<f64>() / counts.len() as f64,
+        max_abs_error_pct: counts.iter().map(|c| c.error_pct.abs()).fold(0.0, f64::max),
+    });
+    let report = Report {
+        system: opts.system.to_string(),
+        strategy: a.engine.strategy.to_string(),
+        all_checkpoints: Summary::of(&all),
+        all_steps,
+        logs,
+    };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -62,8 +109,17 @@ pub fn run(a: &EvalArgs) -> Result<()> {
 
 fn print_text(r: &Report) {
     for l in &r.logs {
-        let e = &l.eval;
         println!("{} (system {}, strategy {})", l.log, r.system, r.strategy);
+        if let Some(c) = &l.step_count {
+            println!(
+                "  steps detected {} of {} true ({:+}, {:+.2} %) over t {:.2}–{:.2}",
+                c.detected, c.truth, c.error, c.error_pct, c.from_t, c.to_t
+            );
+        }
+        for w in &l.warnings {
+            println!("  warning: {w}");
+        }
+        let Some(e) = &l.eval else { continue };
         println!(
             "  steps {}  walked {:.2} m  (checkpoint path {:.2} m)  end-point error {:.2} m ({:.2} %)",
             e.steps, e.walked_m, e.checkpoint_path_m, e.end_error_m, e.end_error_pct
@@ -106,6 +162,12 @@ fn print_text(r: &Report) {
     if r.logs.len() > 1 {
         if let Some(s) = &r.all_checkpoints {
             print_summary(&format!("all {} logs", r.logs.len()), s);
+        }
+        if let Some(s) = &r.all_steps {
+            println!(
+                "steps over {} logs with step truth: detected {} of {} true; |error| mean {:.2} %, max {:.2} %",
+                s.logs, s.detected, s.truth, s.mean_abs_error_pct, s.max_abs_error_pct
+            );
         }
     }
 }

@@ -7,6 +7,7 @@ use krok_engine::attitude::AttitudeMode;
 use krok_engine::correct::Strategy;
 use krok_engine::pipeline::{Start, TrackOptions};
 use krok_engine::step_length::StepLengthModel;
+use krok_engine::steps::StepDetector;
 use krok_engine::{Format, System};
 use std::path::{Path, PathBuf};
 
@@ -34,6 +35,10 @@ pub struct EngineArgs {
     /// Attitude filter for System B: ahrs (default), ahrs-rest-bias, madgwick (the thesis's) or lowpass.
     #[arg(long, default_value = "ahrs")]
     pub attitude: AttitudeMode,
+    /// System B's step detector: adaptive (default: gait rhythm and the signal's own
+    /// amplitude) or thesis (the thesis's fixed 1.8 m/s² peak/valley detector).
+    #[arg(long, default_value = "adaptive")]
+    pub step_detector: StepDetector,
     /// Make the first malformed line fatal instead of skipping it.
     #[arg(long)]
     pub strict: bool,
@@ -78,7 +83,14 @@ impl EngineArgs {
             },
             m => bail!("unknown step model `{m}` (expected linear or weinberg)"),
         };
-        Ok(TrackOptions { system: self.system, start: self.start, step_length, attitude: self.attitude, ..TrackOptions::default() })
+        Ok(TrackOptions {
+            system: self.system,
+            start: self.start,
+            step_length,
+            attitude: self.attitude,
+            step_detector: self.step_detector,
+            ..TrackOptions::default()
+        })
     }
 }
 

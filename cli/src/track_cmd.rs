@@ -71,6 +71,9 @@ fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
     let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
+    for w in &out.diagnostics.warnings {
+        eprintln!("krok: warning: {}: {w}", log.display());
+    }
     let mut out = out;
     out.track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| log.display().to_string())?;
     tracing::info!(log = %log.display(), steps = out.track.steps(), distance_m = out.track.distance_m(), "track made");

@@ -92,6 +92,44 @@ pub struct Evaluation {
     pub segments: Vec<SegmentReport>,
 }
 
+/// Detected against true steps over the span the truth covers (thesis-free: works for a log
+/// without checkpoints).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct StepCount {
+    /// Detected steps within `from_t..=to_t`.
+    pub detected: usize,
+    /// True steps (all of them lie within the span).
+    pub truth: usize,
+    /// detected − truth.
+    pub error: i64,
+    /// 100 · error / truth.
+    pub error_pct: f64,
+    /// The span: the first true step minus one median true step interval to the last plus
+    /// one, so that a detection a fraction of a step from its heel strike still counts.
+    pub from_t: f64,
+    pub to_t: f64,
+}
+
+/// Count `detected` step times against `truth` (sorted step times); `None` without truth.
+pub fn step_count(detected: &[f64], truth: &[f64]) -> Option<StepCount> {
+    let (&first, &last) = (truth.first()?, truth.last()?);
+    let mut gaps: Vec<f64> = truth.windows(2).map(|w| w[1] - w[0]).filter(|d| *d > 0.0).collect();
+    gaps.sort_by(f64::total_cmp);
+    // One step's margin; 0.5 s (a step at 2 Hz) when the truth has a single step.
+    let margin = gaps.get(gaps.len() / 2).copied().unwrap_or(0.5).min(1.0);
+    let (from_t, to_t) = (first - margin, last + margin);
+    let n = detected.iter().filter(|&&t| t >= from_t && t <= to_t).count();
+    let error = n as i64 - truth.len() as i64;
+    Some(StepCount {
+        detected: n,
+        truth: truth.len(),
+        error,
+        error_pct: 100.0 * error as f64 / truth.len() as f64,
+        from_t,
+        to_t,
+    })
+}
+
 /// Where a checkpoint is in the track's frame.
 pub fn checkpoint_in_frame(track: &Track, cp: &Checkpoint, index: usize) -> Result<(f64, f64), EvalError> {
     match cp.pos {
@@ -291,6 +329,21 @@ mod tests {
         assert_eq!(b.floor_correct, Some(false));
         // RMSE (ATE) over the checkpoints: sqrt((9 + 16) / 2).
         assert!((ev.errors.rmse - 12.5f64.sqrt()).abs() < 1e-12);
+    }
+
+    #[test]
+    fn step_count_over_the_truth_span() {
+        // Truth every 0.5 s from 10 to 14.5 (10 steps); detections 0.1 s late, one missed,
+        // plus two far outside the span (9.0 and 16.0) that are not counted.
+        let truth: Vec<f64> = (0..10).map(|i| 10.0 + 0.5 * i as f64).collect();
+        let mut det: Vec<f64> = truth.iter().map(|t| t + 0.1).filter(|t| (*t - 12.1).abs() > 1e-9).collect();
+        det.extend([9.0, 16.0]);
+        det.sort_by(f64::total_cmp);
+        let c = step_count(&det, &truth).unwrap();
+        assert_eq!((c.detected, c.truth, c.error), (9, 10, -1));
+        assert!((c.error_pct + 10.0).abs() < 1e-12);
+        assert!((c.from_t - 9.5).abs() < 1e-12 && (c.to_t - 15.0).abs() < 1e-12);
+        assert_eq!(step_count(&det, &[]), None);
     }
 
     #[test]

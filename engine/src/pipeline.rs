@@ -10,7 +10,7 @@ use crate::heading::{self, HeadingParams};
 use crate::height::{self, HeightParams, HeightSeries};
 use crate::session::{CheckpointPos, Session};
 use crate::step_length::{StepFeatures, StepLengthModel};
-use crate::steps::{self, DetectorParams};
+use crate::steps::{self, AdaptiveParams, DetectorParams, StepDetector, StepSignal};
 use crate::track::{Frame, System, Track, TrackPoint};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -60,7 +60,10 @@ pub struct TrackOptions {
     pub system: System,
     pub start: Start,
     pub step_length: StepLengthModel,
+    /// System B's step detector, and the parameters of each.
+    pub step_detector: StepDetector,
     pub detector: DetectorParams,
+    pub adaptive: AdaptiveParams,
     pub height: HeightParams,
     pub heading: HeadingParams,
     pub declination: Declination,
@@ -74,7 +77,9 @@ impl Default for TrackOptions {
             system: System::B,
             start: Start::FirstCheckpoint,
             step_length: StepLengthModel::default(),
+            step_detector: StepDetector::default(),
             detector: DetectorParams::default(),
+            adaptive: AdaptiveParams::default(),
             height: HeightParams::default(),
             heading: HeadingParams::default(),
             declination: Declination::Auto,
@@ -107,6 +112,11 @@ pub struct Diagnostics {
     pub heading_source: &'static str,
     pub declination_deg: Option<f64>,
     pub has_barometer: bool,
+    /// What the user should know about this track (e.g. motion but no steps detected).
+    pub warnings: Vec<String>,
+    /// Every detected step's time, before the start too (for step-count evaluation).
+    #[serde(skip)]
+    pub step_times: Vec<f64>,
 }
 
 /// A track and how it was made.
@@ -226,11 +236,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         if opts.system == System::A && !session.step_events.is_empty() {
             (session.step_events.clone(), vec![f64::NAN; session.step_events.len()], "android step detector")
         } else {
-            let vert = vertical_accel(&imu, &att.up);
-            let sos = crate::dsp::step_bandpass(imu.fs).map_err(|e| PipelineError::Filter(e.to_string()))?;
-            let filtered = crate::dsp::sosfiltfilt(&sos, &vert).map_err(|e| PipelineError::Filter(e.to_string()))?;
-            let det = steps::detect(&imu.t, &filtered, &opts.detector);
-            (det.iter().map(|s| s.t).collect(), det.iter().map(|s| s.range).collect(), "krok peak/valley detector")
+            detect_steps(&imu, &att, opts)?
         };
 
     // Heading per sample.
@@ -299,6 +305,13 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         step_length_m: None,
     };
     let points = dead_reckoning::integrate(start_point, &out_steps);
+    let mut warnings = step_warnings(&imu, &step_times, step_source);
+    if !step_times.is_empty() && before == step_times.len() {
+        warnings.push(format!(
+            "all {} detected steps are before the start (t = {:.2}): the track stays at its start",
+            before, org.t
+        ));
+    }
     let track = Track {
         system: opts.system,
         frame: org.frame,
@@ -317,9 +330,84 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
             heading_source,
             declination_deg: decl,
             has_barometer: has_baro,
+            warnings,
+            step_times,
         },
         track,
     })
+}
+
+/// Steps detected by System B's detector: times, peak-to-valley ranges, the source's name.
+fn detect_steps(
+    imu: &ImuSeries,
+    att: &attitude::AttitudeSeries,
+    opts: &TrackOptions,
+) -> Result<(Vec<f64>, Vec<f64>, &'static str), PipelineError> {
+    let filt = |e: crate::dsp::FilterError| PipelineError::Filter(e.to_string());
+    let vert = vertical_accel(imu, &att.up);
+    let sos = crate::dsp::step_bandpass(imu.fs).map_err(filt)?;
+    let filtered = crate::dsp::sosfiltfilt(&sos, &vert).map_err(filt)?;
+    let det = match opts.step_detector {
+        StepDetector::Thesis => steps::detect(&imu.t, &filtered, &opts.detector),
+        StepDetector::Adaptive => {
+            let x = match opts.adaptive.signal {
+                StepSignal::Vertical => vert,
+                StepSignal::Magnitude => {
+                    let m: Vec<f64> = imu.acc.iter().map(|a| a.norm()).collect();
+                    let g = m.iter().sum::<f64>() / m.len().max(1) as f64;
+                    m.into_iter().map(|v| v - g).collect()
+                }
+            };
+            steps::adaptive::detect(&imu.t, imu.fs, &x, &filtered, &opts.adaptive).map_err(filt)?
+        }
+    };
+    let source = match opts.step_detector {
+        StepDetector::Thesis => "krok peak/valley detector",
+        StepDetector::Adaptive => "krok adaptive detector",
+    };
+    Ok((det.iter().map(|s| s.t).collect(), det.iter().map(|s| s.range).collect(), source))
+}
+
+/// RMS of the acceleration magnitude's deviation from its mean above which a phone with no
+/// steps is said to have moved, m/s²: well above a still phone's noise (~0.02–0.05), below
+/// the gentlest walk's swing.
+const MOVED_RMS: f64 = 0.2;
+
+/// Warnings about the steps: none detected although the accelerometer moved, or none at all.
+fn step_warnings(imu: &ImuSeries, step_times: &[f64], source: &str) -> Vec<String> {
+    if !step_times.is_empty() {
+        return Vec::new();
+    }
+    let m: Vec<f64> = imu.acc.iter().map(|a| a.norm()).collect();
+    let mean = m.iter().sum::<f64>() / m.len().max(1) as f64;
+    let rms = (m.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / m.len().max(1) as f64).sqrt();
+    let secs = imu.t.last().zip(imu.t.first()).map_or(0.0, |(b, a)| b - a);
+    if rms >= MOVED_RMS {
+        vec![format!(
+            "no steps detected ({source}) although the accelerometer moved (RMS {rms:.2} m/s² over {secs:.0} s): the track stays at its start"
+        )]
+    } else {
+        vec![format!("no steps detected ({source}): the phone barely moved (RMS {rms:.2} m/s² over {secs:.0} s)")]
+    }
+}
+
+/// Steps alone, from the accelerometer (no heading source or start needed): for step
+/// counting on accelerometer-only logs such as the Oxford recordings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepsOutput {
+    pub times: Vec<f64>,
+    pub source: &'static str,
+    pub warnings: Vec<String>,
+}
+
+/// Detect System B's steps of a session (options: `step_detector`, `detector`, `adaptive`,
+/// `attitude`).
+pub fn steps(session: &Session, opts: &TrackOptions) -> Result<StepsOutput, PipelineError> {
+    let (imu, _) = align::align(session)?;
+    let att = attitude::estimate(&imu, opts.attitude).map_err(|e| PipelineError::Filter(e.to_string()))?;
+    let (times, _, source) = detect_steps(&imu, &att, opts)?;
+    let warnings = step_warnings(&imu, &times, source);
+    Ok(StepsOutput { times, source, warnings })
 }
 
 /// Median step period of a walk (for steps without a previous one), 0.5 s by default.

@@ -1,5 +1,48 @@
-//! Step detection: Krok's own peak/valley detector (System B) and Android step events.
+//! Step detection: the thesis's peak/valley detector, Krok's adaptive detector (System B's
+//! default), and Android step events (System A).
 
+pub mod adaptive;
 pub mod detector;
+pub mod period;
 
+pub use adaptive::{AdaptiveParams, StepSignal};
 pub use detector::{DetectedStep, DetectorParams, detect};
+
+use serde::{Deserialize, Serialize};
+
+/// Which detector System B runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StepDetector {
+    /// Thesis 3.4.2: fixed peak-to-valley threshold on the band-passed vertical acceleration.
+    Thesis,
+    /// Gait rhythm by autocorrelation, steps by cycle in a band around the step frequency.
+    #[default]
+    Adaptive,
+}
+
+impl StepDetector {
+    pub fn name(self) -> &'static str {
+        match self {
+            StepDetector::Thesis => "thesis",
+            StepDetector::Adaptive => "adaptive",
+        }
+    }
+}
+
+impl std::fmt::Display for StepDetector {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for StepDetector {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "thesis" => Ok(StepDetector::Thesis),
+            "adaptive" => Ok(StepDetector::Adaptive),
+            _ => Err(format!("unknown step detector `{s}` (expected thesis or adaptive)")),
+        }
+    }
+}
