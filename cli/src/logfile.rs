@@ -35,9 +35,9 @@ pub struct EngineArgs {
     /// Attitude filter for System B: ahrs (default), ahrs-rest-bias, madgwick (the thesis's) or lowpass.
     #[arg(long, default_value = "ahrs")]
     pub attitude: AttitudeMode,
-    /// System B's step detector: adaptive (default: gait rhythm and the signal's own
-    /// amplitude) or thesis (the thesis's fixed 1.8 m/s² peak/valley detector).
-    #[arg(long, default_value = "adaptive")]
+    /// System B's step detector: thesis (default: the thesis's fixed 1.8 m/s² peak/valley
+    /// detector) or adaptive (gait rhythm and the signal's own amplitude; docs/steps.md).
+    #[arg(long, default_value = "thesis")]
     pub step_detector: StepDetector,
     /// Make the first malformed line fatal instead of skipping it.
     #[arg(long)]

@@ -43,6 +43,8 @@ pub struct AdaptiveParams {
     pub min_periodicity: f64,
     /// RMS below which a window is still whatever it correlates (accelerometer noise), m/s².
     pub noise_rms: f64,
+    /// A window whose RMS is below this fraction of the session's walking RMS is not walking.
+    pub min_rms_fraction: f64,
     /// Band around the step frequency f: [f / band, f · band].
     pub band: f64,
     /// A cycle lower than this fraction of the local median cycle is not a step.
@@ -61,6 +63,7 @@ impl AdaptiveParams {
         max_step_s: 1.1,
         min_periodicity: 0.5,
         noise_rms: 0.05,
+        min_rms_fraction: 0.3,
         band: 1.7,
         min_cycle_fraction: 0.35,
         reach: 0.5,
@@ -82,6 +85,8 @@ const ANALYSIS_HZ: f64 = 50.0;
 /// Pre-filter of the rhythm analysis, Hz: drift and posture below, impacts above.
 const PRE_LOW_HZ: f64 = 0.3;
 const PRE_HIGH_HZ: f64 = 5.0;
+/// Periodicity of a window that is surely a walk (for the session's walking amplitude).
+const SURE_GAIT_R: f64 = 0.7;
 /// Seconds between two windows that must agree on the step period.
 const STABLE_S: f64 = 1.0;
 /// Schmitt-trigger half-width, a fraction of the local RMS of the band-passed signal.
@@ -110,7 +115,11 @@ fn median(mut v: Vec<f64>) -> Option<f64> {
 /// Walking stretches: the union of the walking windows, each with the median step period
 /// of its windows.
 fn stretches(win: &[GaitWindow], t: &[f64], p: &AdaptiveParams) -> Vec<Stretch> {
-    let periodic = |w: &GaitWindow| w.periodicity >= p.min_periodicity && w.rms >= p.noise_rms && w.step_s.is_finite();
+    // The walk's own amplitude: the median RMS of the clearly periodic windows. A window far
+    // below it is the walker standing (body sway, a phone held up to read) however periodic.
+    let sure: Vec<f64> = win.iter().filter(|w| w.periodicity >= SURE_GAIT_R && w.rms >= p.noise_rms).map(|w| w.rms).collect();
+    let floor = median(sure).map_or(p.noise_rms, |m| (p.min_rms_fraction * m).max(p.noise_rms));
+    let periodic = |w: &GaitWindow| w.periodicity >= p.min_periodicity && w.rms >= floor && w.step_s.is_finite();
     // A gait keeps its period: a window also needs one a second before or after it with
     // the same step period (±15 %). Noise correlates at random lags that jump about.
     let hops = ((STABLE_S / p.hop_s).round() as usize).max(1);

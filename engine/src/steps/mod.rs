@@ -1,5 +1,5 @@
 //! Step detection: the thesis's peak/valley detector, Krok's adaptive detector (System B's
-//! default), and Android step events (System A).
+//! alternative), and Android step events (System A).
 
 pub mod adaptive;
 pub mod detector;
@@ -10,14 +10,16 @@ pub use detector::{DetectedStep, DetectorParams, detect};
 
 use serde::{Deserialize, Serialize};
 
-/// Which detector System B runs.
+/// Which detector System B runs. The default stays the thesis's for now: with the adaptive
+/// one the 37 IPIN walks' median IPIN score went from 3.73 m to 4.06 m (steps counted while
+/// standing at landmarks; docs/steps.md), failing the positioning bars.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StepDetector {
     /// Thesis 3.4.2: fixed peak-to-valley threshold on the band-passed vertical acceleration.
+    #[default]
     Thesis,
     /// Gait rhythm by autocorrelation, steps by cycle in a band around the step frequency.
-    #[default]
     Adaptive,
 }
 

@@ -5,8 +5,8 @@
 //! A stride (two steps) is the signal's true period: in a pocket or a swinging hand the left
 //! and right steps look different, so the autocorrelation peaks higher at the stride lag than
 //! at the step lag. A symmetric signal (hand, bag) peaks at both. The step period is therefore
-//! the shortest lag whose peak is nearly as high as the best one, halved when a positive peak
-//! half-way shows it to be a stride.
+//! the shortest lag whose peak is nearly as high as the best one, halved when that lag is
+//! longer than any walking step unless the half lag is anti-correlated (one slow step).
 
 /// What one analysis window found.
 #[derive(Debug, Clone, Copy, PartialEq)]
