@@ -2,6 +2,10 @@
 
 use serde::{Deserialize, Serialize};
 
+/// The default linear model's constants (m, m·s).
+pub const DEFAULT_A: f64 = 0.26;
+pub const DEFAULT_B: f64 = 0.22;
+
 /// How long each step is.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "model", rename_all = "snake_case")]
@@ -14,7 +18,7 @@ pub enum StepLengthModel {
 
 impl StepLengthModel {
     /// Krok's default, fitted on the vendored real logs (README, "Step length").
-    pub const DEFAULT_LINEAR: StepLengthModel = StepLengthModel::Linear { a: 0.26, b: 0.22 };
+    pub const DEFAULT_LINEAR: StepLengthModel = StepLengthModel::Linear { a: DEFAULT_A, b: DEFAULT_B };
     pub const DEFAULT_WEINBERG: StepLengthModel = StepLengthModel::Weinberg { k: 0.48 };
 }
 

@@ -47,7 +47,9 @@ fn a_hand_written_folder_reads_back_exactly() {
     );
     assert_eq!(r.report.cleanup.out_of_order, 1);
     assert_eq!(r.report.ignored.get("column:accelerometer.temp"), Some(&1));
-    assert_eq!(r.report.ignored.get(&format!("file:rec/{P}truth.csv")), Some(&1));
+    // The simulator's per-step truth file is read: its step times are the session's step truth.
+    assert_eq!(r.report.ignored.get(&format!("file:rec/{P}truth.csv")), None);
+    assert_eq!(s.true_steps, vec![1e-9]);
     // Gyroscope: a row with bias is uncalibrated (calibrated = value − bias); one without is calibrated.
     assert_eq!(s.gyro_uncal.len(), 1);
     assert_eq!(s.gyro_uncal[0].bias, Vector3::new(0.001, 0.0, -0.001));

@@ -74,10 +74,40 @@ pub async fn track_options(state: &AppState, rec: &SessionRec, system: System) -
     if let Some(w) = &rec.walker_id {
         // A deleted walker leaves the default profile.
         if let Ok(w) = state.store.get_walker(&rec.tenant_id, w).await {
-            opts.step_length = StepLengthModel::Linear { a: w.step_a, b: w.step_b };
+            let k = state.store.walker_calibration_without(&rec.tenant_id, &w.id, &rec.id).await?.scale;
+            opts.step_length = StepLengthModel::Linear { a: w.step_a * k, b: w.step_b * k };
+            opts.walker_height_m = w.height_m;
         }
     }
     Ok(opts)
+}
+
+/// After an upload: what the session's own truth (checkpoints, else good GNSS fixes) says of
+/// its walker's step length, recorded with the walker so its sessions use it. `Ok(false)`
+/// when the session has no walker or nothing to calibrate from.
+pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result<bool, ApiError> {
+    let Some(wid) = &rec.walker_id else { return Ok(false) };
+    if state.store.get_walker(&rec.tenant_id, wid).await.is_err() {
+        return Ok(false);
+    }
+    let (ses, pdr, gnss) = corrected(state, rec, None, Strategy::Gnss).await?;
+    let found = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
+        Some(c) => Some((c, "checkpoints")),
+        None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
+    };
+    let Some((cal, source)) = found else { return Ok(false) };
+    // Measured against the walker's profile × the scale the track was made with (the other
+    // sessions' evidence): relative to the profile itself it is their product.
+    let k = state.store.walker_calibration_without(&rec.tenant_id, wid, &rec.id).await?.scale;
+    let scale = cal.scale * k;
+    if !(0.5..=2.0).contains(&scale) {
+        tracing::warn!(session = %rec.id, scale, "implausible step-length calibration ignored");
+        return Ok(false);
+    }
+    state.store.put_walker_calibration(&rec.tenant_id, wid, &rec.id, source, scale, cal.true_distance_m).await?;
+    // The walker's other sessions' cached tracks were made with the old scale.
+    state.tracks.clear();
+    Ok(true)
 }
 
 /// The track corrected by `strategy` (`pdr`: the PDR track itself), with every GNSS fix's

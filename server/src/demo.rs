@@ -42,7 +42,9 @@ pub async fn seed(store: &dyn Store) -> Result<Demo, DemoError> {
     if let Some(s) = store.list_sessions(&tenant.id, &filter).await?.0.into_iter().next() {
         return Ok(Demo { key, session_id: s.id, created: false });
     }
-    let walker = store.create_walker(&tenant.id, "demo walker", 0.26, 0.22).await?;
+    use krok_engine::step_length::{DEFAULT_A, DEFAULT_B};
+    let profile = crate::model::WalkerProfile { name: "demo walker".into(), step_a: DEFAULT_A, step_b: DEFAULT_B, height_m: None };
+    let walker = store.create_walker(&tenant.id, &profile).await?;
     let sim = simulate("fel", &SimOptions::default()).map_err(|e| DemoError::Simulate(e.to_string()))?;
     let zip = pack(&sim.files)?;
     let report = ingest(LogInput::single("fel.zip", &zip[..]), &IngestOptions::default()).map_err(|e| DemoError::Pack(e.to_string()))?.report;

@@ -28,14 +28,56 @@ pub struct KeyGrant {
     pub admin: bool,
 }
 
-/// A walker and their step-length profile `L = a + b·f` (f = step frequency, Hz).
+/// A walker and their step-length profile: `L = (a + b·f) · height_m / 1.75 · calibration.scale`
+/// (f = step frequency, Hz; the height factor is 1 when the height is not known).
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct Walker {
     pub id: String,
     pub name: String,
     pub step_a: f64,
     pub step_b: f64,
+    /// Stature, metres (the step-length model is for a 1.75 m walker).
+    pub height_m: Option<f64>,
+    /// What the walker's own sessions said of their step length.
+    pub calibration: WalkerCalibration,
     pub created_at: String,
+}
+
+/// The evidence behind a walker's step-length scale: every session of the walker with its own
+/// truth (checkpoints, or good GNSS fixes) records true / PDR distance over its stretches of
+/// known length when its log is uploaded; the walker's sessions use their distance-weighted
+/// mean, shrunk towards 1 by a prior worth [`CALIBRATION_PRIOR_M`] of walking.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct WalkerCalibration {
+    pub sessions: i64,
+    /// True distance of the stretches used, metres.
+    pub true_distance_m: f64,
+    /// The factor on the profile's step lengths.
+    pub scale: f64,
+}
+
+/// Metres of walking the profile itself is worth against the sessions' evidence: one
+/// calibrated stretch of 15 m moves the scale a quarter of the way.
+pub const CALIBRATION_PRIOR_M: f64 = 50.0;
+
+impl WalkerCalibration {
+    /// From the sums over a walker's calibrations: n, Σ D, Σ scale·D.
+    pub fn from_sums(sessions: i64, distance_m: f64, scaled_m: f64) -> Self {
+        WalkerCalibration {
+            sessions,
+            true_distance_m: distance_m,
+            scale: (CALIBRATION_PRIOR_M + scaled_m) / (CALIBRATION_PRIOR_M + distance_m),
+        }
+    }
+}
+
+/// What a walker's profile is made of (the calibration is derived, not set).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WalkerProfile {
+    pub name: String,
+    pub step_a: f64,
+    pub step_b: f64,
+    pub height_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]

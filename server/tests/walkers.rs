@@ -41,28 +41,76 @@ async fn walked(srv: &TestServer, key: &str, sid: &str) -> f64 {
 }
 
 #[tokio::test]
-async fn calibration_from_checkpoints_is_saved_and_used_by_later_sessions() {
+async fn uploads_calibrate_their_walker_and_only_the_other_sessions_use_it() {
     krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
-    // A profile that overestimates every step by ~40 %.
-    let w = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "long", "step_a": 0.5, "step_b": 0.3})).await, 201).await;
-    let wid = w["id"].as_str().unwrap().to_string();
+    let long = json!({"name": "long", "step_a": 0.5, "step_b": 0.3});
+    // A profile that overestimates every step by ~40 %; a second one, the same, as control.
+    let wid = ok_json(srv.post_json("/v1/walkers", &key, long.clone()).await, 201).await["id"].as_str().unwrap().to_string();
+    let control = ok_json(srv.post_json("/v1/walkers", &key, long).await, 201).await["id"].as_str().unwrap().to_string();
     let first = upload(&srv, &key, &wid, "IPIN2023_T3_TrainingTrial04_repetition03.txt.gz").await;
+    // The upload's checkpoints calibrated the walker…
+    let w = ok_json(srv.get(&format!("/v1/walkers/{wid}"), &key).await, 200).await;
+    assert_eq!(w["calibration"]["sessions"], 1, "{w}");
+    let k = w["calibration"]["scale"].as_f64().unwrap();
+    assert!(k < 0.9, "{w}");
+    // …but not the session's own track, which sees only its first checkpoint.
+    let same_log_control = upload(&srv, &key, &control, "IPIN2023_T3_TrainingTrial04_repetition03.txt.gz").await;
+    assert!((walked(&srv, &key, &first).await - walked(&srv, &key, &same_log_control).await).abs() < 1e-9);
+    // The walker's next session uses it: trial 22 with the calibrated walker against the
+    // control walker, whose only other session is the same trial-04 log (so the control's
+    // trial-22 track uses that one too; compare with a third, fresh walker instead).
+    let fresh = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "fresh", "step_a": 0.5, "step_b": 0.3})).await, 201).await["id"].as_str().unwrap().to_string();
     let later = upload(&srv, &key, &wid, "IPIN2023_T3_TrainingTrial22_repetition02.txt.gz").await;
-    let before = mean_error(&srv, &key, &later).await;
+    let uncalibrated = upload(&srv, &key, &fresh, "IPIN2023_T3_TrainingTrial22_repetition02.txt.gz").await;
+    let (before, after) = (mean_error(&srv, &key, &uncalibrated).await, mean_error(&srv, &key, &later).await);
+    println!("trial 22 mean error {before:.2} m with the overlong profile, {after:.2} m calibrated on trial 04's upload");
+    assert!(after < 0.8 * before, "{before} → {after}");
+    // Now two sessions back the walker's scale.
+    let w = ok_json(srv.get(&format!("/v1/walkers/{wid}"), &key).await, 200).await;
+    assert_eq!(w["calibration"]["sessions"], 2, "{w}");
+
+    // An explicit calibration folds the evidence into a and b (and so drops the rows).
     let cal = ok_json(srv.post_json(&format!("/v1/walkers/{wid}/calibrate"), &key, json!({"session_id": first})).await, 200).await;
     assert_eq!(cal["source"], "checkpoints");
-    assert!(cal["scale"].as_f64().unwrap() < 0.9, "{cal}");
-    // The profile is saved, and the walker's other session uses it.
-    let w = ok_json(srv.get(&format!("/v1/walkers/{wid}"), &key).await, 200).await;
+    let w = &cal["walker"];
     assert!(w["step_a"].as_f64().unwrap() < 0.5, "{w}");
-    let after = mean_error(&srv, &key, &later).await;
-    println!("trial 22 mean error {before:.2} m with the overlong profile, {after:.2} m after calibrating on trial 04");
-    assert!(after < 0.8 * before, "{before} → {after}");
+    assert_eq!(w["calibration"]["sessions"], 0, "{w}");
+    assert!(mean_error(&srv, &key, &later).await < 0.8 * before);
     // A session with no data cannot calibrate.
     let empty = srv.session(&key, json!({})).await;
     assert_eq!(srv.post_json(&format!("/v1/walkers/{wid}/calibrate"), &key, json!({"session_id": empty})).await.status(), 409);
+}
+
+#[tokio::test]
+async fn a_walkers_height_scales_its_step_lengths() {
+    krok_testdata::data_or_skip!();
+    let srv = TestServer::start().await;
+    let key = srv.tenant("lab").await;
+    let tall = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "tall", "height_m": 1.96})).await, 201).await;
+    assert_eq!(tall["height_m"], 1.96);
+    let plain = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "plain"})).await, 201).await;
+    assert!(plain["height_m"].is_null());
+    let log = common::real("msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt");
+    let mut walked_by = Vec::new();
+    for w in [&tall, &plain] {
+        // MSFT logs have waypoints: each upload calibrates its own walker, which its own
+        // track does not use, so the two differ by the height factor alone.
+        let sid = srv.session(&key, json!({"walker_id": w["id"]})).await;
+        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log.clone()).send().await.unwrap();
+        ok_json(r, 200).await;
+        walked_by.push(walked(&srv, &key, &sid).await);
+    }
+    assert!((walked_by[0] / walked_by[1] - 1.96 / 1.75).abs() < 1e-6, "{walked_by:?}");
+    // Nonsense heights name the field; `null` clears it.
+    let p = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "cm", "height_m": 186})).await, 422).await;
+    assert_eq!(p["field"], "height_m");
+    let id = tall["id"].as_str().unwrap();
+    let w = ok_json(srv.req(Method::PATCH, &format!("/v1/walkers/{id}"), Some(&key)).json(&json!({"name": "tall"})).send().await.unwrap(), 200).await;
+    assert_eq!(w["height_m"], 1.96, "absent keeps it");
+    let w = ok_json(srv.req(Method::PATCH, &format!("/v1/walkers/{id}"), Some(&key)).json(&json!({"height_m": null})).send().await.unwrap(), 200).await;
+    assert!(w["height_m"].is_null(), "{w}");
 }
 
 async fn upload(srv: &TestServer, key: &str, wid: &str, name: &str) -> String {

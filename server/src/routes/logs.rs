@@ -128,6 +128,14 @@ pub async fn upload_log(
     }
     st.metrics.uploads.fetch_add(1, Relaxed);
     st.metrics.upload_bytes.fetch_add(size as u64, Relaxed);
+    // A walker's step length learns from every upload with its own truth. The log is stored
+    // either way: a calibration that cannot be made is only logged.
+    if rec.walker_id.is_some() {
+        let rec = st.store.get_session(&g.tenant_id, &id).await?;
+        if let Err(e) = crate::compute::calibrate_walker_from(&st, &rec).await {
+            tracing::info!(session = %id, "no step-length calibration from this upload: {e}");
+        }
+    }
     Ok(Json(report))
 }
 

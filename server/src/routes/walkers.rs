@@ -3,7 +3,7 @@
 use crate::auth::Auth;
 use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path};
-use crate::model::Walker;
+use crate::model::{Walker, WalkerProfile};
 use crate::state::AppState;
 use axum::extract::State;
 use axum::http::StatusCode;
@@ -21,6 +21,9 @@ pub struct CreateWalker {
     pub step_a: Option<f64>,
     #[serde(default)]
     pub step_b: Option<f64>,
+    /// Stature, metres (1.0–2.3): scales the step lengths (the model is for 1.75 m).
+    #[serde(default)]
+    pub height_m: Option<f64>,
 }
 
 #[derive(Debug, Serialize, ToSchema)]
@@ -43,12 +46,24 @@ pub async fn create_walker(State(st): State<AppState>, Auth(g): Auth, Json(req):
     if name.is_empty() || name.chars().count() > 100 {
         return Err(ApiError::invalid_field("name", "name must be 1–100 characters"));
     }
-    let (da, db) = match StepLengthModel::DEFAULT_LINEAR {
-        StepLengthModel::Linear { a, b } => (a, b),
-        StepLengthModel::Weinberg { .. } => (0.26, 0.22),
-    };
-    let (a, b) = check_profile(req.step_a.unwrap_or(da), req.step_b.unwrap_or(db))?;
-    Ok((StatusCode::CREATED, Json(st.store.create_walker(&g.tenant_id, name, a, b).await?)))
+    use krok_engine::step_length::{DEFAULT_A, DEFAULT_B};
+    let (a, b) = check_profile(req.step_a.unwrap_or(DEFAULT_A), req.step_b.unwrap_or(DEFAULT_B))?;
+    let height_m = check_height(req.height_m)?;
+    let p = WalkerProfile { name: name.to_string(), step_a: a, step_b: b, height_m };
+    Ok((StatusCode::CREATED, Json(st.store.create_walker(&g.tenant_id, &p).await?)))
+}
+
+fn check_height(h: Option<f64>) -> Result<Option<f64>, ApiError> {
+    let (lo, hi) = krok_engine::step_length::PLAUSIBLE_HEIGHT_M;
+    match h {
+        Some(h) if !(h.is_finite() && (lo..=hi).contains(&h)) => Err(ApiError::invalid_field("height_m", format!("height_m must be within {lo}–{hi} m"))),
+        h => Ok(h),
+    }
+}
+
+/// `null` and absent differ in a PATCH: absent keeps the value, `null` clears it.
+fn present<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<Option<f64>>, D::Error> {
+    Option::<f64>::deserialize(d).map(Some)
 }
 
 /// Plausible human profiles only.
@@ -69,6 +84,10 @@ pub struct UpdateWalker {
     pub name: Option<String>,
     pub step_a: Option<f64>,
     pub step_b: Option<f64>,
+    /// Stature, metres; `null` clears it.
+    #[serde(default, deserialize_with = "present")]
+    #[schema(value_type = Option<f64>)]
+    pub height_m: Option<Option<f64>>,
 }
 
 #[utoipa::path(patch, path = "/v1/walkers/{id}", tag = "walkers", security(("bearer" = [])),
@@ -90,7 +109,8 @@ pub async fn update_walker(State(st): State<AppState>, Auth(g): Auth, Path(id): 
         return Err(ApiError::invalid_field("name", "name must be 1–100 characters"));
     }
     let (a, b) = check_profile(req.step_a.unwrap_or(cur.step_a), req.step_b.unwrap_or(cur.step_b))?;
-    let w = st.store.update_walker(&g.tenant_id, &id, &name, a, b).await?;
+    let height_m = check_height(req.height_m.unwrap_or(cur.height_m))?;
+    let w = st.store.update_walker(&g.tenant_id, &id, &WalkerProfile { name, step_a: a, step_b: b, height_m }).await?;
     // Cached tracks were made with the old profile.
     st.tracks.clear();
     Ok(Json(w))
@@ -140,18 +160,21 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
             ApiError::unprocessable("the session has no stretch between checkpoints or good (≤ 10 m) GNSS fixes to calibrate from")
         })?, "gnss"),
     };
-    // The track was made with the session's profile (its walker's, or the default).
-    let base = crate::compute::track_options(&st, &rec, pdr.track.system).await?.step_length;
-    let (a0, b0) = match base {
+    // The track was made with the session's profile (its walker's, or the default), whose
+    // lengths carry the walker's height factor; the profile's a and b are for 1.75 m.
+    let opts = crate::compute::track_options(&st, &rec, pdr.track.system).await?;
+    let stature = krok_engine::step_length::height_scale(w.height_m);
+    let (a0, b0) = match opts.step_length {
         StepLengthModel::Linear { a, b } => (a, b),
         StepLengthModel::Weinberg { .. } => (w.step_a, w.step_b),
     };
     let (a, b) = match (cal.a, cal.b) {
-        (Some(a), Some(b)) => (a, b),
+        (Some(a), Some(b)) => (a / stature, b / stature),
         _ => (a0 * cal.scale, b0 * cal.scale),
     };
     let (a, b) = check_profile(a, b).map_err(|_| ApiError::unprocessable(format!("the fit (a = {a:.3}, b = {b:.3}) is not a plausible walker profile")))?;
-    let walker = st.store.update_walker(&g.tenant_id, &id, &w.name, a, b).await?;
+    // The new profile holds the sessions' evidence so far; their calibrations are dropped.
+    let walker = st.store.update_walker(&g.tenant_id, &id, &WalkerProfile { name: w.name.clone(), step_a: a, step_b: b, height_m: w.height_m }).await?;
     st.tracks.clear();
     Ok(Json(Calibrated { walker, source: source.into(), scale: cal.scale, segments: cal.segments, true_distance_m: cal.true_distance_m }))
 }

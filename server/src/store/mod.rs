@@ -29,10 +29,17 @@ pub trait Store: Send + Sync + 'static {
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>>;
     async fn count_admin_keys(&self) -> Result<i64>;
 
-    async fn create_walker(&self, tenant_id: &str, name: &str, a: f64, b: f64) -> Result<Walker>;
+    async fn create_walker(&self, tenant_id: &str, p: &WalkerProfile) -> Result<Walker>;
     async fn get_walker(&self, tenant_id: &str, id: &str) -> Result<Walker>;
     async fn list_walkers(&self, tenant_id: &str) -> Result<Vec<Walker>>;
-    async fn update_walker(&self, tenant_id: &str, id: &str, name: &str, a: f64, b: f64) -> Result<Walker>;
+    /// A new step-length profile (a, b or height changed) drops the sessions' calibrations:
+    /// they were measured against the old one.
+    async fn update_walker(&self, tenant_id: &str, id: &str, p: &WalkerProfile) -> Result<Walker>;
+    /// The walker's calibration from every session but `session_id`: a session's own track
+    /// must not use what its own later checkpoints said.
+    async fn walker_calibration_without(&self, tenant_id: &str, walker_id: &str, session_id: &str) -> Result<WalkerCalibration>;
+    /// Record (or replace) what one session said of its walker's step length.
+    async fn put_walker_calibration(&self, tenant_id: &str, walker_id: &str, session_id: &str, source: &str, scale: f64, true_distance_m: f64) -> Result<()>;
     /// Sessions of a deleted walker keep their data and fall back to the default profile.
     async fn delete_walker(&self, tenant_id: &str, id: &str) -> Result<()>;
 

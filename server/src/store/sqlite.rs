@@ -20,6 +20,17 @@ pub fn new_id(prefix: &str) -> String {
 }
 
 impl SqliteStore {
+    /// One walker read on `pool` (the writer right after a write, so it sees it).
+    async fn walker_on(&self, pool: &sqlx::SqlitePool, tenant_id: &str, id: &str) -> Result<Walker> {
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!("{WALKER_SELECT} WHERE w.tenant_id = ? AND w.id = ?")))
+            .bind(tenant_id)
+            .bind(id)
+            .fetch_optional(pool)
+            .await?
+            .ok_or(StoreError::NotFound("walker"))?;
+        walker_row(&row)
+    }
+
     /// Open (creating if missing) and migrate the database at `url` (`sqlite://path`).
     pub async fn open(url: &str) -> Result<Self> {
         let opts = SqliteConnectOptions::from_str(url)?
@@ -54,12 +65,21 @@ fn tenant_row(r: &SqliteRow) -> Result<Tenant> {
     Ok(Tenant { id: r.try_get("id")?, name: r.try_get("name")?, created_at: rfc3339(r.try_get("created_ms")?) })
 }
 
+/// A walker's columns with the sums over its calibrations.
+const WALKER_SELECT: &str = "SELECT w.id, w.name, w.step_a, w.step_b, w.height_m, w.created_ms, \
+     (SELECT COUNT(*) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_n, \
+     (SELECT COALESCE(SUM(c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_d, \
+     (SELECT COALESCE(SUM(c.scale * c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_sd \
+     FROM walkers w";
+
 fn walker_row(r: &SqliteRow) -> Result<Walker> {
     Ok(Walker {
         id: r.try_get("id")?,
         name: r.try_get("name")?,
         step_a: r.try_get("step_a")?,
         step_b: r.try_get("step_b")?,
+        height_m: r.try_get("height_m")?,
+        calibration: WalkerCalibration::from_sums(r.try_get("cal_n")?, r.try_get("cal_d")?, r.try_get("cal_sd")?),
         created_at: rfc3339(r.try_get("created_ms")?),
     })
 }
@@ -150,57 +170,86 @@ impl Store for SqliteStore {
         Ok(sqlx::query("SELECT COUNT(*) FROM api_keys WHERE admin = 1").fetch_one(&self.writer).await?.try_get(0)?)
     }
 
-    async fn create_walker(&self, tenant_id: &str, name: &str, a: f64, b: f64) -> Result<Walker> {
+    async fn create_walker(&self, tenant_id: &str, p: &WalkerProfile) -> Result<Walker> {
         let id = new_id("wlk");
-        let now = now_ms();
-        sqlx::query("INSERT INTO walkers (id, tenant_id, name, step_a, step_b, created_ms) VALUES (?, ?, ?, ?, ?, ?)")
+        sqlx::query("INSERT INTO walkers (id, tenant_id, name, step_a, step_b, height_m, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?)")
             .bind(&id)
             .bind(tenant_id)
-            .bind(name)
-            .bind(a)
-            .bind(b)
-            .bind(now)
+            .bind(&p.name)
+            .bind(p.step_a)
+            .bind(p.step_b)
+            .bind(p.height_m)
+            .bind(now_ms())
             .execute(&self.writer)
             .await?;
-        Ok(Walker { id, name: name.to_string(), step_a: a, step_b: b, created_at: rfc3339(now) })
+        self.walker_on(&self.writer, tenant_id, &id).await
     }
 
     async fn get_walker(&self, tenant_id: &str, id: &str) -> Result<Walker> {
-        let row = sqlx::query("SELECT id, name, step_a, step_b, created_ms FROM walkers WHERE tenant_id = ? AND id = ?")
-            .bind(tenant_id)
-            .bind(id)
-            .fetch_optional(&self.readers)
-            .await?
-            .ok_or(StoreError::NotFound("walker"))?;
-        walker_row(&row)
+        self.walker_on(&self.readers, tenant_id, id).await
     }
 
     async fn list_walkers(&self, tenant_id: &str) -> Result<Vec<Walker>> {
-        let rows = sqlx::query("SELECT id, name, step_a, step_b, created_ms FROM walkers WHERE tenant_id = ? ORDER BY created_ms, id")
+        let rows = sqlx::query(sqlx::AssertSqlSafe(format!("{WALKER_SELECT} WHERE w.tenant_id = ? ORDER BY w.created_ms, w.id")))
             .bind(tenant_id)
             .fetch_all(&self.readers)
             .await?;
         rows.iter().map(walker_row).collect()
     }
 
-    async fn update_walker(&self, tenant_id: &str, id: &str, name: &str, a: f64, b: f64) -> Result<Walker> {
-        let r = sqlx::query("UPDATE walkers SET name = ?, step_a = ?, step_b = ? WHERE tenant_id = ? AND id = ?")
-            .bind(name)
-            .bind(a)
-            .bind(b)
+    async fn update_walker(&self, tenant_id: &str, id: &str, p: &WalkerProfile) -> Result<Walker> {
+        let mut tx = self.writer.begin().await?;
+        let cur = sqlx::query("SELECT step_a, step_b, height_m FROM walkers WHERE tenant_id = ? AND id = ?")
             .bind(tenant_id)
             .bind(id)
-            .execute(&self.writer)
-            .await?;
-        if r.rows_affected() == 0 {
-            return Err(StoreError::NotFound("walker"));
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or(StoreError::NotFound("walker"))?;
+        let old: (f64, f64, Option<f64>) = (cur.try_get("step_a")?, cur.try_get("step_b")?, cur.try_get("height_m")?);
+        if old != (p.step_a, p.step_b, p.height_m) {
+            sqlx::query("DELETE FROM walker_calibrations WHERE tenant_id = ? AND walker_id = ?").bind(tenant_id).bind(id).execute(&mut *tx).await?;
         }
-        let row = sqlx::query("SELECT id, name, step_a, step_b, created_ms FROM walkers WHERE tenant_id = ? AND id = ?")
+        sqlx::query("UPDATE walkers SET name = ?, step_a = ?, step_b = ?, height_m = ? WHERE tenant_id = ? AND id = ?")
+            .bind(&p.name)
+            .bind(p.step_a)
+            .bind(p.step_b)
+            .bind(p.height_m)
             .bind(tenant_id)
             .bind(id)
-            .fetch_one(&self.writer)
+            .execute(&mut *tx)
             .await?;
-        walker_row(&row)
+        tx.commit().await?;
+        self.walker_on(&self.writer, tenant_id, id).await
+    }
+
+    async fn walker_calibration_without(&self, tenant_id: &str, walker_id: &str, session_id: &str) -> Result<WalkerCalibration> {
+        let r = sqlx::query(
+            "SELECT COUNT(*) AS n, COALESCE(SUM(true_distance_m), 0.0) AS d, COALESCE(SUM(scale * true_distance_m), 0.0) AS sd \
+             FROM walker_calibrations WHERE tenant_id = ? AND walker_id = ? AND session_id <> ?",
+        )
+        .bind(tenant_id)
+        .bind(walker_id)
+        .bind(session_id)
+        .fetch_one(&self.readers)
+        .await?;
+        Ok(WalkerCalibration::from_sums(r.try_get("n")?, r.try_get("d")?, r.try_get("sd")?))
+    }
+
+    async fn put_walker_calibration(&self, tenant_id: &str, walker_id: &str, session_id: &str, source: &str, scale: f64, true_distance_m: f64) -> Result<()> {
+        sqlx::query(
+            "INSERT INTO walker_calibrations (tenant_id, walker_id, session_id, source, scale, true_distance_m, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?) \
+             ON CONFLICT (walker_id, session_id) DO UPDATE SET source = excluded.source, scale = excluded.scale, true_distance_m = excluded.true_distance_m, created_ms = excluded.created_ms",
+        )
+        .bind(tenant_id)
+        .bind(walker_id)
+        .bind(session_id)
+        .bind(source)
+        .bind(scale)
+        .bind(true_distance_m)
+        .bind(now_ms())
+        .execute(&self.writer)
+        .await?;
+        Ok(())
     }
 
     async fn delete_walker(&self, tenant_id: &str, id: &str) -> Result<()> {
