@@ -32,6 +32,9 @@ pub struct EngineArgs {
     /// Weinberg constant K.
     #[arg(long)]
     pub weinberg_k: Option<f64>,
+    /// The walker's height in metres: step lengths scale with it (the model is for 1.75 m).
+    #[arg(long, value_name = "METRES")]
+    pub walker_height: Option<f64>,
     /// Attitude filter for System B: ahrs (default), ahrs-rest-bias, madgwick (the thesis's) or lowpass.
     #[arg(long, default_value = "ahrs")]
     pub attitude: AttitudeMode,
@@ -83,12 +86,17 @@ impl EngineArgs {
             },
             m => bail!("unknown step model `{m}` (expected linear or weinberg)"),
         };
+        let (lo, hi) = krok_engine::step_length::PLAUSIBLE_HEIGHT_M;
+        if let Some(h) = self.walker_height.filter(|h| !(h.is_finite() && (lo..=hi).contains(h))) {
+            bail!("--walker-height {h}: expected the height in metres, {lo}–{hi}");
+        }
         Ok(TrackOptions {
             system: self.system,
             start: self.start,
             step_length,
             attitude: self.attitude,
             step_detector: self.step_detector,
+            walker_height_m: self.walker_height,
             ..TrackOptions::default()
         })
     }
