@@ -155,8 +155,14 @@ fn leave_one_group_out<'m>(
                     .with_context(|| format!("the log does not say its {by}"))?;
                 let mut rows = Vec::new();
                 for &system in &a.systems {
-                    let t = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?.track;
-                    rows.push((system, folds::stretches(&ing.session, &t, stature)));
+                    // Step truth alone gives no stretch of known length.
+                    let r = if step_truth_only(&ing.session) {
+                        Vec::new()
+                    } else {
+                        let t = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?.track;
+                        folds::stretches(&ing.session, &t, stature)
+                    };
+                    rows.push((system, r));
                 }
                 Ok((key, rows))
             })();
@@ -219,14 +225,32 @@ fn leave_one_group_out<'m>(
     Ok((runs, failures, Some(md)))
 }
 
+/// A log with step truth but fewer than two checkpoints: only its steps can be scored.
+fn step_truth_only(s: &krok_engine::Session) -> bool {
+    s.checkpoints.len() < 2 && !s.true_steps.is_empty()
+}
+
 /// Every strategy × system of one log (parsed once).
 fn runs_of(log: &Path, opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync), a: &EvaluateArgs, aids: Aids<'_>, bar: &ProgressBar) -> Result<Vec<Run>> {
     let wifi = a.strategies.iter().any(|s| s.parse::<Strategy>().is_ok_and(Strategy::uses_wifi));
     let ing = if wifi { crate::radiomap_cmd::load_with_radio(log, &a.engine)? } else { load(log, &a.engine)? };
     let name = log.file_name().map_or_else(|| log.display().to_string(), |n| n.to_string_lossy().into_owned());
+    let ses = &ing.session;
     let mut rs = Vec::new();
+    if step_truth_only(ses) {
+        // Step truth and no track to score (Oxford): the step count, once per system.
+        for &system in &a.systems {
+            let st = pipeline::steps(ses, &opts(log, system))?;
+            let track = krok_engine::Track::empty(system);
+            let step_count = eval::step_count(&st.times, &ses.true_steps);
+            rs.push(Run { log: name.clone(), strategy: "pdr".into(), system, track, checkpoints: Vec::new(), eval: None, step_count, fold: None });
+            bar.inc(a.strategies.len() as u64);
+        }
+        return Ok(rs);
+    }
     for &system in &a.systems {
-        let out = pipeline::track(&ing.session, &opts(log, system))?;
+        let out = pipeline::track(ses, &opts(log, system))?;
+        let step_count = eval::step_count(&out.diagnostics.step_times, &ses.true_steps);
         for strategy in &a.strategies {
             let st: Strategy = strategy.parse().map_err(anyhow::Error::msg)?;
             // A strategy short of its aid (no floor plan, no radio map) skips this log only.
@@ -235,8 +259,8 @@ fn runs_of(log: &Path, opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync), a:
                 continue;
             }
             let track = crate::radiomap_cmd::correct_with(st, aids, &ing.session, out.track.clone())?;
-            let ev = eval::evaluate(&track, &ing.session.checkpoints)?;
-            rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ing.session.checkpoints.clone(), eval: ev, fold: None });
+            let ev = eval::evaluate(&track, &ses.checkpoints)?;
+            rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ses.checkpoints.clone(), eval: Some(ev), step_count: step_count.clone(), fold: None });
             bar.inc(1);
         }
     }
@@ -286,7 +310,7 @@ fn leave_one_out_maps(logs: &[PathBuf], engine: &EngineArgs) -> Vec<Option<krok_
         .collect()
 }
 
-/// A folder is one log when it holds a native or Sensor Logger recording; otherwise it is
+/// A folder is one log when it holds a recording of a folder format; otherwise it is
 /// searched for log files (text, `.gz`, `.zip`) and such folders.
 fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     if !p.is_dir() {
@@ -297,7 +321,10 @@ fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     entries.sort();
     let is_recording = entries.iter().any(|e| {
         let n = e.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
-        n.ends_with("-accelerometer.csv") || n == "accelerometer.csv" || n == "totalacceleration.csv"
+        // Native, Sensor Logger, Oxford step counter, HuMoLiRe (Senslogs) recordings.
+        n.ends_with("-accelerometer.csv")
+            || ["accelerometer.csv", "accelerometer.csv.gz", "totalacceleration.csv", "accelerometer-calibrated.txt", "accelerometer-calibrated.txt.gz"]
+                .contains(&n.as_str())
     });
     if is_recording {
         out.push(p.to_path_buf());

@@ -79,6 +79,11 @@ pub struct Track {
 }
 
 impl Track {
+    /// A track of `system` with no points (a log whose steps were counted but not walked).
+    pub fn empty(system: System) -> Track {
+        Track { system, frame: Frame::StartRelative, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: Vec::new() }
+    }
+
     /// Number of steps (every point but the start).
     pub fn steps(&self) -> usize {
         self.points.len().saturating_sub(1)

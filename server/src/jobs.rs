@@ -124,9 +124,10 @@ async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &Evaluatio
         for strategy in &req.strategies {
             let s: Strategy = strategy.parse().map_err(|e: String| ApiError::invalid_field("strategies", e))?;
             // The same (cached) track and correction as `GET …/track?strategy=`.
-            let (ses, _, c) = compute::corrected(state, &rec, Some(system), s).await?;
+            let (ses, pdr, c) = compute::corrected(state, &rec, Some(system), s).await?;
             let ev = eval::evaluate(&c.track, &ses.checkpoints).map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
-            out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: ev, fold: None });
+            let step_count = eval::step_count(&pdr.diagnostics.step_times, &ses.true_steps);
+            out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: Some(ev), step_count, fold: None });
         }
     }
     Ok(out)

@@ -29,6 +29,8 @@ impl MeanStd {
 #[serde(rename_all = "snake_case")]
 pub enum Metric {
     Steps,
+    /// Detected vs true steps, % (logs with step truth).
+    StepErrorPct,
     WalkedM,
     EndErrorM,
     EndErrorPct,
@@ -41,8 +43,9 @@ pub enum Metric {
 }
 
 impl Metric {
-    pub const ALL: [Metric; 10] = [
+    pub const ALL: [Metric; 11] = [
         Metric::Steps,
+        Metric::StepErrorPct,
         Metric::WalkedM,
         Metric::EndErrorM,
         Metric::EndErrorPct,
@@ -57,6 +60,7 @@ impl Metric {
     pub fn label(self) -> &'static str {
         match self {
             Metric::Steps => "steps",
+            Metric::StepErrorPct => "step count error (% of true steps)",
             Metric::WalkedM => "walked distance (m)",
             Metric::EndErrorM => "end-point error (m)",
             Metric::EndErrorPct => "end-point error (% of distance)",
@@ -70,8 +74,12 @@ impl Metric {
     }
 
     fn of(self, r: &Run) -> Option<f64> {
-        let e = &r.eval;
+        if self == Metric::StepErrorPct {
+            return r.step_count.as_ref().map(|c| c.error_pct);
+        }
+        let e = r.eval.as_ref()?;
         Some(match self {
+            Metric::StepErrorPct => return None,
             Metric::Steps => e.steps as f64,
             Metric::WalkedM => e.walked_m,
             Metric::EndErrorM => e.end_error_m,
@@ -141,7 +149,7 @@ pub fn aggregate(runs: &[Run]) -> Vec<Group> {
                     MeanStd::of(&v).map(|s| (m, s))
                 })
                 .collect();
-            let pooled: Vec<f64> = rs.iter().flat_map(|r| r.eval.checkpoints.iter().map(|c| c.error_m)).collect();
+            let pooled: Vec<f64> = rs.iter().flat_map(|r| r.scored().iter().map(|c| c.error_m)).collect();
             Group {
                 runs: rs.len(),
                 pooled_median_m: stats::percentile(&pooled, 50.0).unwrap_or(f64::NAN),
@@ -156,14 +164,15 @@ pub fn aggregate(runs: &[Run]) -> Vec<Group> {
 }
 
 fn segments(rs: &[&Run]) -> Vec<SegmentGroup> {
-    let Some(first) = rs.first() else { return Vec::new() };
-    let n = first.eval.segments.len();
-    if rs.iter().any(|r| r.eval.segments.len() != n) {
+    let Some(evals) = rs.iter().map(|r| r.eval.as_ref()).collect::<Option<Vec<_>>>() else { return Vec::new() };
+    let Some(first) = evals.first() else { return Vec::new() };
+    let n = first.segments.len();
+    if evals.iter().any(|e| e.segments.len() != n) {
         return Vec::new(); // different courses: no per-segment table
     }
     (0..n)
         .filter_map(|i| {
-            let segs: Vec<_> = rs.iter().map(|r| &r.eval.segments[i]).collect();
+            let segs: Vec<_> = evals.iter().map(|e| &e.segments[i]).collect();
             let col = |f: &dyn Fn(&crate::eval::SegmentReport) -> f64| MeanStd::of(&segs.iter().map(|s| f(s)).collect::<Vec<_>>());
             let heights: Vec<f64> = segs.iter().filter_map(|s| s.measured_height_change_m).collect();
             let floors: Vec<bool> = segs.iter().filter_map(|s| s.floor_correct).collect();

@@ -219,15 +219,25 @@ fn fmt(v: Option<f64>) -> String {
     v.map_or_else(|| "–".into(), |v| format!("{v:.2}"))
 }
 
-/// The figures of one set of runs: steps (mean), median |distance error| per walk (%),
-/// pooled median / P75 of the checkpoint errors, median IPIN score per walk.
-fn figures(runs: &[&Run]) -> [String; 4] {
-    let steps: Vec<f64> = runs.iter().map(|r| r.eval.steps as f64).collect();
-    let dist: Vec<f64> = runs.iter().filter_map(|r| r.eval.distance.map(|d| d.error_pct.abs())).collect();
-    let errs: Vec<f64> = runs.iter().flat_map(|r| r.eval.checkpoints.iter().map(|c| c.error_m)).collect();
-    let ipin: Vec<f64> = runs.iter().filter_map(|r| r.eval.ipin_score_m).collect();
+/// The figures of one set of runs: steps (mean), step-count error (mean / max |%|, where
+/// the logs have step truth), median |distance error| per walk (%), pooled median / P75 of
+/// the checkpoint errors, median IPIN score per walk.
+fn figures(runs: &[&Run]) -> [String; 5] {
+    let steps: Vec<f64> = runs
+        .iter()
+        .filter_map(|r| r.eval.as_ref().map(|e| e.steps).or(r.step_count.as_ref().map(|c| c.detected)))
+        .map(|n| n as f64)
+        .collect();
+    let step_err: Vec<f64> = runs.iter().filter_map(|r| r.step_count.as_ref().map(|c| c.error_pct.abs())).collect();
+    let dist: Vec<f64> = runs.iter().filter_map(|r| r.eval.as_ref()?.distance.map(|d| d.error_pct.abs())).collect();
+    let errs: Vec<f64> = runs.iter().flat_map(|r| r.scored().iter().map(|c| c.error_m)).collect();
+    let ipin: Vec<f64> = runs.iter().filter_map(|r| r.eval.as_ref()?.ipin_score_m).collect();
     [
         fmt(crate::stats::mean(&steps)),
+        match (crate::stats::mean(&step_err), step_err.iter().copied().reduce(f64::max)) {
+            (Some(m), Some(x)) => format!("{m:.2} / {x:.2}"),
+            _ => "–".into(),
+        },
         fmt(median(&dist)),
         match (median(&errs), crate::stats::percentile(&errs, 75.0)) {
             (Some(m), Some(p)) => format!("{m:.2} / {p:.2}"),
@@ -258,32 +268,32 @@ pub fn markdown(by: FoldBy, folds: &[FoldReport], held_out: &[Run], in_sample: &
     }
     for (strategy, system) in keys {
         let _ = writeln!(out, "### {strategy} / System {}\n", system.to_string().to_uppercase());
-        let _ = writeln!(out, "| held-out {by} | logs | step model (fitted on the others) | fit | steps (mean) | distance error, median per walk (%) | error median / P75 (m) | IPIN score, median per walk (m) |");
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "| held-out {by} | logs | step model (fitted on the others) | fit | steps (mean) | step count error, mean / max (%) | distance error, median per walk (%) | error median / P75 (m) | IPIN score, median per walk (m) |");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
         let of = |set: &[Run], group: Option<&str>| -> Vec<Run> {
             set.iter().filter(|r| r.strategy == strategy && r.system == system && group.is_none_or(|g| r.fold.as_deref() == Some(g))).cloned().collect()
         };
         for f in folds.iter().filter(|f| f.system == system) {
             let rs = of(held_out, Some(&f.group));
             let refs: Vec<&Run> = rs.iter().collect();
-            let [steps, dist, err, ipin] = figures(&refs);
+            let [steps, step_err, dist, err, ipin] = figures(&refs);
             let kind = match f.fit.kind {
                 FitKind::Linear => format!("a, b from {} stretches", f.fit.stretches),
                 FitKind::Scale => format!("scale from {} stretches", f.fit.stretches),
                 FitKind::Unchanged => "none (no stretch of known length)".into(),
             };
-            let _ = writeln!(out, "| {} | {} | {} | {kind} | {steps} | {dist} | {err} | {ipin} |", f.group, rs.len(), model_text(&f.fit.model));
+            let _ = writeln!(out, "| {} | {} | {} | {kind} | {steps} | {step_err} | {dist} | {err} | {ipin} |", f.group, rs.len(), model_text(&f.fit.model));
         }
         let all = of(held_out, None);
         let refs: Vec<&Run> = all.iter().collect();
-        let [steps, dist, err, ipin] = figures(&refs);
-        let _ = writeln!(out, "| **all, held out** | {} | | | {steps} | {dist} | {err} | {ipin} |", all.len());
+        let [steps, step_err, dist, err, ipin] = figures(&refs);
+        let _ = writeln!(out, "| **all, held out** | {} | | | {steps} | {step_err} | {dist} | {err} | {ipin} |", all.len());
         let ins = of(in_sample, None);
         if !ins.is_empty() {
             let refs: Vec<&Run> = ins.iter().collect();
-            let [steps, dist, err, ipin] = figures(&refs);
+            let [steps, step_err, dist, err, ipin] = figures(&refs);
             let model = in_sample_fits.iter().find(|(s, _)| *s == system).map(|(_, f)| model_text(&f.model)).unwrap_or_default();
-            let _ = writeln!(out, "| all, in-sample (fitted on these logs) | {} | {model} | | {steps} | {dist} | {err} | {ipin} |", ins.len());
+            let _ = writeln!(out, "| all, in-sample (fitted on these logs) | {} | {model} | | {steps} | {step_err} | {dist} | {err} | {ipin} |", ins.len());
         }
         let _ = writeln!(out);
     }

@@ -12,7 +12,7 @@ pub use aggregate::{Group, MeanStd, Metric, SegmentGroup, aggregate};
 pub use plots::{error_cdf_svg, error_vs_distance_svg, tracks_svg};
 pub use tables::{markdown, runs_csv};
 
-use crate::eval::Evaluation;
+use crate::eval::{CheckpointError, Evaluation, StepCount};
 use crate::session::Checkpoint;
 use crate::track::{System, Track};
 use serde::Serialize;
@@ -28,18 +28,26 @@ pub struct Run {
     pub track: Track,
     #[serde(skip)]
     pub checkpoints: Vec<Checkpoint>,
-    pub eval: Evaluation,
+    /// Against the log's checkpoints; `None` for a log with step truth only (Oxford).
+    pub eval: Option<Evaluation>,
+    /// Detected against true steps, where the log has step truth.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub step_count: Option<StepCount>,
     /// The group the run was held out in, under leave-one-group-out evaluation.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub fold: Option<String>,
 }
 
 impl Run {
+    /// The scored checkpoints (none without a checkpoint evaluation).
+    pub fn scored(&self) -> &[CheckpointError] {
+        self.eval.as_ref().map_or(&[], |e| &e.checkpoints)
+    }
+
     /// (walked distance at the checkpoint's time, error) for every scored checkpoint.
     pub fn error_by_distance(&self) -> Vec<(f64, f64)> {
         let t0 = self.checkpoints.first().map_or(f64::NEG_INFINITY, |c| c.t);
-        self.eval
-            .checkpoints
+        self.scored()
             .iter()
             .map(|c| {
                 let walked: f64 =

@@ -55,7 +55,7 @@ pub fn error_cdf_svg(runs: &[Run]) -> String {
     let mut groups: Vec<(String, Vec<f64>)> = Vec::new();
     for r in runs {
         let name = format!("{} / {}", r.strategy, r.system.to_string().to_uppercase());
-        let errs = r.eval.checkpoints.iter().map(|c| c.error_m);
+        let errs = r.scored().iter().map(|c| c.error_m);
         match groups.iter_mut().find(|(n, _)| *n == name) {
             Some((_, v)) => v.extend(errs),
             None => groups.push((name, errs.collect())),

@@ -81,28 +81,32 @@ pub fn markdown(groups: &[Group]) -> String {
 /// One CSV row per run.
 pub fn runs_csv(runs: &[Run]) -> String {
     let mut out = String::from(
-        "log,strategy,system,steps,walked_m,end_error_m,end_error_pct,mean_m,median_m,p75_m,p95_m,rmse_m,ipin_score_m,checkpoints,distance_error_pct,fold\n",
+        "log,strategy,system,steps,walked_m,end_error_m,end_error_pct,mean_m,median_m,p75_m,p95_m,rmse_m,ipin_score_m,checkpoints,distance_error_pct,true_steps,step_error_pct,fold\n",
     );
+    let f3 = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.3}"));
     for r in runs {
-        let e = &r.eval;
-        let log = csv_field(&r.log);
+        let e = r.eval.as_ref();
+        let steps = e.map(|e| e.steps).or(r.step_count.as_ref().map(|c| c.detected));
         let _ = writeln!(
             out,
-            "{log},{},{},{},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            csv_field(&r.log),
             r.strategy,
             r.system,
-            e.steps,
-            e.walked_m,
-            e.end_error_m,
-            e.end_error_pct,
-            e.errors.mean,
-            e.errors.median,
-            e.errors.p75,
-            e.errors.p95,
-            e.errors.rmse,
-            e.ipin_score_m.map_or(String::new(), |v| format!("{v:.3}")),
-            e.checkpoints.len(),
-            e.distance.map_or(String::new(), |d| format!("{:.3}", d.error_pct)),
+            steps.map_or(String::new(), |n| n.to_string()),
+            f3(e.map(|e| e.walked_m)),
+            f3(e.map(|e| e.end_error_m)),
+            f3(e.map(|e| e.end_error_pct)),
+            f3(e.map(|e| e.errors.mean)),
+            f3(e.map(|e| e.errors.median)),
+            f3(e.map(|e| e.errors.p75)),
+            f3(e.map(|e| e.errors.p95)),
+            f3(e.map(|e| e.errors.rmse)),
+            f3(e.and_then(|e| e.ipin_score_m)),
+            e.map_or(0, |e| e.checkpoints.len()),
+            f3(e.and_then(|e| e.distance).map(|d| d.error_pct)),
+            r.step_count.as_ref().map_or(String::new(), |c| c.truth.to_string()),
+            f3(r.step_count.as_ref().map(|c| c.error_pct)),
             r.fold.as_deref().map(csv_field).unwrap_or_default()
         );
     }
