@@ -82,8 +82,8 @@ pub async fn track_options(state: &AppState, rec: &SessionRec, system: System) -
     Ok(opts)
 }
 
-/// After an upload: what the session's own truth (checkpoints, else good GNSS fixes) says of
-/// its walker's step length, recorded with the walker so its sessions use it. `Ok(false)`
+/// After an upload: what the session's own truth (checkpoints, else good GNSS fixes, else
+/// the fused track of the site's radio map and floor plan) says of its walker's step length, recorded with the walker so its sessions use it. `Ok(false)`
 /// when the session has no walker or nothing to calibrate from.
 pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result<bool, ApiError> {
     let Some(wid) = &rec.walker_id else { return Ok(false) };
@@ -91,10 +91,19 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result
         return Ok(false);
     }
     let (ses, pdr, gnss) = corrected(state, rec, None, Strategy::Gnss).await?;
-    let found = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
+    let mut found = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
         Some(c) => Some((c, "checkpoints")),
         None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
     };
+    // Else what the site's radio map and floor plan made of the walk.
+    if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) {
+        if let Ok((_, _, fused)) = corrected(state, rec, None, Strategy::Fused).await {
+            let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
+            if moved {
+                found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));
+            }
+        }
+    }
     let Some((cal, source)) = found else { return Ok(false) };
     // Measured against the walker's profile × the scale the track was made with (the other
     // sessions' evidence): relative to the profile itself it is their product.

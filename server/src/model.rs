@@ -44,8 +44,9 @@ pub struct Walker {
 }
 
 /// The evidence behind a walker's step-length scale: every session of the walker with its own
-/// truth (checkpoints, or good GNSS fixes) records true / PDR distance over its stretches of
-/// known length when its log is uploaded; the walker's sessions use their distance-weighted
+/// truth (checkpoints, or good GNSS fixes, or else a fused track that the site's radio map or
+/// floor plan moved) records true / PDR distance over its stretches of known length when its
+/// log is uploaded; the walker's sessions use their distance-weighted
 /// mean, shrunk towards 1 by a prior worth [`CALIBRATION_PRIOR_M`] of walking.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
 pub struct WalkerCalibration {

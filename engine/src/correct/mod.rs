@@ -378,9 +378,45 @@ pub fn calibrate_from_gnss(pdr: &Track, corrected: &Corrected, max_accuracy_m: f
     calibrate(&pdr.points, &anchors, calibrate::MIN_SEGMENT_M)
 }
 
+/// Step-length calibration against a corrected track (a fused track that WiFi fixes or a
+/// floor plan's walls moved): its positions every [`calibrate::MIN_SEGMENT_M`] of its own
+/// path are the anchors. Only as good as the correction; the caller decides whether to trust
+/// it (the server uses it when the session has no checkpoint and no good GNSS stretch).
+pub fn calibrate_from_corrected(pdr: &Track, corrected: &Track) -> Option<StepCalibration> {
+    let mut anchors: Vec<(f64, f64, f64)> = Vec::new();
+    let mut since = 0.0;
+    let mut prev: Option<&crate::track::TrackPoint> = None;
+    for p in &corrected.points {
+        if let Some(q) = prev {
+            since += (p.east_m - q.east_m).hypot(p.north_m - q.north_m);
+        }
+        if anchors.is_empty() || since >= calibrate::MIN_SEGMENT_M {
+            anchors.push((p.t, p.east_m, p.north_m));
+            since = 0.0;
+        }
+        prev = Some(p);
+    }
+    calibrate(&pdr.points, &anchors, 0.0)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn calibration_against_a_corrected_track_finds_its_scale() {
+        // PDR: 120 steps of 0.6 m due east at 2 Hz; the corrected track walked the same
+        // line with 0.75 m steps (say the walls and WiFi said so).
+        let line = |l: f64| crate::track::Track {
+            points: (0..=120)
+                .map(|i| crate::track::TrackPoint { t: i as f64 * 0.5, east_m: l * i as f64, north_m: 0.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: (i > 0).then_some(l) })
+                .collect(),
+            ..crate::track::Track::empty(crate::track::System::B)
+        };
+        let c = calibrate_from_corrected(&line(0.6), &line(0.75)).unwrap();
+        assert!((c.scale - 1.25).abs() < 1e-9, "{c:?}");
+        assert!(c.true_distance_m >= 75.0, "{c:?}");
+    }
 
     #[test]
     fn strategy_names_round_trip_through_fromstr_display_and_serde() {
