@@ -19,7 +19,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Start {
-    /// The log's first checkpoint, at its time.
+    /// The log's first checkpoint, at its time; a log without checkpoints starts at its
+    /// first GNSS fix that passes the static gates (`correct::gnss_gate`), at the fix's time.
     #[default]
     FirstCheckpoint,
     /// A WGS84 position at the start of the log.
@@ -90,7 +91,8 @@ pub enum PipelineError {
     NoMotion(String),
     #[error(transparent)]
     Align(#[from] AlignError),
-    #[error("the log has no checkpoints to start from; give a start position (--start LAT,LON)")]
+    /// Each caller phrases how to give a start (the CLI's flag, the API's fields).
+    #[error("the log has no checkpoint and no usable GNSS fix to start from, and no start position was given")]
     NoStart,
     #[error("the filters could not run: {0}")]
     Filter(String),
@@ -107,6 +109,11 @@ pub struct Diagnostics {
     pub heading_source: &'static str,
     pub declination_deg: Option<f64>,
     pub has_barometer: bool,
+    /// Where the track starts: `first checkpoint`, `first good GNSS fix` or `given position`.
+    pub start_source: &'static str,
+    /// Signs that the track is not what the log holds (no steps found in a long walk, a
+    /// heading with no reference), for the caller to show.
+    pub warnings: Vec<String>,
 }
 
 /// A track and how it was made.
@@ -123,20 +130,35 @@ struct Origin {
     frame: Frame,
     anchor: Option<Geodetic>,
     floor: Option<i32>,
+    source: &'static str,
 }
 
-fn origin(session: &Session, start: &Start, t_first: f64) -> Result<Origin, PipelineError> {
+/// `span`: the IMU grid's first and last time (a start fix must fall inside it).
+fn origin(session: &Session, start: &Start, span: (f64, f64)) -> Result<Origin, PipelineError> {
     match *start {
         Start::Geodetic { lat, lon } => Ok(Origin {
-            t: t_first,
+            t: span.0,
             east: 0.0,
             north: 0.0,
             frame: Frame::StartRelative,
             anchor: Some(Geodetic { lat_deg: lat, lon_deg: lon, height_m: 0.0 }),
             floor: None,
+            source: "given position",
         }),
         Start::FirstCheckpoint => {
-            let cp = session.checkpoints.first().ok_or(PipelineError::NoStart)?;
+            let Some(cp) = session.checkpoints.first() else {
+                let gates = crate::correct::GnssGates::default();
+                let fix = crate::correct::gnss_gate::first_good_fix(&session.gnss, span, &gates).ok_or(PipelineError::NoStart)?;
+                return Ok(Origin {
+                    t: fix.t,
+                    east: 0.0,
+                    north: 0.0,
+                    frame: Frame::StartRelative,
+                    anchor: Some(Geodetic { lat_deg: fix.lat, lon_deg: fix.lon, height_m: 0.0 }),
+                    floor: None,
+                    source: "first good GNSS fix",
+                });
+            };
             Ok(match cp.pos {
                 CheckpointPos::Local { east_m, north_m } => Origin {
                     t: cp.t,
@@ -145,6 +167,7 @@ fn origin(session: &Session, start: &Start, t_first: f64) -> Result<Origin, Pipe
                     frame: Frame::LogLocal,
                     anchor: None,
                     floor: cp.floor,
+                    source: "first checkpoint",
                 },
                 CheckpointPos::Geodetic { lat, lon } => Origin {
                     t: cp.t,
@@ -153,6 +176,7 @@ fn origin(session: &Session, start: &Start, t_first: f64) -> Result<Origin, Pipe
                     frame: Frame::StartRelative,
                     anchor: Some(Geodetic { lat_deg: lat, lon_deg: lon, height_m: 0.0 }),
                     floor: cp.floor,
+                    source: "first checkpoint",
                 },
             })
         }
@@ -216,8 +240,14 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         align::align(session)?
     };
     let t_first = imu.t.first().copied().unwrap_or(0.0);
-    let org = origin(session, &opts.start, t_first)?;
-    let decl = declination(&opts.declination, org.anchor.as_ref(), session);
+    let t_last = imu.t.last().copied().unwrap_or(t_first);
+    let org = origin(session, &opts.start, (t_first, t_last))?;
+    // A compass-less log told its starting direction (HuMoLiRe) heads in the checkpoints'
+    // frame, where magnetic declination has no meaning.
+    let compassless = imu.mag.is_empty() && session.orientation.is_empty();
+    let start_heading = session.meta.start_heading_deg.filter(|h| compassless && h.is_finite());
+    let decl = if start_heading.is_some() { None } else { declination(&opts.declination, org.anchor.as_ref(), session) };
+    let mut warnings = Vec::new();
 
     let att = attitude::estimate(&imu, opts.attitude).map_err(|e| PipelineError::Filter(e.to_string()))?;
 
@@ -234,10 +264,28 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         };
 
     // Heading per sample.
-    let (head, heading_source) = match opts.system {
+    let (mut head, mut heading_source) = match opts.system {
         System::B => (heading::walking_heading(&imu, &att, session, &opts.heading), "gyro + weighted compass offset"),
         System::A => (heading::system_a_heading(&imu, &att, session, &opts.heading), "complementary filter (compass + gyro)"),
     };
+    if let Some(h0) = start_heading {
+        let at = session.checkpoints.first().map_or(org.t, |c| c.t);
+        anchor_heading(&mut head, &imu.t, &step_times, at, h0);
+        heading_source = "gyro, anchored to the log's starting heading";
+    } else if compassless {
+        warnings.push(
+            "the log has no magnetometer or orientation sensor and no starting heading: headings are relative to the phone's direction at the start"
+                .to_string(),
+        );
+    }
+    if step_times.is_empty() && t_last - t_first > NO_STEPS_WARN_S {
+        let mags: Vec<f64> = imu.acc.iter().map(|a| a.norm()).collect();
+        warnings.push(format!(
+            "no steps found in {:.0} s of accelerometer data (median |a| {:.2} m/s²; at rest it reads 1 g = 9.81)",
+            t_last - t_first,
+            crate::stats::percentile(&mags, 50.0).unwrap_or(f64::NAN)
+        ));
+    }
 
     // Height.
     let has_baro = session.pressure.len() >= 2;
@@ -317,9 +365,40 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
             heading_source,
             declination_deg: decl,
             has_barometer: has_baro,
+            start_source: org.source,
+            warnings,
         },
         track,
     })
+}
+
+/// A walk this long with no step found is worth a warning, seconds.
+const NO_STEPS_WARN_S: f64 = 10.0;
+
+/// Steps whose mean heading is set to a log's starting heading: the direction the walk
+/// leaves the start in (the phone's yaw while standing there can differ), as HuMoLiRe's own
+/// PDR anchors its first step.
+const START_HEADING_STEPS: usize = 4;
+
+/// Rotate `head` so that the first steps after `at` head `h0` (degrees; the instant `at`
+/// itself when no step follows).
+fn anchor_heading(head: &mut [f64], t: &[f64], steps: &[f64], at: f64, h0: f64) {
+    if head.is_empty() {
+        return;
+    }
+    let idx = |x: f64| t.partition_point(|&g| g < x).min(t.len() - 1);
+    let after: Vec<f64> = steps.iter().copied().filter(|&s| s > at).take(START_HEADING_STEPS).collect();
+    let now = match (after.first(), after.last()) {
+        (Some(&a), Some(&b)) => {
+            let period = if after.len() > 1 { (b - a) / (after.len() - 1) as f64 } else { 0.5 };
+            mean_heading(head, idx(a - period), idx(b) + 1)
+        }
+        _ => head[idx(at)],
+    };
+    let shift = h0 - now;
+    for h in head.iter_mut() {
+        *h = crate::orientation::quat::wrap_360(*h + shift);
+    }
 }
 
 /// Median step period of a walk (for steps without a previous one), 0.5 s by default.

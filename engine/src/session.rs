@@ -22,15 +22,18 @@ pub enum Format {
     Gnsslogger,
     /// Sensor Logger (tszheichoi) zip or folder of CSV files.
     Sensorlogger,
+    /// HuMoLiRe (Ghaoui et al.): a folder or zip of Senslogs text files with keypoints.
+    Humolire,
 }
 
 impl Format {
-    pub const ALL: [Format; 5] = [
+    pub const ALL: [Format; 6] = [
         Format::Native,
         Format::Msft,
         Format::Ipin,
         Format::Gnsslogger,
         Format::Sensorlogger,
+        Format::Humolire,
     ];
 
     pub fn name(self) -> &'static str {
@@ -40,6 +43,7 @@ impl Format {
             Format::Ipin => "ipin",
             Format::Gnsslogger => "gnsslogger",
             Format::Sensorlogger => "sensorlogger",
+            Format::Humolire => "humolire",
         }
     }
 }
@@ -51,7 +55,8 @@ impl std::str::FromStr for Format {
             .into_iter()
             .find(|f| f.name().eq_ignore_ascii_case(s))
             .ok_or_else(|| {
-                format!("unknown format `{s}` (expected native, msft, ipin, gnsslogger or sensorlogger)")
+                let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
+                format!("unknown format `{s}` (expected one of {})", names.join(", "))
             })
     }
 }
@@ -182,6 +187,16 @@ pub struct SessionMeta {
     pub floor_name: Option<String>,
     /// Unix time (s) of `t = 0` when the log clock is not Unix time itself (IPIN), if known.
     pub clock_unix_offset_s: Option<f64>,
+    /// Walking direction at the first checkpoint, degrees clockwise from the checkpoints'
+    /// north (HuMoLiRe's `starting_heading`): anchors the heading of a log without compass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_heading_deg: Option<f64>,
+    /// Who walked, as the log names them (HuMoLiRe: the participant number).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walker: Option<String>,
+    /// The walker's body height, metres, where the log says (for step-length models).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walker_height_m: Option<f64>,
 }
 
 /// Every stream of one recording. Each `Vec` is sorted by `t` with exact duplicates removed
@@ -264,9 +279,14 @@ impl Session {
 
     /// Whether the session has enough to walk on: an accelerometer (for steps) or step
     /// events, and a heading source (gyroscope, magnetometer or orientation).
+    /// Uncalibrated streams count: alignment falls back to them (raw − bias).
     pub fn has_motion(&self) -> bool {
-        let steps = self.accel.len() >= 2 || !self.step_events.is_empty();
-        let heading = self.gyro.len() >= 2 || self.mag.len() >= 2 || !self.orientation.is_empty();
+        let steps = self.accel.len() >= 2 || self.accel_uncal.len() >= 2 || !self.step_events.is_empty();
+        let heading = self.gyro.len() >= 2
+            || self.gyro_uncal.len() >= 2
+            || self.mag.len() >= 2
+            || self.mag_uncal.len() >= 2
+            || !self.orientation.is_empty();
         steps && heading
     }
 
@@ -283,6 +303,9 @@ impl Session {
         see(self.accel.first().map(|s| s.t), self.accel.last().map(|s| s.t));
         see(self.gyro.first().map(|s| s.t), self.gyro.last().map(|s| s.t));
         see(self.mag.first().map(|s| s.t), self.mag.last().map(|s| s.t));
+        see(self.accel_uncal.first().map(|s| s.t), self.accel_uncal.last().map(|s| s.t));
+        see(self.gyro_uncal.first().map(|s| s.t), self.gyro_uncal.last().map(|s| s.t));
+        see(self.mag_uncal.first().map(|s| s.t), self.mag_uncal.last().map(|s| s.t));
         (lo <= hi).then_some((lo, hi))
     }
 }

@@ -186,6 +186,42 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
     out
 }
 
+/// The first fix inside `span` that the static gates accept, judged in a frame anchored at
+/// the first valid fix: where a log without checkpoints starts. A fix the ones after it
+/// contradict is not good: gated from it, the next fixes fail the speed gate before any
+/// passes (within the gate's re-open time), and the next candidate is tried.
+pub fn first_good_fix<'f>(fixes: &'f [GnssFix], span: (f64, f64), g: &GnssGates) -> Option<&'f GnssFix> {
+    let valid = |f: &GnssFix| {
+        f.lat.is_finite() && f.lon.is_finite() && f.lat.abs() <= 90.0 && f.lon.abs() <= 180.0 && !(f.lat == 0.0 && f.lon == 0.0)
+    };
+    let first = fixes.iter().find(|f| valid(f))?;
+    let frame = TrackFrame::around(&crate::session::CheckpointPos::Geodetic { lat: first.lat, lon: first.lon });
+    let all = static_gates(fixes, &frame, span, g);
+    // Each try gates the rest of the log again: bound the work on a log of bad fixes.
+    let candidates = (0..fixes.len()).filter(|&c| all[c].used || all[c].reason == Some(RejectReason::ImpliedSpeed));
+    for c in candidates.take(MAX_START_TRIES) {
+        let rest = &fixes[c..];
+        let v = static_gates(rest, &frame, span, g);
+        if !v[0].used {
+            continue;
+        }
+        let refuted = v
+            .iter()
+            .zip(rest)
+            .skip(1)
+            .take_while(|(_, f)| f.t - rest[0].t <= g.reopen_after_s)
+            .find(|(v, _)| v.used || v.reason == Some(RejectReason::ImpliedSpeed))
+            .is_some_and(|(v, _)| !v.used);
+        if !refuted {
+            return Some(&fixes[c]);
+        }
+    }
+    None
+}
+
+/// Candidate start fixes tried before giving up.
+const MAX_START_TRIES: usize = 100;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -243,6 +279,25 @@ mod tests {
             vec![None, Some(Duplicate), None, Some(StaleClock), Some(AccuracyOverLimit), Some(InvalidCoordinates), Some(ImpliedSpeed), None, Some(Frozen), Some(OutsideTrack)]
         );
         assert!(v[0].used && !v[1].used);
+    }
+
+    #[test]
+    fn first_good_fix_skips_bad_and_refuted_fixes() {
+        let span = (0.0, 100.0);
+        let g = GnssGates::default();
+        // Too coarse, then one 500 m off that the next two contradict, then good ones.
+        let coarse = fix(1.0, 0.0, 101.0, 60.0);
+        let fixes = vec![coarse, fix(2.0, 500.0, 102.0, 5.0), fix(3.0, 1.0, 103.0, 5.0), fix(4.0, 2.0, 104.0, 5.0)];
+        let f = first_good_fix(&fixes, span, &g).unwrap();
+        assert_eq!(f.t, 3.0);
+        // Before the track: not a start.
+        let early = vec![fix(-5.0, 0.0, 95.0, 5.0), fix(1.0, 1.0, 101.0, 5.0)];
+        assert_eq!(first_good_fix(&early, span, &g).unwrap().t, 1.0);
+        assert!(first_good_fix(&[], span, &g).is_none());
+        let mut zero = fix(1.0, 0.0, 101.0, 5.0);
+        zero.lat = 0.0;
+        zero.lon = 0.0;
+        assert!(first_good_fix(&[zero], span, &g).is_none());
     }
 
     #[test]

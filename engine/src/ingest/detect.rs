@@ -20,6 +20,10 @@ pub(crate) const GNSSLOGGER_TYPES: [&[u8]; 14] = [
 
 /// The format one file's content looks like, if any.
 pub(crate) fn sniff(data: &[u8]) -> Option<Format> {
+    // Senslogs files open with their own name, which no CSV rule below would take.
+    if super::humolire::sniff(data) {
+        return Some(Format::Humolire);
+    }
     let mut fields = Vec::new();
     for (seen, (_, line)) in Lines::new(data).enumerate() {
         if seen >= SNIFF_LINES {
@@ -84,7 +88,7 @@ pub(crate) fn sniff(data: &[u8]) -> Option<Format> {
 }
 
 fn is_folder_format(f: Format) -> bool {
-    matches!(f, Format::Native | Format::Sensorlogger)
+    matches!(f, Format::Native | Format::Sensorlogger | Format::Humolire)
 }
 
 /// What to parse: the format and the indices of the files that hold it.
@@ -95,18 +99,25 @@ pub(crate) struct Detected {
 
 pub(crate) const LOOKED_FOR: &str = "looked for MSFT path lines (`unix_ms<TAB>TYPE_…`), IPIN GetSensorData lines \
 (`% … GetSensorData` header, `ACCE;…`), GnssLogger records (`# Header Description`, `# Fix,…`, `Fix,…`), native CSV \
-files (a `timestamp_ns` header column) and Sensor Logger CSV files (a `time,seconds_elapsed` header)";
+files (a `timestamp_ns` header column), Sensor Logger CSV files (a `time,seconds_elapsed` header) and HuMoLiRe \
+Senslogs files (`accelerometer-calibrated.txt`, `keypoints.json`, `record.properties`)";
 
 /// Pick the format of the input. Folder formats take every file (their parsers skip and
 /// count the files they do not know); a single-file format takes its one file.
 pub(crate) fn detect(files: &[LogFile<'_>]) -> Result<Detected, IngestError> {
     let kinds: Vec<Option<Format>> = files.iter().map(|f| sniff(&f.data)).collect();
     let count = |fmt: Format| kinds.iter().filter(|k| **k == Some(fmt)).count();
-    let (native, sl) = (count(Format::Native), count(Format::Sensorlogger));
-    if native + sl > 0 {
-        // A folder of CSVs; if both kinds appear, the one with more files wins (the other's
+    let (native, sl, hm) = (count(Format::Native), count(Format::Sensorlogger), count(Format::Humolire));
+    if native + sl + hm > 0 {
+        // A folder log; if several kinds appear, the one with more files wins (the others'
         // files are then skipped as unknown).
-        let format = if native >= sl { Format::Native } else { Format::Sensorlogger };
+        let format = if native >= sl.max(hm) {
+            Format::Native
+        } else if sl >= hm {
+            Format::Sensorlogger
+        } else {
+            Format::Humolire
+        };
         return Ok(Detected { format, files: (0..files.len()).collect() });
     }
     let singles: Vec<usize> = (0..files.len()).filter(|&i| kinds[i].is_some_and(|k| !is_folder_format(k))).collect();

@@ -6,6 +6,7 @@
 mod archive;
 mod detect;
 mod gnsslogger;
+mod humolire;
 mod ipin;
 mod lines;
 mod msft;
@@ -101,6 +102,7 @@ pub fn ingest(input: LogInput<'_>, opts: &IngestOptions) -> Result<Ingested, Ing
         match format {
             Format::Native => native::parse(&picked, &mut session, &mut sink)?,
             Format::Sensorlogger => sensorlogger::parse(&picked, &mut session, &mut sink)?,
+            Format::Humolire => humolire::parse(&picked, &mut session, &mut sink)?,
             Format::Msft | Format::Ipin | Format::Gnsslogger => {
                 for f in picked {
                     sink.report.files.push(f.name.clone());
