@@ -329,6 +329,16 @@ mod tests {
     }
 
     #[test]
+    fn uncalibrated_streams_alone_are_motion() {
+        let u = |t| UncalSample { t, sensor_t: t, raw: Vector3::new(0.0, 0.0, 9.8), bias: Vector3::zeros() };
+        let mut ses = Session { accel_uncal: vec![u(0.0), u(1.0)], ..Default::default() };
+        assert!(!ses.has_motion(), "no heading source yet");
+        ses.gyro_uncal = vec![u(0.0), u(1.0)];
+        assert!(ses.has_motion());
+        assert_eq!(ses.motion_span(), Some((0.0, 1.0)));
+    }
+
+    #[test]
     fn format_parses_case_insensitively_and_rejects_unknown() {
         assert_eq!("MSFT".parse::<Format>().unwrap(), Format::Msft);
         assert!("tcx".parse::<Format>().unwrap_err().contains("tcx"));

@@ -14,6 +14,7 @@ mod baro;
 mod csv;
 mod environment;
 mod gnss;
+mod gnsslogger;
 mod imu;
 mod noise;
 mod phone;
@@ -29,6 +30,7 @@ mod tests;
 
 pub use environment::{Atmosphere, EarthField, MagPatch, Site};
 pub use gnss::{GnssOptions, Multipath};
+pub use gnsslogger::{ACCEL_BIAS, GnssLoggerLayout, MAG_BIAS, to_gnsslogger_uncal};
 pub use phone::PhoneModel;
 pub use route::{Item, Route, Segment, Shape, Staircase, Terrain};
 pub use scenarios::{SCENARIOS, Scenario, ScenarioInfo, scenario};
