@@ -1,10 +1,9 @@
 //! `krok eval`: score logs against their own checkpoints, thesis-style.
 
-use crate::logfile::{EngineArgs, load};
+use crate::logfile::{EngineArgs, load, make_track};
 use anyhow::{Context, Result};
 use clap::Args;
 use krok_engine::eval::{self, Evaluation};
-use krok_engine::pipeline;
 use krok_engine::stats::Summary;
 use serde::Serialize;
 use std::path::PathBuf;
@@ -45,7 +44,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     let mut logs = Vec::new();
     for path in &a.logs {
         let ing = load(path, &a.engine)?;
-        let out = pipeline::track(&ing.session, &opts).with_context(|| path.display().to_string())?;
+        let out = make_track(&ing.session, &opts, path)?;
         let track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| path.display().to_string())?;
         let ev = eval::evaluate(&track, &ing.session.checkpoints).with_context(|| path.display().to_string())?;
         logs.push(LogResult { log: path.display().to_string(), eval: ev });

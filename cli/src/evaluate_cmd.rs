@@ -192,7 +192,7 @@ fn write_outputs(dir: &Path, runs: &[Run]) -> Result<()> {
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let groups = evaluation::aggregate(runs);
-    let write = |p: PathBuf, s: String| std::fs::write(&p, s).with_context(|| format!("writing {}", p.display()));
+    let write = |p: PathBuf, s: String| crate::atomic::write(&p, s);
     write(dir.join("report.md"), evaluation::markdown(&groups))?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
     let json = serde_json::json!({ "groups": groups, "runs": runs });

@@ -1,11 +1,13 @@
 //! Reading a log from disk into the engine's input, and the options every command shares.
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use krok_engine::ingest::{self, IngestOptions, Ingested, LogFile, LogInput};
 use krok_engine::attitude::AttitudeMode;
 use krok_engine::correct::Strategy;
-use krok_engine::pipeline::{Start, TrackOptions};
+use krok_engine::output::OutputError;
+use krok_engine::pipeline::{self, PipelineError, Start, TrackOptions, TrackOutput};
+use krok_engine::Session;
 use krok_engine::step_length::StepLengthModel;
 use krok_engine::{Format, System};
 use std::path::{Path, PathBuf};
@@ -98,11 +100,59 @@ pub fn read_log(path: &Path) -> Result<LogInput<'static>> {
             bail!("{}: the folder holds no files", path.display());
         }
         files.sort_by(|a, b| a.name.cmp(&b.name));
+        humolire_sidecar(path, &mut files);
         Ok(LogInput { files })
     } else {
         let data = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into_owned());
         Ok(LogInput::single(name, data))
+    }
+}
+
+/// A HuMoLiRe sequence folder (`…/data/imus/<walker>/<sequence>/`) keeps the walkers'
+/// heights outside itself, in the dataset's `data/participant.txt`: name the folder's files
+/// with the walker's folder (the reader takes the walker from it) and add that file.
+fn humolire_sidecar(dir: &Path, files: &mut Vec<LogFile<'static>>) {
+    let is_seq = files.iter().any(|f| {
+        let n = f.name.to_ascii_lowercase();
+        n == "keypoints.json" || n == "references.txt" || n.ends_with("-calibrated.txt") || n.ends_with("-calibrated.txt.gz")
+    });
+    if !is_seq || files.iter().any(|f| f.name.eq_ignore_ascii_case("participant.txt")) {
+        return;
+    }
+    let abs = dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf());
+    let name = |p: Option<&Path>| p.and_then(Path::file_name).map(|n| n.to_string_lossy().into_owned());
+    let (Some(seq), Some(walker)) = (name(Some(&abs)), name(abs.parent())) else { return };
+    for f in files.iter_mut() {
+        f.name = format!("{walker}/{seq}/{}", f.name);
+    }
+    // data/imus/<walker>/<sequence>: participant.txt is three folders up.
+    if let Some(p) = abs.ancestors().skip(1).take(3).map(|a| a.join("participant.txt")).find(|p| p.is_file())
+        && let Ok(data) = std::fs::read(&p)
+    {
+        files.push(LogFile { name: "participant.txt".into(), data: data.into() });
+    }
+}
+
+/// The engine's track, with its warnings shown and a missing start asked for by flag.
+pub fn make_track(session: &Session, opts: &TrackOptions, log: &Path) -> Result<TrackOutput> {
+    let out = pipeline::track(session, opts)
+        .map_err(|e| match e {
+            PipelineError::NoStart => anyhow!("{e}: give one with --start LAT,LON"),
+            e => anyhow::Error::new(e),
+        })
+        .with_context(|| log.display().to_string())?;
+    for w in &out.diagnostics.warnings {
+        tracing::warn!("{}: {w}", log.display());
+    }
+    Ok(out)
+}
+
+/// An output error in the CLI's words (a missing anchor is given with `--start`).
+pub fn output_error(e: OutputError) -> anyhow::Error {
+    match e {
+        OutputError::NoAnchor(_) => anyhow!("{e}: give a start position with --start LAT,LON"),
+        e => anyhow::Error::new(e),
     }
 }
 

@@ -1,5 +1,6 @@
 //! `krok`: dead reckoning from phone logs on the command line.
 
+mod atomic;
 mod eval_cmd;
 mod floor_plan_file;
 mod evaluate_cmd;

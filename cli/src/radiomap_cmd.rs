@@ -5,7 +5,6 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
 use krok_engine::correct::{self, Aids, CorrectOptions, FloorPlan, RadioMap};
 use krok_engine::ingest::{self, Ingested};
-use krok_engine::pipeline;
 use krok_engine::{Session, Track};
 use std::path::{Path, PathBuf};
 
@@ -54,7 +53,7 @@ fn build(b: &BuildArgs) -> Result<()> {
     let mut map = RadioMap::new(b.site.clone());
     for path in &b.logs {
         let ing = load_with_radio(path, &b.engine)?;
-        let out = pipeline::track(&ing.session, &opts).with_context(|| path.display().to_string())?;
+        let out = crate::logfile::make_track(&ing.session, &opts, path)?;
         let n = map
             .add_session(&ing.session, &out.track, Some(path.display().to_string()))
             .with_context(|| path.display().to_string())?;
@@ -63,7 +62,7 @@ fn build(b: &BuildArgs) -> Result<()> {
     if map.fingerprints.is_empty() {
         bail!("no fingerprints: the logs have no WiFi scans between their checkpoints");
     }
-    std::fs::write(&b.out, map.to_json()?).with_context(|| format!("writing {}", b.out.display()))?;
+    crate::atomic::write(&b.out, map.to_json()?)?;
     eprintln!("{}: {} fingerprints, floors {:?}", b.out.display(), map.fingerprints.len(), map.floors());
     Ok(())
 }

@@ -64,7 +64,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let mut bytes = 0usize;
     for (file, text) in &sim.files {
         let path = out.join(file);
-        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+        crate::atomic::write(&path, text)?;
         bytes += text.len();
     }
     let t = &sim.truth;

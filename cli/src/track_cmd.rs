@@ -1,10 +1,9 @@
 //! `krok track`: logs in, tracks out (several logs run in parallel, one per core).
 
-use crate::logfile::{EngineArgs, load};
+use crate::logfile::{EngineArgs, load, make_track, output_error};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use krok_engine::output::{self, OutputFormat};
-use krok_engine::pipeline;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -67,7 +66,7 @@ fn out_name(log: &Path, format: OutputFormat) -> String {
 
 fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     let ing = load(log, &a.engine)?;
-    let out = pipeline::track(&ing.session, &a.engine.track_options()?).with_context(|| log.display().to_string())?;
+    let out = make_track(&ing.session, &a.engine.track_options()?, log)?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
     let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
@@ -75,15 +74,12 @@ fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     out.track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| log.display().to_string())?;
     tracing::info!(log = %log.display(), steps = out.track.steps(), distance_m = out.track.distance_m(), "track made");
     match out_path {
-        Some(p) => {
-            let mut f = std::io::BufWriter::new(std::fs::File::create(p).with_context(|| format!("creating {}", p.display()))?);
-            output::write(&out.track, a.output, &mut f)?;
-            f.flush()?;
-        }
+        // Whole or not at all: a failing run leaves an existing file as it was.
+        Some(p) => crate::atomic::write_with(p, |mut w| output::write(&out.track, a.output, &mut w).map_err(output_error))?,
         None => {
             let stdout = std::io::stdout();
             let mut lock = std::io::BufWriter::new(stdout.lock());
-            output::write(&out.track, a.output, &mut lock)?;
+            output::write(&out.track, a.output, &mut lock).map_err(output_error)?;
             lock.flush()?;
         }
     }
