@@ -38,7 +38,14 @@ pub enum AlignError {
     /// A grid this long would not fit in memory (live batches can be any time apart).
     #[error("the data spans {0:.0} s; a track covers at most {MAX_SPAN_S} s (a day)")]
     TooLong(f64),
+    /// A few scattered samples (GnssLogger logs that keep one IMU record a minute) hold no
+    /// steps, and the step band-pass cannot be built below this rate.
+    #[error("the accelerometer has one sample every {0:.2} s (median); steps need at least {MIN_RATE_HZ} Hz")]
+    TooSparse(f64),
 }
+
+/// Slowest accelerometer rate a walk is read from, Hz (the step band-pass reaches 3 Hz).
+pub const MIN_RATE_HZ: f64 = 8.0;
 
 /// Longest time a grid covers: a day of walking at 200 Hz is ~17 M samples.
 pub const MAX_SPAN_S: f64 = 86_400.0;
@@ -145,6 +152,9 @@ pub fn align(session: &Session) -> Result<(ImuSeries, AlignStats), AlignError> {
     if t1 - t0 < 2.0 {
         return Err(AlignError::TooShort(acc.len()));
     }
+    if period > 1.0 / MIN_RATE_HZ {
+        return Err(AlignError::TooSparse(period));
+    }
     if t1 - t0 > MAX_SPAN_S {
         return Err(AlignError::TooLong(t1 - t0));
     }
@@ -246,6 +256,16 @@ mod tests {
         let o = |t| OrientationSample { t, sensor_t: t, azimuth_deg: 0.0, pitch_deg: None, roll_deg: None, quat: None };
         let ses = Session { step_events: vec![1.0, 1.36e10], orientation: vec![o(0.5)], ..Default::default() };
         assert!(matches!(event_grid(&ses), Err(AlignError::TooLong(_))));
+    }
+
+    #[test]
+    fn scattered_samples_are_too_sparse_for_steps() {
+        // One sample a minute for ten minutes (what some GnssLogger logs keep).
+        let acc: Vec<_> = (0..10).map(|i| s(i as f64 * 56.5, i as f64 * 56.5, 1.0)).collect();
+        assert!(matches!(align(&Session { accel: acc, ..Default::default() }), Err(AlignError::TooSparse(p)) if (p - 56.5).abs() < 1e-9));
+        // 10 Hz (Sensor Logger's slow setting) is enough.
+        let acc: Vec<_> = (0..100).map(|i| s(i as f64 * 0.1, i as f64 * 0.1, 1.0)).collect();
+        assert!(align(&Session { accel: acc, ..Default::default() }).is_ok());
     }
 
     #[test]

@@ -237,7 +237,10 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let (imu, astats) = if opts.system == System::A && align::events_only(session) {
         (align::event_grid(session)?, align::AlignStats::default())
     } else {
-        align::align(session)?
+        align::align(session).map_err(|e| match e {
+            AlignError::TooSparse(_) => PipelineError::NoMotion(e.to_string()),
+            e => e.into(),
+        })?
     };
     let t_first = imu.t.first().copied().unwrap_or(0.0);
     let t_last = imu.t.last().copied().unwrap_or(t_first);

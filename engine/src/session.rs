@@ -153,6 +153,10 @@ pub struct BleReading {
     pub minor: Option<u32>,
     pub rssi_dbm: f64,
     pub tx_power_dbm: Option<f64>,
+    /// `major_minor` as logged when they are not numbers: Kaggle's copy of the MSFT data
+    /// hashes them into hex strings, which still identify the beacon.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beacon_id: Option<String>,
 }
 
 /// Where a checkpoint is: in the log's local metric frame, or on the Earth.

@@ -60,6 +60,18 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
     Ok(s)
 }
 
+/// The engine's "no track" in the API's words: a missing start is given by the session's
+/// fields.
+pub fn track_error(e: pipeline::PipelineError) -> ApiError {
+    match e {
+        pipeline::PipelineError::NoStart => ApiError::invalid_field(
+            "start_lat",
+            format!("no track: {e}: create the session with start_lat and start_lon"),
+        ),
+        e => ApiError::unprocessable(format!("no track: {e}")),
+    }
+}
+
 /// The system a track uses when the caller does not say: B needs the raw accelerometer,
 /// so sessions with only step events (live ones) get A.
 pub fn default_system(s: &Session) -> System {
@@ -139,7 +151,7 @@ pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -
     }
     let opts = track_options(state, rec, system).await?;
     let s2 = ses.clone();
-    let out = blocking(move || pipeline::track(&s2, &opts)).await?.map_err(|e| ApiError::unprocessable(format!("no track: {e}")))?;
+    let out = blocking(move || pipeline::track(&s2, &opts)).await?.map_err(track_error)?;
     state.metrics.tracks_computed.fetch_add(1, Relaxed);
     let out = Arc::new(out);
     state.tracks.put(key, out.clone());

@@ -10,6 +10,9 @@
 use std::io::Read;
 use std::path::{Path, PathBuf};
 
+mod kaggle;
+pub use kaggle::msft_as_kaggle;
+
 /// The environment variable naming the data directory.
 pub const VAR: &str = "KROK_DATA_DIR";
 

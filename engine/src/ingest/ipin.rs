@@ -180,6 +180,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
                     minor: minor.and_then(id),
                     rssi_dbm: rssi,
                     tx_power_dbm: power,
+                    beacon_id: None,
                 });
             } else {
                 // Eddystone (instance id + optional telemetry) and anything else: the
@@ -192,6 +193,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
                     minor: None,
                     rssi_dbm: rssi,
                     tx_power_dbm: None,
+                    beacon_id: None,
                 });
             }
         }

@@ -1,5 +1,10 @@
 //! Microsoft Indoor Location Competition 2.0 path files:
 //! `unix_ms<TAB>TYPE_…<TAB>values`, `#` header lines (startTime, SiteID/FloorName, Brand/Model).
+//!
+//! Kaggle's "Indoor Location & Navigation" copy has the same lines with the identifiers
+//! hashed into hex strings (WiFi ssid/bssid; BEACON uuid, major, minor, mac), which are
+//! still identifiers; its test traces count time from 0 ms instead of Unix ms, which is
+//! said in a note (no date is made up).
 
 use super::lines::{Cursor, Lines, TypeCounter, is_blank, is_type_name, parse_i64, show, text};
 use super::report::{IngestError, Sink};
@@ -50,7 +55,12 @@ struct Out<'s, 'a> {
     pass: Pass,
     defer: Defer,
     skip_radio: bool,
+    /// Earliest record time, ms (tells a Unix clock from one that starts at 0).
+    min_ms: i64,
 }
+
+/// Record times before this (2001-09-09 in Unix ms) are not Unix time.
+const UNIX_MS_MIN: i64 = 1_000_000_000_000;
 
 pub(crate) fn parse(
     file: &LogFile<'_>,
@@ -75,7 +85,13 @@ pub(crate) fn parse(
     s.orientation.reserve(guess);
     let defer = Defer { uncalibrated: skip_uncalibrated, orientation: skip_orientation };
     let pass = if skip_uncalibrated || skip_orientation { Pass::SkipDeferrable } else { Pass::All };
-    let deferred = scan(file, s, sink, pass, defer, skip_radio)?;
+    let (deferred, min_ms) = scan(file, s, sink, pass, defer, skip_radio)?;
+    if min_ms < UNIX_MS_MIN {
+        sink.note(format!(
+            "{}: the clock starts at {min_ms} ms, not Unix time (as in Kaggle's test traces): times are seconds on the log's own clock and the log gives no date",
+            file.name
+        ));
+    }
     // A calibrated stream missing: its uncalibrated copy (and, without a magnetometer, the
     // rotation vector's heading) is needed after all.
     if deferred > 0 && (s.accel.is_empty() || s.gyro.is_empty() || s.mag.is_empty()) {
@@ -86,10 +102,11 @@ pub(crate) fn parse(
     Ok(())
 }
 
-/// One pass over the file's lines; returns how many records it deferred.
-fn scan(file: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>, pass: Pass, defer: Defer, skip_radio: bool) -> Result<u64, IngestError> {
+/// One pass over the file's lines; returns how many records it deferred and the earliest
+/// record time (ms; `i64::MAX` without records).
+fn scan(file: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>, pass: Pass, defer: Defer, skip_radio: bool) -> Result<(u64, i64), IngestError> {
     let data: &[u8] = &file.data;
-    let mut out = Out { s, wifi: Vec::new(), unknown: TypeCounter::default(), pass, defer, skip_radio };
+    let mut out = Out { s, wifi: Vec::new(), unknown: TypeCounter::default(), pass, defer, skip_radio, min_ms: i64::MAX };
     let (mut read, mut kept, mut deferred) = (0u64, 0u64, 0u64);
     for (ln, line) in Lines::new(data) {
         match line.first() {
@@ -123,12 +140,12 @@ fn scan(file: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>, pass: Pass, de
             Err(reason) => sink.malformed(&file.name, ln, reason)?,
         }
     }
-    let Out { s, wifi, unknown, .. } = out;
+    let Out { s, wifi, unknown, min_ms, .. } = out;
     s.wifi.extend(group_wifi(wifi));
     unknown.merge_into(&mut sink.report.unknown_types, "");
     sink.report.lines_read += read;
     sink.report.records += kept;
-    Ok(deferred)
+    Ok((deferred, min_ms))
 }
 
 /// `#\tKey:value\tKey:value…` lines: site, floor and phone.
@@ -168,6 +185,43 @@ fn uncal(c: &mut Cursor<'_>, t: f64) -> Result<UncalSample, String> {
     Ok(UncalSample { t, sensor_t: t, raw, bias })
 }
 
+/// A beacon's major or minor: a number, or (Kaggle) a hashed hex string.
+enum BeaconId<'a> {
+    Number(i64),
+    Hashed(&'a [u8]),
+}
+
+impl BeaconId<'_> {
+    fn number(&self) -> Option<u32> {
+        match self {
+            BeaconId::Number(n) => u32::try_from(*n).ok(),
+            BeaconId::Hashed(_) => None,
+        }
+    }
+    fn is_hashed(&self) -> bool {
+        matches!(self, BeaconId::Hashed(_))
+    }
+    fn text(&self) -> String {
+        match self {
+            BeaconId::Number(n) => n.to_string(),
+            BeaconId::Hashed(h) => text(h),
+        }
+    }
+}
+
+fn beacon_id<'a>(c: &mut Cursor<'a>, name: &str) -> Result<BeaconId<'a>, String> {
+    let n = c.n + 1;
+    let f = c.field(name)?;
+    if let Some(v) = parse_i64(f) {
+        return Ok(BeaconId::Number(v));
+    }
+    let t = f.trim_ascii();
+    if !t.is_empty() && t.iter().all(u8::is_ascii_hexdigit) {
+        return Ok(BeaconId::Hashed(t));
+    }
+    Err(format!("field {n} ({name}) \"{}\" is neither an integer nor a hashed (hex) id", show(f)))
+}
+
 #[inline]
 fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<Rec, String> {
     let mut c = Cursor::new(line, b'\t');
@@ -188,6 +242,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<Rec, String> {
     if !is_type_name(ty) {
         return Err(format!("field 2 (type) \"{}\" is not a record type", show(ty)));
     }
+    out.min_ms = out.min_ms.min(ms);
     let t = ms as f64 / 1000.0;
     let s = &mut *out.s;
     match ty {
@@ -233,20 +288,22 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<Rec, String> {
         }
         b"TYPE_BEACON" => {
             let uuid = c.field("uuid")?;
-            let major = c.int("major")?;
-            let minor = c.int("minor")?;
+            let major = beacon_id(&mut c, "major")?;
+            let minor = beacon_id(&mut c, "minor")?;
             let tx = c.num("tx_power")?;
             let rssi = c.num("rssi")?;
             let _distance = c.field("distance")?;
             let mac = c.field("mac")?;
+            let (major_n, minor_n) = (major.number(), minor.number());
             s.ble.push(BleReading {
                 t,
                 mac: text(mac),
                 uuid: Some(text(uuid)).filter(|u| !u.is_empty()),
-                major: u32::try_from(major).ok(),
-                minor: u32::try_from(minor).ok(),
+                major: major_n,
+                minor: minor_n,
                 rssi_dbm: rssi,
                 tx_power_dbm: Some(tx),
+                beacon_id: (major.is_hashed() || minor.is_hashed()).then(|| format!("{}_{}", major.text(), minor.text())),
             });
         }
         b"TYPE_WAYPOINT" => {
@@ -308,6 +365,34 @@ mod tests {
         assert_eq!(s.checkpoints[0].t, 1574559495.263);
         let e = ingest(LogInput::single("p.txt", LOG.as_bytes()), &IngestOptions { format: None, strict: true, ..IngestOptions::default() }).unwrap_err();
         assert!(matches!(e, IngestError::Malformed(ref i) if i.line == 5 && i.file == "p.txt"), "{e:?}");
+    }
+
+    #[test]
+    fn hashed_ids_are_ids_and_a_clock_from_zero_is_said() {
+        // Kaggle's layout: identifiers hashed into hex, test-trace time from 0 ms.
+        let log = "0\tTYPE_ACCELEROMETER\t-0.85\t1.82\t9.82\t2\n\
+20\tTYPE_ACCELEROMETER\t-0.85\t1.82\t9.82\t2\n\
+35\tTYPE_BEACON\t2a7e8b0ad0f3a3b7c5b1b0f4e3a4d2c1\t6ca9e5a1\t9f0b11d2\t-60\t-77\t3.2\te1c3f9b0a7d8c6e5f4a3b2c1d0e9f8a7b6c5d4e3\t35\n\
+36\tTYPE_BEACON\tFDA50693-A4E2-4FB1-AFCF-C6EB07647825\t10073\t61418\t-65\t-82\t4.96\tD1:2C:3B:4A:59:68\t36\n\
+37\tTYPE_BEACON\tu\tnot hex!\t1\t-65\t-82\t4.96\tm\t37\n\
+40\tTYPE_WIFI\t7c1c0fb2b7a9d1e2f3a4b5c6d7e8f9a0b1c2d3e4\tda39a3ee5e6b4b0d3255bfef95601890afd80709\t-54\t5805\t0\n";
+        let r = ingest(LogInput::single("test.txt", log.as_bytes()), &IngestOptions::default()).unwrap();
+        let s = &r.session;
+        assert_eq!(r.report.malformed, 1, "{:?}", r.report.issues);
+        assert!(r.report.issues[0].reason.contains("field 4 (major) \"not hex!\""), "{:?}", r.report.issues);
+        assert_eq!(s.ble.len(), 2);
+        let hashed = &s.ble[0];
+        assert_eq!((hashed.major, hashed.minor), (None, None));
+        assert_eq!(hashed.beacon_id.as_deref(), Some("6ca9e5a1_9f0b11d2"));
+        assert_eq!(hashed.uuid.as_deref(), Some("2a7e8b0ad0f3a3b7c5b1b0f4e3a4d2c1"));
+        assert_eq!((s.ble[1].major, s.ble[1].minor, s.ble[1].beacon_id.as_ref()), (Some(10073), Some(61418), None));
+        assert_eq!(s.wifi[0].readings[0].bssid, "da39a3ee5e6b4b0d3255bfef95601890afd80709");
+        assert_eq!(s.accel[0].t, 0.0);
+        assert!(r.report.notes.iter().any(|n| n.contains("not Unix time") && n.contains("no date")), "{:?}", r.report.notes);
+        assert!(s.meta.clock_unix_offset_s.is_none());
+        // Unix-time logs get no such note.
+        let r = ingest(LogInput::single("p.txt", LOG.as_bytes()), &IngestOptions::default()).unwrap();
+        assert!(r.report.notes.is_empty(), "{:?}", r.report.notes);
     }
 
     const BOTH: &str = "1574559495401\tTYPE_ACCELEROMETER\t-0.85\t1.82\t9.82\t2\n\

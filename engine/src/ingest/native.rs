@@ -174,6 +174,7 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_
                     minor: u32_of(c.opt_int(f, minor)?, "minor")?,
                     rssi_dbm: c.num(f, rssi)?,
                     tx_power_dbm: c.opt(f, tx)?,
+                    beacon_id: None,
                 });
                 Ok(true)
             })

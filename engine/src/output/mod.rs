@@ -35,9 +35,8 @@ impl std::str::FromStr for OutputFormat {
 /// Why a track cannot be written in a format.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
-    #[error(
-        "{0} needs latitude/longitude but this track has no geodetic anchor: give a start position (--start LAT,LON) or a log with WGS84 checkpoints"
-    )]
+    /// Each caller says how to give a start position (the CLI's flag, the API's fields).
+    #[error("{0} needs latitude/longitude but this track has no geodetic anchor (no start position was given and the log has no WGS84 checkpoint or usable GNSS fix)")]
     NoAnchor(&'static str),
     #[error("writing the track: {0}")]
     Io(#[from] std::io::Error),

@@ -100,9 +100,9 @@ pub async fn get_track(State(st): State<AppState>, Auth(g): Auth, Path(id): Path
             TrackFormat::Gpx => (OutputFormat::Gpx, "application/gpx+xml"),
         };
         output::write(&out.track, fmt, &mut buf).map_err(|e| match e {
-            output::OutputError::NoAnchor(_) => ApiError::unprocessable(format!(
-                "{e} (create the session with start_lat/start_lon)"
-            )),
+            output::OutputError::NoAnchor(_) => {
+                ApiError::unprocessable(format!("{e}: create the session with start_lat and start_lon"))
+            }
             e => ApiError::Internal(e.to_string()),
         })?;
         Ok((ctype, buf))
