@@ -42,7 +42,7 @@ pub struct UploadQuery {
     pub name: Option<String>,
     /// Fail on the first malformed line instead of skipping it.
     pub strict: Option<bool>,
-    /// Force a format instead of detecting it: native, msft, ipin, gnsslogger, sensorlogger.
+    /// Force a format instead of detecting it: native, msft, ipin, gnsslogger, sensorlogger, humolire.
     pub format: Option<String>,
 }
 
