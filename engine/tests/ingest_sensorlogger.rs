@@ -113,8 +113,9 @@ fn ios_export_converted_to_android_conventions() {
     let s = &r.session;
     assert_eq!(r.report.malformed, 0, "{:?}", r.report.issues);
     assert_eq!(s.meta.device.as_deref(), Some("iPhone 13"));
-    // Accelerometer + Gravity, negated: Android's total acceleration.
+    // TotalAcceleration.csv, in g with the iOS sign: Android's total acceleration in m/s².
     assert_vecs(&s.accel.iter().map(|a| a.v).collect::<Vec<_>>(), &vecs(&e, "accel"), 1e-9, "accel");
+    assert!(r.report.notes.iter().any(|n| n.contains("TotalAcceleration.csv") && n.contains("in g")), "{:?}", r.report.notes);
     // Uncalibrated acceleration in g, iOS sign → m/s², Android sign.
     assert_vecs(&s.accel_uncal.iter().map(|a| a.raw).collect::<Vec<_>>(), &vecs(&e, "accel"), 1e-9, "accel_uncal");
     assert_vecs(&s.gyro.iter().map(|a| a.v).collect::<Vec<_>>(), &vecs(&e, "gyro"), 1e-9, "gyro");
@@ -129,6 +130,71 @@ fn ios_export_converted_to_android_conventions() {
         assert!(o.quat.is_none());
     }
     assert!(r.report.notes.iter().any(|n| n.contains("declination")), "{:?}", r.report.notes);
+}
+
+#[test]
+fn ios_without_total_acceleration_adds_gravity_to_user_acceleration_in_g() {
+    // Accelerometer.csv in g, Gravity.csv in m/s², both with the iOS sign, same timestamps.
+    let e = expected();
+    let r = load("ios", &["TotalAcceleration.csv"]);
+    assert_vecs(&r.session.accel.iter().map(|a| a.v).collect::<Vec<_>>(), &vecs(&e, "accel"), 1e-9, "accel");
+    assert!(r.report.notes.iter().any(|n| n.contains("taken as g")), "{:?}", r.report.notes);
+}
+
+/// The simulator's walk as an iPhone's Sensor Logger export in the real layout:
+/// TotalAcceleration.csv in g with the iOS sign, gyroscope, magnetometer, Metadata.csv.
+fn simulated_iphone_export(sim: &krok_engine::simulate::Simulation) -> Vec<LogFile<'static>> {
+    let g = 9.80665;
+    let conv = |sensor: &str, k: f64| -> String {
+        let mut out = String::from("time,seconds_elapsed,z,y,x\n");
+        let text = sim.file(sensor).unwrap();
+        let t0: i64 = text.lines().nth(1).unwrap().split(',').next().unwrap().parse().unwrap();
+        for l in text.lines().skip(1) {
+            let f: Vec<&str> = l.split(',').collect();
+            let v = |i: usize| f[i].parse::<f64>().unwrap() * k;
+            let t: i64 = f[0].parse().unwrap();
+            out.push_str(&format!("{t},{},{},{},{}\n", (t - t0) as f64 / 1e9, v(3), v(2), v(1)));
+        }
+        out
+    };
+    let files = [
+        ("Metadata.csv", "version,device name,recording epoch time,recording time,recording timezone,platform,appVersion,device id,sensors,sampleRateMs,standardisation,platform version\n3,iPhone 12,1493893267000,2017-05-04_10-21-07,UTC,ios,1.40.1,x,TotalAcceleration|Gyroscope|Magnetometer,10|10|10,false,17.5\n".to_string()),
+        ("TotalAcceleration.csv", conv("accelerometer", -1.0 / g)),
+        ("Gyroscope.csv", conv("gyroscope", 1.0)),
+        ("Magnetometer.csv", conv("magnetometer", 1.0)),
+    ];
+    files.into_iter().map(|(n, t)| LogFile { name: n.into(), data: t.into_bytes().into() }).collect()
+}
+
+#[test]
+fn an_iphone_walk_in_the_real_layout_finds_its_steps() {
+    // The reported failure: an iPhone 12 export, read as documented (TotalAcceleration.csv
+    // taken as Android's m/s²), gave a 1 g signal and 0 of 20 steps. Read from its median
+    // magnitude (g) and with iOS's sign, the simulator's walk gives its steps back.
+    use krok_engine::pipeline::{Start, TrackOptions, track};
+    let sim = krok_engine::simulate::simulate("straight", &krok_engine::simulate::SimOptions::default()).unwrap();
+    let r = ingest(LogInput { files: simulated_iphone_export(&sim) }, &IngestOptions::default()).unwrap();
+    let s = &r.session;
+    let mut m: Vec<f64> = s.accel.iter().map(|a| a.v.norm()).collect();
+    m.sort_by(f64::total_cmp);
+    assert!((m[m.len() / 2] - 9.81).abs() < 0.3, "median |a| {}", m[m.len() / 2]);
+    // Gravity points up in Android's sign: the phone is held face up, so +z.
+    assert!(s.accel.iter().map(|a| a.v.z).sum::<f64>() > 0.0);
+    let c = &sim.truth.checkpoints[0];
+    let out = track(s, &TrackOptions { start: Start::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, ..TrackOptions::default() }).unwrap();
+    let (got, want) = (out.track.steps() as f64, sim.truth.steps.len() as f64);
+    // Measured: 73 of 74 steps.
+    assert!((got - want).abs() <= 0.03 * want, "{got} steps of {want}");
+    assert!(out.diagnostics.warnings.is_empty(), "{:?}", out.diagnostics.warnings);
+    // The failure as reported, for contrast: the file's values taken as m/s² with no sign
+    // change give no steps (measured 0, median |a| 1.01), and the track now says so.
+    let mut as_documented = s.clone();
+    for a in &mut as_documented.accel {
+        a.v /= -9.80665;
+    }
+    let bad = track(&as_documented, &TrackOptions { start: Start::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, ..TrackOptions::default() }).unwrap();
+    assert!(bad.track.steps() < 5);
+    assert!(bad.diagnostics.warnings.iter().any(|w| w.contains("no steps")), "{:?}", bad.diagnostics.warnings);
 }
 
 #[test]

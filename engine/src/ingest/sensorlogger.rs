@@ -2,14 +2,18 @@
 //! Unix nanoseconds, axis columns written `z,y,x` (read by name).
 //!
 //! Where each conversion comes from (github.com/tszheichoi/awesome-sensor-logger):
-//! - UNITS.md: accelerometer, gravity m/s² (g = 9.80665); gyroscope rad/s; magnetometer µT;
-//!   barometer `pressure` in mbar (= hPa); orientation `yaw,pitch,roll` in radians;
-//!   `magneticBearing` (Compass) in degrees; Location `bearing`, `horizontalAccuracy`,
-//!   `speed` negative = invalid. "On Android … Accelerometer.csv measures acceleration
-//!   _without_ gravity … TotalAcceleration.csv … with gravity … On iOS, only
-//!   Accelerometer.csv is logged. You may create acceleration with gravity by combining the
-//!   Accelerometer and Gravity sensor readings." Uncalibrated acceleration "On iOS … is in
-//!   standard gravity (g), when Standardise Units & Frames is off (default)".
+//! - UNITS.md: gravity m/s² (g = 9.80665); gyroscope rad/s; magnetometer µT; barometer
+//!   `pressure` in mbar (= hPa); orientation `yaw,pitch,roll` in radians; `magneticBearing`
+//!   (Compass) in degrees; Location `bearing`, `horizontalAccuracy`, `speed` negative =
+//!   invalid. Accelerometer.csv is acceleration _without_ gravity, TotalAcceleration.csv
+//!   _with_ it. Uncalibrated acceleration "On iOS … is in standard gravity (g), when
+//!   Standardise Units & Frames is off (default)".
+//! - Real iOS exports (an iPhone 12 walk that gave 0 steps read as documented): iOS writes
+//!   TotalAcceleration.csv too, and its acceleration files are in g like CoreMotion's
+//!   (Accelerometer.csv the user acceleration in g), while Gravity.csv is in m/s². So units
+//!   are read from the data where gravity is in it: a median magnitude near 1 is g, near
+//!   9.8 is m/s² (TotalAcceleration.csv, Gravity.csv); iOS's Accelerometer.csv is taken as
+//!   g unless it moves too much for that (RMS over 0.5, i.e. 5 m/s² of user acceleration).
 //! - COORDINATES.md / CROSSPLATFORM.md: same axis directions on both platforms but "a
 //!   negative sign difference for all three axes" of acceleration and gravity (iOS: gravity
 //!   −z when flat; Android: +z); gyroscope "consistent definitions". Orientation uses the
@@ -24,7 +28,9 @@
 //! Krok's reading of the iOS yaw: CoreMotion's x-north-z-vertical attitude has yaw = 0 with
 //! device +X at north, so device +Y (90° counter-clockwise of +X) then points west; the
 //! compass azimuth of +Y is therefore 270° − yaw (true), and the WMM declination at the first
-//! Location fix turns it magnetic. The magnetometer has no documented platform difference.
+//! Location fix turns it magnetic. The iOS attitude quaternion is not passed on (which way
+//! CoreMotion's rotation maps is not settled by the documentation; nothing downstream needs
+//! it). The magnetometer has no documented platform difference.
 
 use super::lines::text;
 use super::report::{IngestError, Sink};
@@ -95,15 +101,17 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
         }
     }
     let get = |name: &str| tables.iter().find(|(n, _)| n == name).map(|(_, t)| t);
-    let conv = conventions(get("metadata"), get("totalacceleration").is_some() || get("wifi").is_some(), s, sink)?;
+    // WiFi.csv is Android's alone (iOS writes TotalAcceleration.csv too).
+    let conv = conventions(get("metadata"), get("wifi").is_some(), s, sink)?;
 
+    let mut total: Vec<Vec3Sample> = Vec::new();
     let mut lin: Vec<Vec3Sample> = Vec::new();
     let mut grav: Vec<Vec3Sample> = Vec::new();
     for (name, tb) in &tables {
         let sign = conv.accel_sign();
         let (read, kept) = match name.as_str() {
             "metadata" => continue,
-            "totalacceleration" => xyz(tb, sink, 1.0, &mut s.accel)?,
+            "totalacceleration" => xyz(tb, sink, sign, &mut total)?,
             "accelerometer" => xyz(tb, sink, sign, &mut lin)?,
             "gravity" => xyz(tb, sink, sign, &mut grav)?,
             "gyroscope" => xyz(tb, sink, 1.0, &mut s.gyro)?,
@@ -132,7 +140,7 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
         sink.report.lines_read += read;
         sink.report.records += kept;
     }
-    assemble_accel(s, lin, grav, get("totalacceleration").is_some(), sink);
+    assemble_accel(s, total, lin, grav, conv, sink);
     if conv.platform == Platform::Ios && get("orientation").is_some() {
         true_to_magnetic(s, sink);
     }
@@ -175,7 +183,7 @@ fn conventions(meta: Option<&Table<'_>>, android_only_files: bool, s: &mut Sessi
     let platform = match platform {
         Some(p) => p,
         None if android_only_files => {
-            sink.note("platform not stated (no usable Metadata.csv); Android inferred from TotalAcceleration/WiFi files");
+            sink.note("platform not stated (no usable Metadata.csv); Android inferred from the WiFi file");
             Platform::Android
         }
         None => {
@@ -187,7 +195,7 @@ fn conventions(meta: Option<&Table<'_>>, android_only_files: bool, s: &mut Sessi
         sink.note(if standardised {
             "iOS recording with Standardise Units & Frames on: Android conventions as logged"
         } else {
-            "iOS recording: acceleration and gravity negated to Android's sign, uncalibrated acceleration g → m/s², yaw converted"
+            "iOS recording: acceleration and gravity negated to Android's sign, acceleration in g → m/s², yaw converted"
         });
     }
     Ok(Conv { platform, standardised })
@@ -377,17 +385,65 @@ fn wifi(tb: &Table<'_>, sink: &mut Sink<'_>, s: &mut Session) -> Result<(u64, u6
     Ok(r)
 }
 
-/// Acceleration with gravity: TotalAcceleration.csv as is, else Accelerometer + Gravity with
+/// The factor to m/s² of acceleration that includes gravity, from its median magnitude:
+/// ~1 is g (iOS), ~9.8 is m/s²; anything else is kept as m/s² and a note says so.
+fn gravity_unit(v: &[Vec3Sample], file: &str, sink: &mut Sink<'_>) -> f64 {
+    let mut m: Vec<f64> = v.iter().map(|s| s.v.norm()).collect();
+    if m.is_empty() {
+        return 1.0;
+    }
+    let mid = m.len() / 2;
+    m.select_nth_unstable_by(mid, f64::total_cmp);
+    let med = m[mid];
+    if (0.5..=2.0).contains(&med) {
+        sink.note(format!("{file} reads {med:.2} in the median: in g, converted to m/s²"));
+        G
+    } else if (5.0..=20.0).contains(&med) {
+        1.0
+    } else {
+        sink.note(format!(
+            "{file} reads {med:.2} in the median, neither 1 g nor 9.81 m/s² as acceleration with gravity should: taken as m/s²"
+        ));
+        1.0
+    }
+}
+
+fn scaled(v: Vec<Vec3Sample>, k: f64) -> impl Iterator<Item = Vec3Sample> {
+    v.into_iter().map(move |s| Vec3Sample { v: s.v * k, ..s })
+}
+
+/// Acceleration with gravity: TotalAcceleration.csv, else Accelerometer + Gravity with
 /// gravity interpolated to each accelerometer time (Android's two sensors tick apart; iOS's
-/// share timestamps, where the interpolation is exact).
-fn assemble_accel(s: &mut Session, mut lin: Vec<Vec3Sample>, mut grav: Vec<Vec3Sample>, have_total: bool, sink: &mut Sink<'_>) {
-    if have_total || lin.is_empty() {
+/// share timestamps, where the interpolation is exact). Signs are already Android's.
+fn assemble_accel(s: &mut Session, total: Vec<Vec3Sample>, lin: Vec<Vec3Sample>, grav: Vec<Vec3Sample>, conv: Conv, sink: &mut Sink<'_>) {
+    if !total.is_empty() {
+        let k = gravity_unit(&total, "TotalAcceleration.csv", sink);
+        s.accel.extend(scaled(total, k));
+        return;
+    }
+    if lin.is_empty() {
         return;
     }
     if grav.is_empty() {
         sink.note("Accelerometer.csv holds acceleration without gravity and there is no Gravity.csv: accelerometer not used");
         return;
     }
+    let kg = gravity_unit(&grav, "Gravity.csv", sink);
+    let mut grav: Vec<Vec3Sample> = scaled(grav, kg).collect();
+    // iOS's user acceleration is in g; a walk moves it by a few tenths of that.
+    let kl = if conv.platform == Platform::Ios && !conv.standardised {
+        let rms = (lin.iter().map(|s| s.v.norm_squared()).sum::<f64>() / lin.len() as f64).sqrt();
+        if rms > 0.5 {
+            sink.note(format!("Accelerometer.csv moves by {rms:.2} RMS, too much for g: taken as m/s²"));
+            1.0
+        } else {
+            sink.note("Accelerometer.csv (iOS user acceleration) taken as g, converted to m/s²");
+            G
+        }
+    } else {
+        1.0
+    };
+    let mut lin: Vec<Vec3Sample> = scaled(lin, kl).collect();
     lin.sort_by(|a, b| a.t.total_cmp(&b.t));
     grav.sort_by(|a, b| a.t.total_cmp(&b.t));
     // Gravity changes slowly; past 0.2 s from any gravity sample it is not known.
