@@ -104,7 +104,7 @@ fn mutate(rng: &mut StdRng, src: &[u8]) -> Vec<u8> {
 
 /// Ok or Err are both fine; a panic fails the test. Returns the malformed count of an Ok.
 fn run(files: Vec<LogFile<'_>>, rng: &mut StdRng) -> Option<u64> {
-    let format = if rng.random_bool(0.3) { Some(Format::ALL[rng.random_range(0..5)]) } else { None };
+    let format = if rng.random_bool(0.3) { Some(Format::ALL[rng.random_range(0..Format::ALL.len())]) } else { None };
     let opts = IngestOptions { format, strict: rng.random_bool(0.2), ..IngestOptions::default() };
     ingest(LogInput { files }, &opts).ok().map(|r| r.report.malformed)
 }
