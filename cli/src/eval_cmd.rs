@@ -1,6 +1,6 @@
 //! `krok eval`: score logs against their own checkpoints, thesis-style.
 
-use crate::logfile::{EngineArgs, load};
+use crate::logfile::{EngineArgs, load, make_track};
 use anyhow::{Context, Result};
 use clap::Args;
 use krok_engine::eval::{self, Evaluation, StepCount};
@@ -70,17 +70,18 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         // from the accelerometer: it needs neither a heading source nor a start.
         let r = if s.checkpoints.is_empty() && !s.true_steps.is_empty() {
             let st = pipeline::steps(s, &opts).with_context(ctx)?;
+            for w in &st.warnings {
+                tracing::warn!("{}: {w}", path.display());
+            }
             LogResult { log: ctx(), eval: None, step_count: eval::step_count(&st.times, &s.true_steps), warnings: st.warnings }
         } else {
-            let out = pipeline::track(s, &opts).with_context(ctx)?;
+            // make_track shows the track's warnings.
+            let out = make_track(s, &opts, path)?;
             let step_count = eval::step_count(&out.diagnostics.step_times, &s.true_steps);
             let track = crate::radiomap_cmd::apply(&a.engine, aids, s, out.track).with_context(ctx)?;
             let ev = eval::evaluate(&track, &s.checkpoints).with_context(ctx)?;
             LogResult { log: ctx(), eval: Some(ev), step_count, warnings: out.diagnostics.warnings }
         };
-        for w in &r.warnings {
-            eprintln!("krok: warning: {}: {w}", r.log);
-        }
         logs.push(r);
     }
     let all: Vec<f64> = logs.iter().flat_map(|l| l.eval.iter().flat_map(|e| e.checkpoints.iter().map(|c| c.error_m))).collect();

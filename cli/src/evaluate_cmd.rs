@@ -144,7 +144,6 @@ fn leave_one_group_out<'m>(
 ) -> Result<(Vec<Run>, Vec<String>, Option<String>)> {
     use std::collections::{BTreeMap, BTreeSet};
     // Pass 1: each log's group and its stretches of known length under the base model.
-    let stature = krok_engine::step_length::height_scale(base.walker_height_m);
     let prepared: Vec<Result<(String, Vec<(System, Vec<krok_engine::correct::calibrate::Stretch>)>)>> = {
         let out = Mutex::new(vec![]);
         crate::parallel::for_each(logs.len(), a.jobs, |i| {
@@ -160,7 +159,8 @@ fn leave_one_group_out<'m>(
                         Vec::new()
                     } else {
                         let t = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?.track;
-                        folds::stretches(&ing.session, &t, stature)
+                        let h = base.walker_height_m.or(ing.session.meta.walker_height_m);
+                        folds::stretches(&ing.session, &t, krok_engine::step_length::height_scale(h))
                     };
                     rows.push((system, r));
                 }
@@ -345,7 +345,7 @@ fn write_outputs(dir: &Path, runs: &[Run], folds_md: Option<&str>) -> Result<()>
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let groups = evaluation::aggregate(runs);
-    let write = |p: PathBuf, s: String| std::fs::write(&p, s).with_context(|| format!("writing {}", p.display()));
+    let write = |p: PathBuf, s: String| crate::atomic::write(&p, s);
     write(dir.join("report.md"), format!("{}{}", folds_md.unwrap_or(""), evaluation::markdown(&groups)))?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
     let json = serde_json::json!({ "groups": groups, "runs": runs });

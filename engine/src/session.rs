@@ -25,16 +25,19 @@ pub enum Format {
     /// Oxford Step Counter recordings: headerless `accelerometer.csv` and the foot-contact
     /// truth `stepcounter.csv`.
     Oxford,
+    /// HuMoLiRe (Ghaoui et al.): a folder or zip of Senslogs text files with keypoints.
+    Humolire,
 }
 
 impl Format {
-    pub const ALL: [Format; 6] = [
+    pub const ALL: [Format; 7] = [
         Format::Native,
         Format::Msft,
         Format::Ipin,
         Format::Gnsslogger,
         Format::Sensorlogger,
         Format::Oxford,
+        Format::Humolire,
     ];
 
     pub fn name(self) -> &'static str {
@@ -45,6 +48,7 @@ impl Format {
             Format::Gnsslogger => "gnsslogger",
             Format::Sensorlogger => "sensorlogger",
             Format::Oxford => "oxford",
+            Format::Humolire => "humolire",
         }
     }
 }
@@ -154,6 +158,10 @@ pub struct BleReading {
     pub minor: Option<u32>,
     pub rssi_dbm: f64,
     pub tx_power_dbm: Option<f64>,
+    /// `major_minor` as logged when they are not numbers: Kaggle's copy of the MSFT data
+    /// hashes them into hex strings, which still identify the beacon.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub beacon_id: Option<String>,
 }
 
 /// Where a checkpoint is: in the log's local metric frame, or on the Earth.
@@ -188,6 +196,16 @@ pub struct SessionMeta {
     pub floor_name: Option<String>,
     /// Unix time (s) of `t = 0` when the log clock is not Unix time itself (IPIN), if known.
     pub clock_unix_offset_s: Option<f64>,
+    /// Walking direction at the first checkpoint, degrees clockwise from the checkpoints'
+    /// north (HuMoLiRe's `starting_heading`): anchors the heading of a log without compass.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_heading_deg: Option<f64>,
+    /// Who walked, as the log names them (HuMoLiRe: the participant number).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walker: Option<String>,
+    /// The walker's body height, metres, where the log says (for step-length models).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walker_height_m: Option<f64>,
 }
 
 /// Every stream of one recording. Each `Vec` is sorted by `t` with exact duplicates removed
@@ -276,9 +294,14 @@ impl Session {
 
     /// Whether the session has enough to walk on: an accelerometer (for steps) or step
     /// events, and a heading source (gyroscope, magnetometer or orientation).
+    /// Uncalibrated streams count: alignment falls back to them (raw − bias).
     pub fn has_motion(&self) -> bool {
-        let steps = self.accel.len() >= 2 || !self.step_events.is_empty();
-        let heading = self.gyro.len() >= 2 || self.mag.len() >= 2 || !self.orientation.is_empty();
+        let steps = self.accel.len() >= 2 || self.accel_uncal.len() >= 2 || !self.step_events.is_empty();
+        let heading = self.gyro.len() >= 2
+            || self.gyro_uncal.len() >= 2
+            || self.mag.len() >= 2
+            || self.mag_uncal.len() >= 2
+            || !self.orientation.is_empty();
         steps && heading
     }
 
@@ -295,6 +318,9 @@ impl Session {
         see(self.accel.first().map(|s| s.t), self.accel.last().map(|s| s.t));
         see(self.gyro.first().map(|s| s.t), self.gyro.last().map(|s| s.t));
         see(self.mag.first().map(|s| s.t), self.mag.last().map(|s| s.t));
+        see(self.accel_uncal.first().map(|s| s.t), self.accel_uncal.last().map(|s| s.t));
+        see(self.gyro_uncal.first().map(|s| s.t), self.gyro_uncal.last().map(|s| s.t));
+        see(self.mag_uncal.first().map(|s| s.t), self.mag_uncal.last().map(|s| s.t));
         (lo <= hi).then_some((lo, hi))
     }
 }
@@ -315,6 +341,16 @@ mod tests {
         assert_eq!(c.duplicates, 1);
         let ts: Vec<_> = ses.accel.iter().map(|a| (a.t, a.v.x)).collect();
         assert_eq!(ts, vec![(1.0, 1.0), (2.0, 1.0), (2.0, 5.0)]);
+    }
+
+    #[test]
+    fn uncalibrated_streams_alone_are_motion() {
+        let u = |t| UncalSample { t, sensor_t: t, raw: Vector3::new(0.0, 0.0, 9.8), bias: Vector3::zeros() };
+        let mut ses = Session { accel_uncal: vec![u(0.0), u(1.0)], ..Default::default() };
+        assert!(!ses.has_motion(), "no heading source yet");
+        ses.gyro_uncal = vec![u(0.0), u(1.0)];
+        assert!(ses.has_motion());
+        assert_eq!(ses.motion_span(), Some((0.0, 1.0)));
     }
 
     #[test]

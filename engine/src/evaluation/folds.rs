@@ -109,7 +109,10 @@ pub fn group_key(by: FoldBy, path: &str, session: &Session) -> Option<String> {
     match by {
         FoldBy::Log => Some(stem(path).to_string()),
         FoldBy::Trial => Some(ipin_trial(path).unwrap_or_else(|| stem(path).to_string())),
-        FoldBy::Walker => humolire_walker(path)
+        FoldBy::Walker => meta
+            .walker
+            .as_deref()
+            .or_else(|| humolire_walker(path))
             .map(|w| format!("walker {w}"))
             .or_else(|| oxford_parts(path).map(|p| p[1].to_string())),
         FoldBy::Phone => oxford_parts(path).map(|p| p[0].to_string()).or_else(|| meta.device.clone()),
@@ -123,7 +126,8 @@ pub fn group_key(by: FoldBy, path: &str, session: &Session) -> Option<String> {
 }
 
 /// The stretches of known length in one log, its step lengths divided by `stature` (the
-/// walker's [`crate::step_length::height_scale`]) so walkers of different heights pool.
+/// walker's [`crate::step_length::height_scale`], as the track was made with it) so walkers
+/// of different heights pool.
 pub fn stretches(session: &Session, pdr: &Track, stature: f64) -> Vec<Stretch> {
     let frame = TrackFrame::of(pdr);
     let anchors: Vec<(f64, f64, f64)> =
