@@ -77,6 +77,18 @@ fn stem(path: &str) -> &str {
     last.strip_suffix(".txt").or_else(|| last.strip_suffix(".zip")).unwrap_or(last)
 }
 
+/// A log's own key: a file's stem, a folder's last two components (HuMoLiRe's
+/// `<walker>/forward`: folder logs of one dataset share their names).
+fn log_key(path: &str) -> String {
+    let c = components(path);
+    let last = c.last().copied().unwrap_or(path);
+    if [".txt", ".gz", ".zip", ".csv"].iter().any(|e| last.ends_with(e)) || c.len() < 2 {
+        stem(path).to_string()
+    } else {
+        format!("{}/{}", c[c.len() - 2], last)
+    }
+}
+
 /// `TrialNN` of an IPIN log name.
 fn ipin_trial(path: &str) -> Option<String> {
     let s = stem(path);
@@ -107,7 +119,7 @@ fn humolire_walker(path: &str) -> Option<&str> {
 pub fn group_key(by: FoldBy, path: &str, session: &Session) -> Option<String> {
     let meta = &session.meta;
     match by {
-        FoldBy::Log => Some(stem(path).to_string()),
+        FoldBy::Log => Some(log_key(path)),
         FoldBy::Trial => Some(ipin_trial(path).unwrap_or_else(|| stem(path).to_string())),
         FoldBy::Walker => meta
             .walker
@@ -346,6 +358,7 @@ mod tests {
 
         let p = "humolire/data/imus/3/forward";
         assert_eq!(group_key(FoldBy::Walker, p, &none).as_deref(), Some("walker 3"));
+        assert_eq!(group_key(FoldBy::Log, p, &none).as_deref(), Some("3/forward"));
         assert_eq!(group_key(FoldBy::Walker, "humolire/data/imus/README.MD", &none), None);
     }
 
