@@ -143,8 +143,12 @@ fn leave_one_group_out<'m>(
     bar: &ProgressBar,
 ) -> Result<(Vec<Run>, Vec<String>, Option<String>)> {
     use std::collections::{BTreeMap, BTreeSet};
-    // Pass 1: each log's group and its stretches of known length under the base model.
-    let prepared: Vec<Result<(String, Vec<(System, Vec<krok_engine::correct::calibrate::Stretch>)>)>> = {
+    // Pass 1: each log's group and its stretches of known length under each candidate
+    // model (`--step-model auto`: linear and Weinberg, the fold taking the one that explains
+    // its training walks best).
+    let candidates = a.engine.step_model_candidates()?;
+    type Rows = Vec<krok_engine::correct::calibrate::Stretch>;
+    let prepared: Vec<Result<(String, Vec<(System, usize, Rows)>)>> = {
         let out = Mutex::new(vec![]);
         crate::parallel::for_each(logs.len(), a.jobs, |i| {
             let r = (|| {
@@ -154,15 +158,17 @@ fn leave_one_group_out<'m>(
                     .with_context(|| format!("the log does not say its {by}"))?;
                 let mut rows = Vec::new();
                 for &system in &a.systems {
-                    // Step truth alone gives no stretch of known length.
-                    let r = if step_truth_only(&ing.session) {
-                        Vec::new()
-                    } else {
-                        let t = pipeline::track(&ing.session, &TrackOptions { system, ..base.clone() })?.track;
-                        let h = base.walker_height_m.or(ing.session.meta.walker_height_m);
-                        folds::stretches(&ing.session, &t, krok_engine::step_length::height_scale(h))
-                    };
-                    rows.push((system, r));
+                    for (m, &model) in candidates.iter().enumerate() {
+                        // Step truth alone gives no stretch of known length.
+                        let r = if step_truth_only(&ing.session) {
+                            Vec::new()
+                        } else {
+                            let t = pipeline::track(&ing.session, &TrackOptions { system, step_length: model, ..base.clone() })?.track;
+                            let h = base.walker_height_m.or(ing.session.meta.walker_height_m);
+                            folds::stretches(&ing.session, &t, krok_engine::step_length::height_scale(h))
+                        };
+                        rows.push((system, m, r));
+                    }
                 }
                 Ok((key, rows))
             })();
@@ -174,12 +180,12 @@ fn leave_one_group_out<'m>(
     };
     let mut keys: BTreeMap<PathBuf, String> = BTreeMap::new();
     let mut failures = Vec::new();
-    let mut rows_of: Vec<(String, System, Vec<krok_engine::correct::calibrate::Stretch>)> = Vec::new();
+    let mut rows_of: Vec<(String, System, usize, Rows)> = Vec::new();
     for (log, p) in logs.iter().zip(prepared) {
         match p {
             Ok((key, rows)) => {
                 keys.insert(log.clone(), key.clone());
-                rows_of.extend(rows.into_iter().map(|(s, r)| (key.clone(), s, r)));
+                rows_of.extend(rows.into_iter().map(|(s, m, r)| (key.clone(), s, m, r)));
             }
             Err(e) => failures.push(format!("{}: {e:#}", log.display())),
         }
@@ -190,8 +196,19 @@ fn leave_one_group_out<'m>(
         bail!("--folds {by} needs logs of at least two {by}s (found {}){why}", groups.len());
     }
     let fit_on = |system: System, keep: &dyn Fn(&str) -> bool| -> StepFit {
-        let rows: Vec<_> = rows_of.iter().filter(|(k, s, _)| *s == system && keep(k)).flat_map(|(_, _, r)| r.iter().copied()).collect();
-        folds::fit_step_model(&rows, base.step_length)
+        let fits: Vec<StepFit> = candidates
+            .iter()
+            .enumerate()
+            .map(|(m, &model)| {
+                let rows: Vec<_> = rows_of
+                    .iter()
+                    .filter(|(k, s, mi, _)| *s == system && *mi == m && keep(k))
+                    .flat_map(|(.., r)| r.iter().copied())
+                    .collect();
+                folds::fit_step_model(&rows, model)
+            })
+            .collect();
+        folds::best_fit(&fits).unwrap_or_else(|| folds::fit_step_model(&[], base.step_length))
     };
     let mut fits: BTreeMap<(String, System), StepFit> = BTreeMap::new();
     let mut reports = Vec::new();

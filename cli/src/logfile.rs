@@ -25,7 +25,8 @@ pub struct EngineArgs {
     /// Where the track starts: first-checkpoint, or LAT,LON in degrees.
     #[arg(long, default_value = "first-checkpoint")]
     pub start: Start,
-    /// Step-length model: linear (a + b·f) or weinberg.
+    /// Step-length model: linear (a + b·f), weinberg, or auto (linear; `krok evaluate
+    /// --folds` fits both on the training groups and takes the one that explains them best).
     #[arg(long, default_value = "linear")]
     pub step_model: String,
     /// Walker's step-length constants for the linear model, metres and metre-seconds.
@@ -86,7 +87,8 @@ impl EngineArgs {
                 Some(k) => StepLengthModel::Weinberg { k },
                 None => StepLengthModel::DEFAULT_WEINBERG,
             },
-            m => bail!("unknown step model `{m}` (expected linear or weinberg)"),
+            "auto" => StepLengthModel::DEFAULT_LINEAR,
+            m => bail!("unknown step model `{m}` (expected linear, weinberg or auto)"),
         };
         let (lo, hi) = krok_engine::step_length::PLAUSIBLE_HEIGHT_M;
         if let Some(h) = self.walker_height.filter(|h| !(h.is_finite() && (lo..=hi).contains(h))) {
@@ -100,6 +102,18 @@ impl EngineArgs {
             step_detector: self.step_detector,
             walker_height_m: self.walker_height,
             ..TrackOptions::default()
+        })
+    }
+}
+
+impl EngineArgs {
+    /// The step-length models a fit may choose between: both for `--step-model auto`, else
+    /// the one asked for.
+    pub fn step_model_candidates(&self) -> Result<Vec<StepLengthModel>> {
+        Ok(if self.step_model.eq_ignore_ascii_case("auto") {
+            vec![StepLengthModel::DEFAULT_LINEAR, StepLengthModel::DEFAULT_WEINBERG]
+        } else {
+            vec![self.track_options()?.step_length]
         })
     }
 }

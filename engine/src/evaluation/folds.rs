@@ -175,6 +175,19 @@ pub struct StepFit {
     pub kind: FitKind,
     pub stretches: usize,
     pub true_distance_m: f64,
+    /// RMS of the fitted model's relative error over the training stretches, % (weighted by
+    /// their true length): how well the model explains the training walks.
+    pub residual_pct: f64,
+}
+
+/// Of several fits on the same training walks (one per candidate model), the one whose
+/// model explains them best; fits with nothing to fit from lose.
+pub fn best_fit(fits: &[StepFit]) -> Option<StepFit> {
+    fits.iter()
+        .copied()
+        .filter(|f| f.kind != FitKind::Unchanged && f.residual_pct.is_finite())
+        .min_by(|a, b| a.residual_pct.total_cmp(&b.residual_pct))
+        .or_else(|| fits.first().copied())
 }
 
 /// The stretches' mean step frequencies must span at least this (Hz, 10th to 90th
@@ -198,7 +211,7 @@ fn pace_span(rows: &[Stretch]) -> f64 {
 /// PDR lengths must come from `base`.
 pub fn fit_step_model(rows: &[Stretch], base: StepLengthModel) -> StepFit {
     let Some(cal) = calibrate::fit(rows) else {
-        return StepFit { model: base, kind: FitKind::Unchanged, stretches: 0, true_distance_m: 0.0 };
+        return StepFit { model: base, kind: FitKind::Unchanged, stretches: 0, true_distance_m: 0.0, residual_pct: f64::NAN };
     };
     let spread = pace_span(rows) >= MIN_PACE_SPAN_HZ;
     let (model, kind) = match (cal.a, cal.b, base) {
@@ -206,7 +219,19 @@ pub fn fit_step_model(rows: &[Stretch], base: StepLengthModel) -> StepFit {
         (_, _, StepLengthModel::Linear { a, b }) => (StepLengthModel::Linear { a: a * cal.scale, b: b * cal.scale }, FitKind::Scale),
         (_, _, StepLengthModel::Weinberg { k }) => (StepLengthModel::Weinberg { k: k * cal.scale }, FitKind::Scale),
     };
-    StepFit { model, kind, stretches: cal.segments, true_distance_m: cal.true_distance_m }
+    // What the fitted model predicts for each stretch, against its truth.
+    let predict = |r: &Stretch| match (kind, model) {
+        (FitKind::Linear, StepLengthModel::Linear { a, b }) => a * r.steps + b * r.sum_freq_hz,
+        _ => cal.scale * r.pdr_m,
+    };
+    let (mut se, mut w) = (0.0, 0.0);
+    for r in rows.iter().filter(|r| r.truth_m > 0.0) {
+        let e = predict(r) / r.truth_m - 1.0;
+        se += r.truth_m * e * e;
+        w += r.truth_m;
+    }
+    let residual_pct = if w > 0.0 { 100.0 * (se / w).sqrt() } else { f64::NAN };
+    StepFit { model, kind, stretches: cal.segments, true_distance_m: cal.true_distance_m, residual_pct }
 }
 
 /// One held-out group of one system: what its model was fitted on.
@@ -294,8 +319,8 @@ pub fn markdown(by: FoldBy, folds: &[FoldReport], held_out: &[Run], in_sample: &
             let refs: Vec<&Run> = rs.iter().collect();
             let [steps, step_err, dist, err, ipin] = figures(&refs);
             let kind = match f.fit.kind {
-                FitKind::Linear => format!("a, b from {} stretches", f.fit.stretches),
-                FitKind::Scale => format!("scale from {} stretches", f.fit.stretches),
+                FitKind::Linear => format!("a, b from {} stretches (residual {:.1} %)", f.fit.stretches, f.fit.residual_pct),
+                FitKind::Scale => format!("scale from {} stretches (residual {:.1} %)", f.fit.stretches, f.fit.residual_pct),
                 FitKind::Unchanged => "none (no stretch of known length)".into(),
             };
             let _ = writeln!(out, "| {} | {} | {} | {kind} | {steps} | {step_err} | {dist} | {err} | {ipin} |", f.group, rs.len(), model_text(&f.fit.model));
@@ -399,6 +424,22 @@ mod tests {
             m => panic!("{m:?}"),
         }
         assert_eq!(fit_step_model(&[], base).kind, FitKind::Unchanged);
+    }
+
+    #[test]
+    fn the_model_that_explains_the_training_walks_wins() {
+        // Truth follows the base line exactly: the linear fit's residual is 0; a candidate
+        // whose PDR lengths scatter ±10 % around the truth keeps a 10 % residual.
+        let base = StepLengthModel::Linear { a: 0.26, b: 0.22 };
+        let exact = rows(&[(1.8, 0.0), (1.9, 0.0), (2.0, 0.0)], 0.26, 0.22, (0.26, 0.22));
+        let lin = fit_step_model(&exact, base);
+        assert!(lin.residual_pct < 1e-9, "{lin:?}");
+        let scattered: Vec<Stretch> = exact.iter().zip([0.9, 1.1, 1.0]).map(|(r, k)| Stretch { pdr_m: r.truth_m * k, ..*r }).collect();
+        let wb = fit_step_model(&scattered, StepLengthModel::Weinberg { k: 0.5 });
+        assert!(wb.residual_pct > 5.0, "{wb:?}");
+        assert_eq!(best_fit(&[wb, lin]).unwrap().model, lin.model);
+        let none = fit_step_model(&[], base);
+        assert_eq!(best_fit(&[none, wb]).unwrap().model, wb.model);
     }
 
     #[test]
