@@ -31,8 +31,8 @@ pub struct EngineArgs {
     /// Weinberg constant K.
     #[arg(long)]
     pub weinberg_k: Option<f64>,
-    /// Attitude filter for System B: ahrs (default), ahrs-rest-bias, madgwick (the thesis's) or lowpass.
-    #[arg(long, default_value = "ahrs")]
+    /// Attitude filter for System B: auto (default: chosen per log, the gyro debiased at rest), ahrs (raw gyro), ahrs-rest-bias (Fusion's rest estimator), madgwick (the thesis's) or lowpass.
+    #[arg(long, default_value = "auto")]
     pub attitude: AttitudeMode,
     /// Make the first malformed line fatal instead of skipping it.
     #[arg(long)]

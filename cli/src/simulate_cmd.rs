@@ -33,6 +33,15 @@ pub struct SimulateArgs {
     /// Fraction of sensor rows written out of time order (e.g. 0.001).
     #[arg(long, default_value_t = 0.0)]
     pub out_of_order: f64,
+    /// The gyro's constant bias about device Z, °/s (default: the thesis's phone, 0.5).
+    #[arg(long)]
+    pub gyro_bias_dps: Option<f64>,
+    /// The gyro's scale factor on every axis (e.g. 1.01 for a 1 % scale error; default 1).
+    #[arg(long)]
+    pub gyro_scale: Option<f64>,
+    /// Seconds standing still before the first step (default: drawn from 1–5 s).
+    #[arg(long)]
+    pub still: Option<f64>,
 }
 
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
@@ -48,7 +57,12 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     if !(0.0..=0.5).contains(&args.out_of_order) {
         bail!("--out-of-order must be between 0 and 0.5");
     }
-    let mut opts = SimOptions { seed: args.seed, duration_s: args.duration, out_of_order_fraction: args.out_of_order, ..Default::default() };
+    let mut opts = SimOptions { seed: args.seed, duration_s: args.duration, out_of_order_fraction: args.out_of_order,
+        gyro_bias_z_dps: args.gyro_bias_dps,
+        gyro_scale: args.gyro_scale,
+        still_s: args.still,
+        ..Default::default()
+    };
     if args.no_gnss {
         opts.gnss = Some(None);
     }

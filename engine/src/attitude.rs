@@ -1,8 +1,10 @@
 //! Attitude over a whole session: which way is up in device axes at every sample, from the
-//! thesis's Madgwick filter, Krok's Fusion-style AHRS, or a plain low-pass of gravity.
+//! thesis's Madgwick filter, Krok's Fusion-style AHRS, or a plain low-pass of gravity; and
+//! the gyro the heading integrates, with the bias its rest stretches revealed removed.
 
 use crate::align::ImuSeries;
 use crate::dsp::{self, FilterError};
+use crate::orientation::rest::{RestEstimate, RestSettings, rest_bias};
 use crate::orientation::{Ahrs, AhrsSettings, Attitude, GyroBias, GyroBiasSettings, Madgwick, MadgwickSettings};
 use nalgebra::{UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -11,11 +13,14 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AttitudeMode {
-    /// A Fusion-style AHRS with acceleration rejection on the raw gyro. The bias about the
-    /// vertical is left to the heading's compass-drift term: a hand-held phone is never
-    /// still, and learning "rest" bias from hand wander made the simulated FEL course worse
-    /// (end error up to 2.1 % of distance, against 1.0 % without).
+    /// Chosen per log from what it carries: no gyro → `LowPass`; a gyro → the AHRS on the
+    /// gyro with the bias of every rest stretch removed ([`crate::orientation::rest`]: the
+    /// hand's wander measured by gravity and the field and taken out), or on the raw gyro
+    /// when the log has no stretch of rest. [`AttitudeSeries::source`] says which and why.
     #[default]
+    Auto,
+    /// A Fusion-style AHRS with acceleration rejection on the raw gyro. The bias about the
+    /// vertical is left to the heading's compass-drift term.
     Ahrs,
     /// As `Ahrs`, with the gyro bias learnt whenever the phone rests (x-io Fusion's
     /// stationary estimator): for phones laid down or mounted.
@@ -30,11 +35,12 @@ impl std::str::FromStr for AttitudeMode {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
         match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Self::Auto),
             "ahrs" => Ok(Self::Ahrs),
             "ahrs-rest-bias" => Ok(Self::AhrsRestBias),
             "madgwick" => Ok(Self::Madgwick),
             "lowpass" | "low-pass" => Ok(Self::LowPass),
-            _ => Err(format!("unknown attitude `{s}` (expected ahrs, ahrs-rest-bias, madgwick or lowpass)")),
+            _ => Err(format!("unknown attitude `{s}` (expected auto, ahrs, ahrs-rest-bias, madgwick or lowpass)")),
         }
     }
 }
@@ -46,9 +52,15 @@ pub struct AttitudeSeries {
     pub up: Vec<Vector3<f64>>,
     /// Device → ENU rotation; empty for [`AttitudeMode::LowPass`].
     pub quat: Vec<Attitude>,
-    /// The gyro the heading integrates: rest bias removed in `AhrsRestBias` mode (empty
-    /// without a gyro).
+    /// The gyro the heading integrates: rest bias removed in `Auto` and `AhrsRestBias` modes
+    /// (empty without a gyro).
     pub gyro: Vec<Vector3<f64>>,
+    /// The mode that ran (`Auto` resolved).
+    pub mode: AttitudeMode,
+    /// The rest stretches and the biases they measured (`Auto` only).
+    pub rest: Vec<RestEstimate>,
+    /// What made the attitude, for the pipeline's diagnostics.
+    pub source: String,
 }
 
 /// Cut-off of the gravity low-pass, Hz: below the ~2 Hz step rate, above slow hand motion.
@@ -72,6 +84,34 @@ fn low_pass_up(imu: &ImuSeries) -> Result<Vec<Vector3<f64>>, FilterError> {
         .collect())
 }
 
+/// Cut-off of the earth-frame gravity smoother, Hz: a few strides, so that footfalls average out.
+const LEVELLING_CUTOFF_HZ: f64 = 0.2;
+
+/// "Up" of the AHRS corrected by the accelerometer's mean direction in the AHRS's own earth
+/// frame. Why: Fusion's acceleration rejection drops the samples far from the prediction, and
+/// footfalls are not symmetric, so while walking its up settles a few degrees off (2–3° of
+/// pitch on the simulated walk), which tilts the compass by up to twice that (dip 63°). In
+/// the earth frame the phone's own rotation is gone and the walking accelerations average to
+/// zero over a few strides: the zero-phase low-passed specific force is gravity as the
+/// filter's frame sees it, and its tilt from vertical is the filter's tilt error.
+fn levelled_up(imu: &ImuSeries, quat: &[Attitude]) -> Result<Vec<Vector3<f64>>, FilterError> {
+    let sos = dsp::butter_lowpass(2, LEVELLING_CUTOFF_HZ, imu.fs)?;
+    let enu: Vec<Vector3<f64>> = quat.iter().zip(&imu.acc).map(|(q, a)| q * a).collect();
+    let axis = |k: usize| dsp::sosfiltfilt(&sos, &enu.iter().map(|v| v[k]).collect::<Vec<_>>());
+    let (x, y, z) = (axis(0)?, axis(1)?, axis(2)?);
+    Ok(quat
+        .iter()
+        .enumerate()
+        .map(|(i, q)| {
+            let g = Vector3::new(x[i], y[i], z[i]);
+            match g.try_normalize(1e-6) {
+                Some(g) if g.z > 0.5 => q.inverse_transform_vector(&g),
+                _ => up_of(q),
+            }
+        })
+        .collect())
+}
+
 fn up_of(q: &UnitQuaternion<f64>) -> Vector3<f64> {
     q.inverse_transform_vector(&Vector3::z())
 }
@@ -83,14 +123,42 @@ fn debiased_gyro(imu: &ImuSeries) -> Vec<Vector3<f64>> {
     imu.gyro.iter().map(|g| bias.update(g, dt)).collect()
 }
 
-/// Estimate the attitude of every sample of `imu`.
+/// The gyro with the bias of its rest stretches removed, the stretches, and a summary.
+fn rest_debiased_gyro(imu: &ImuSeries, s: &RestSettings) -> (Vec<Vector3<f64>>, Vec<RestEstimate>, String) {
+    let mag = (imu.mag.len() == imu.t.len() && !imu.mag.is_empty()).then_some(&imu.mag[..]);
+    let (bias, est) = rest_bias(imu.fs, &imu.acc, &imu.gyro, mag, s);
+    let gyro = imu.gyro.iter().zip(&bias).map(|(g, b)| g - b).collect();
+    let still_s: f64 = est.iter().map(|e| e.range.len() as f64 / imu.fs).sum();
+    let summary = if est.is_empty() {
+        "no rest stretch: raw gyro".to_string()
+    } else {
+        let w: f64 = est.iter().map(|e| e.weight).sum();
+        let mean = est.iter().map(|e| e.bias * e.weight).sum::<Vector3<f64>>() / w;
+        let by = if est.iter().any(|e| e.with_mag) { "gravity + field" } else { "gravity only" };
+        format!("gyro bias {:.2} °/s from {} rest stretches ({still_s:.0} s; wander measured by {by})", mean.norm().to_degrees(), est.len())
+    };
+    (gyro, est, summary)
+}
+
+/// Estimate the attitude of every sample of `imu` (default rest settings).
 pub fn estimate(imu: &ImuSeries, mode: AttitudeMode) -> Result<AttitudeSeries, FilterError> {
+    estimate_with(imu, mode, &RestSettings::default())
+}
+
+/// Estimate the attitude of every sample of `imu`.
+pub fn estimate_with(imu: &ImuSeries, mode: AttitudeMode, rest: &RestSettings) -> Result<AttitudeSeries, FilterError> {
     let have_gyro = imu.gyro.len() == imu.t.len() && !imu.gyro.is_empty();
-    let mode = if have_gyro { mode } else { AttitudeMode::LowPass };
-    let gyro = match (have_gyro, mode) {
-        (false, _) => Vec::new(),
-        (true, AttitudeMode::AhrsRestBias) => debiased_gyro(imu),
-        (true, _) => imu.gyro.clone(),
+    let asked = mode;
+    let mode = match (have_gyro, mode) {
+        (false, _) => AttitudeMode::LowPass,
+        (true, AttitudeMode::Auto) => AttitudeMode::Ahrs,
+        (true, m) => m,
+    };
+    let (gyro, rest_est, bias_note) = match (have_gyro, asked, mode) {
+        (false, _, _) => (Vec::new(), Vec::new(), "no gyroscope".to_string()),
+        (true, AttitudeMode::Auto, _) => rest_debiased_gyro(imu, rest),
+        (true, _, AttitudeMode::AhrsRestBias) => (debiased_gyro(imu), Vec::new(), "Fusion's at-rest bias estimator".to_string()),
+        (true, _, _) => (imu.gyro.clone(), Vec::new(), "raw gyro".to_string()),
     };
     let have_mag = imu.mag.len() == imu.t.len();
     let dt = 1.0 / imu.fs;
@@ -110,7 +178,7 @@ pub fn estimate(imu: &ImuSeries, mode: AttitudeMode) -> Result<AttitudeSeries, F
                 })
                 .collect()
         }
-        AttitudeMode::Ahrs | AttitudeMode::AhrsRestBias => {
+        AttitudeMode::Auto | AttitudeMode::Ahrs | AttitudeMode::AhrsRestBias => {
             // Heading comes from `heading::walking_heading`; the AHRS only has to get "up"
             // right, so it runs without the magnetometer (a disturbed field cannot tilt it).
             let mut f = Ahrs::new(AhrsSettings::default());
@@ -123,8 +191,20 @@ pub fn estimate(imu: &ImuSeries, mode: AttitudeMode) -> Result<AttitudeSeries, F
                 .collect()
         }
     };
-    let up = if quat.is_empty() { low_pass_up(imu)? } else { quat.iter().map(up_of).collect() };
-    Ok(AttitudeSeries { up, quat, gyro })
+    let up = if quat.is_empty() {
+        low_pass_up(imu)?
+    } else if asked == AttitudeMode::Auto {
+        levelled_up(imu, &quat)?
+    } else {
+        quat.iter().map(up_of).collect()
+    };
+    let name = match mode {
+        AttitudeMode::LowPass => "gravity low-pass",
+        AttitudeMode::Madgwick => "Madgwick MARG",
+        _ => "AHRS (no magnetometer)",
+    };
+    let source = if asked == AttitudeMode::Auto { format!("auto: {name}, {bias_note}") } else { format!("{name}, {bias_note}") };
+    Ok(AttitudeSeries { up, quat, gyro, mode, rest: rest_est, source })
 }
 
 #[cfg(test)]

@@ -269,34 +269,36 @@ fn orientation_compass(imu: &ImuSeries, session: &Session) -> Vec<Option<f64>> {
 /// System B (Krok) walking heading at every IMU sample, degrees clockwise from magnetic
 /// north: the debiased gyro's yaw about up, plus the weighted compass offset. With no
 /// magnetometer the phone's orientation azimuth is the compass; with neither, the heading is
-/// relative to the start.
-pub fn walking_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session, p: &HeadingParams) -> Vec<f64> {
+/// relative to the start. Also says which compass it used and how much of it.
+pub fn walking_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session, p: &HeadingParams) -> (Vec<f64>, String) {
     let gyro = if att.gyro.len() == imu.t.len() { &att.gyro } else { &Vec::new() };
     if gyro.is_empty() {
-        return system_a_heading(imu, att, session, p);
+        return (system_a_heading(imu, att, session, p), "no gyroscope: compass complementary filter".into());
     }
     let rel = relative_yaw(imu.fs, gyro, &att.up);
-    let (comp, weights): (Vec<Option<CompassSample>>, Vec<f64>) = if imu.mag.len() == imu.t.len() {
+    let (comp, weights, what): (Vec<Option<CompassSample>>, Vec<f64>, &str) = if imu.mag.len() == imu.t.len() {
         let comp = magnetometer_compass(imu, &att.up);
         let present: Vec<CompassSample> = comp.iter().flatten().copied().collect();
         let w = match median_field(&present) {
             Some(r) => comp.iter().map(|c| c.map_or(0.0, |c| compass_weight(&c, &r, p))).collect(),
             None => vec![0.0; comp.len()],
         };
-        (comp, w)
+        (comp, w, "magnetometer")
     } else {
         let oc = orientation_compass(imu, session);
         let comp: Vec<_> = (0..imu.t.len())
             .map(|i| oc.get(i).copied().flatten().map(|az| CompassSample { azimuth_deg: az, magnitude_ut: f64::NAN, dip_deg: f64::NAN }))
             .collect();
         let w = comp.iter().map(|c| if c.is_some() { 1.0 } else { 0.0 }).collect();
-        (comp, w)
+        (comp, w, "orientation sensor")
     };
     if weights.iter().all(|w| *w <= 0.0) {
-        return rel.into_iter().map(wrap_360).collect();
+        return (rel.into_iter().map(wrap_360).collect(), "gyro about up, relative to the start (no compass)".into());
     }
     let off = compass_offset(imu.fs, &rel, &comp, &weights, p, false);
-    rel.iter().zip(&off).map(|(r, o)| wrap_360(r + o)).collect()
+    let share = weights.iter().sum::<f64>() / weights.len().max(1) as f64 * 100.0;
+    let note = format!("gyro about up + {what} compass offset (±{:.0} s window; samples weigh {share:.0} % on average by field steadiness)", p.offset_window_s);
+    (rel.iter().zip(&off).map(|(r, o)| wrap_360(r + o)).collect(), note)
 }
 
 /// System A heading (thesis eq. 33): the complementary filter of the gyro's rate about up

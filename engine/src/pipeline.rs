@@ -8,6 +8,7 @@ use crate::dead_reckoning::{self, Step};
 use crate::geodesy::Geodetic;
 use crate::heading::{self, HeadingParams};
 use crate::height::{self, HeightParams, HeightSeries};
+use crate::orientation::RestSettings;
 use crate::session::{CheckpointPos, Session};
 use crate::step_length::{StepFeatures, StepLengthModel};
 use crate::steps::{self, DetectorParams};
@@ -66,6 +67,9 @@ pub struct TrackOptions {
     pub declination: Declination,
     /// Where the up direction (for vertical acceleration and the compass) comes from.
     pub attitude: AttitudeMode,
+    /// The rest detector and the gyro-bias estimate it feeds (`AttitudeMode::Auto`).
+    #[serde(default)]
+    pub rest: RestSettings,
 }
 
 impl Default for TrackOptions {
@@ -79,6 +83,7 @@ impl Default for TrackOptions {
             heading: HeadingParams::default(),
             declination: Declination::Auto,
             attitude: AttitudeMode::default(),
+            rest: RestSettings::default(),
         }
     }
 }
@@ -104,7 +109,9 @@ pub struct Diagnostics {
     pub steps_detected: usize,
     pub steps_before_start: usize,
     pub step_source: &'static str,
-    pub heading_source: &'static str,
+    /// Which attitude, gyro bias and compass made the heading, and why (`--attitude auto`
+    /// chooses per log).
+    pub heading_source: String,
     pub declination_deg: Option<f64>,
     pub has_barometer: bool,
 }
@@ -219,7 +226,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let org = origin(session, &opts.start, t_first)?;
     let decl = declination(&opts.declination, org.anchor.as_ref(), session);
 
-    let att = attitude::estimate(&imu, opts.attitude).map_err(|e| PipelineError::Filter(e.to_string()))?;
+    let att = attitude::estimate_with(&imu, opts.attitude, &opts.rest).map_err(|e| PipelineError::Filter(e.to_string()))?;
 
     // Steps.
     let (step_times, ranges, step_source): (Vec<f64>, Vec<f64>, &'static str) =
@@ -235,8 +242,11 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
 
     // Heading per sample.
     let (head, heading_source) = match opts.system {
-        System::B => (heading::walking_heading(&imu, &att, session, &opts.heading), "gyro + weighted compass offset"),
-        System::A => (heading::system_a_heading(&imu, &att, session, &opts.heading), "complementary filter (compass + gyro)"),
+        System::B => {
+            let (h, note) = heading::walking_heading(&imu, &att, session, &opts.heading);
+            (h, format!("{}; {note}", att.source))
+        }
+        System::A => (heading::system_a_heading(&imu, &att, session, &opts.heading), format!("complementary filter (compass + gyro); {}", att.source)),
     };
 
     // Height.

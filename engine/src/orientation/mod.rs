@@ -10,9 +10,11 @@ pub mod complementary;
 pub mod gyro_bias;
 pub mod madgwick;
 pub mod quat;
+pub mod rest;
 
 pub use ahrs::{Ahrs, AhrsFlags, AhrsSettings, AhrsStates};
 pub use complementary::{ComplementaryHeading, complementary_headings};
 pub use gyro_bias::{GyroBias, GyroBiasSettings};
 pub use madgwick::{Madgwick, MadgwickSettings};
 pub use quat::Attitude;
+pub use rest::{RestEstimate, RestSettings, rest_bias};

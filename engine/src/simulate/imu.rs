@@ -108,7 +108,8 @@ pub(crate) fn gyroscope(w: &World) -> String {
     let mut cur = Cursor::default();
     let sd = w.phone.gyro_noise;
     for (i, &t) in ts.iter().enumerate() {
-        let v = body_rate(w, t, &mut cur) + bias.at(t) + Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * sd;
+        let k = w.phone.gyro_scale;
+        let v = body_rate(w, t, &mut cur).component_mul(&Vector3::new(k[0], k[1], k[2])) + bias.at(t) + Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * sd;
         row3(&mut out, w, t, &v, 6);
         // The S4 logs at 200 Hz but its values change at 100 Hz: most values appear twice.
         if rng.random_bool(w.phone.gyro_duplicate_fraction.clamp(0.0, 1.0)) {

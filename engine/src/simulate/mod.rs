@@ -51,6 +51,9 @@ pub enum SimError {
     Field(String),
     #[error("start time out of range: {0}")]
     Start(String),
+    /// A phone or still-phase override out of range.
+    #[error("{0}")]
+    Phone(String),
 }
 
 /// What to simulate beyond the scenario itself.
@@ -67,11 +70,18 @@ pub struct SimOptions {
     pub field: Option<EarthField>,
     /// Fraction of sensor rows swapped with their successor (real logs' out-of-order lines).
     pub out_of_order_fraction: f64,
+    /// Override the gyro's constant bias about device Z, degrees per second (the thesis's
+    /// phone: 0.5 °/s).
+    pub gyro_bias_z_dps: Option<f64>,
+    /// Override the gyro's scale factor on every axis (1.01: 1 % too much rotation).
+    pub gyro_scale: Option<f64>,
+    /// Override the still phase before the first step, seconds (scenarios draw 1–5 s).
+    pub still_s: Option<f64>,
 }
 
 impl Default for SimOptions {
     fn default() -> Self {
-        SimOptions { seed: 1, duration_s: None, start_unix_ns: None, gnss: None, field: None, out_of_order_fraction: 0.0 }
+        SimOptions { seed: 1, duration_s: None, start_unix_ns: None, gnss: None, field: None, out_of_order_fraction: 0.0, gyro_bias_z_dps: None, gyro_scale: None, still_s: None }
     }
 }
 

@@ -16,6 +16,8 @@ pub struct PhoneModel {
     pub gyro_duplicate_fraction: f64,
     /// Constant gyro bias, device axes, rad/s.
     pub gyro_bias: [f64; 3],
+    /// Scale factor of each gyro axis (1 = exact; 1.01 reads 1 % too much rotation).
+    pub gyro_scale: [f64; 3],
     pub gyro_noise: f64,
     /// Slow drift of the Z bias after warm-up, expressed as the azimuth drift it causes
     /// (degrees per minute, compass convention: negative = azimuth decreasing).
@@ -51,6 +53,7 @@ impl Default for PhoneModel {
             gyro_period_s: [0.01001, 0.00100, 0.006, 0.016],
             gyro_duplicate_fraction: 0.99,
             gyro_bias: [0.0061, -0.0086, 0.0087],
+            gyro_scale: [1.0; 3],
             gyro_noise: 0.005,
             gyro_azimuth_drift_deg_per_min: -2.5,
             gyro_drift_tau_s: 120.0,

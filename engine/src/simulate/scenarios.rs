@@ -65,7 +65,15 @@ pub fn scenario(name: &str, opts: &SimOptions) -> Result<Scenario, SimError> {
         }
     }
     let mut rng = stream(opts.seed, "scenario");
-    let still_s = rng.random_range(1.0..=5.0);
+    // Drawn even when overridden, so the rest of the scenario's random stream is unchanged.
+    let drawn_still_s = rng.random_range(1.0..=5.0);
+    let still_s = match opts.still_s {
+        Some(s) if !(s.is_finite() && (0.0..=600.0).contains(&s)) => {
+            return Err(SimError::Phone(format!("--still must be between 0 and 600 s, got {s}")));
+        }
+        Some(s) => s,
+        None => drawn_still_s,
+    };
     let mut walker = WalkerParams::default();
     let mut sc = Scenario {
         name: info.name,
@@ -200,6 +208,18 @@ pub fn scenario(name: &str, opts: &SimOptions) -> Result<Scenario, SimError> {
     }
     if let Some(f) = opts.field {
         sc.field = f;
+    }
+    if let Some(b) = opts.gyro_bias_z_dps {
+        if !(b.is_finite() && b.abs() <= 30.0) {
+            return Err(SimError::Phone(format!("--gyro-bias-dps must be within ±30 °/s, got {b}")));
+        }
+        sc.phone.gyro_bias[2] = b.to_radians();
+    }
+    if let Some(k) = opts.gyro_scale {
+        if !(k.is_finite() && (0.5..=1.5).contains(&k)) {
+            return Err(SimError::Phone(format!("--gyro-scale must be between 0.5 and 1.5, got {k}")));
+        }
+        sc.phone.gyro_scale = [k; 3];
     }
     Ok(sc)
 }
