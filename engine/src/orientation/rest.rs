@@ -8,8 +8,9 @@
 //! as long as the iron does not move), so the phone's true rotation from the start to the end
 //! of the stretch is what rotates those two vectors (TRIAD). Whatever the integrated gyro says
 //! beyond that rotation, divided by the stretch's length, is the bias. With no magnetometer
-//! the rotation about gravity is unobservable, and the gyro's mean rate about gravity stands
-//! in (wander included), with a lower weight.
+//! the rotation about gravity is unobservable: the gyro's median rate about gravity stands in
+//! (a turn in place is outvoted, the wander is not), weighted by how little that rate moves
+//! during the stop (a phone on a table or held calm counts, a wandering hand hardly).
 //!
 //! Rest is judged on the accelerometer alone, so that the detector does not depend on the
 //! bias it is there to find: over a one-second window, the spread of the specific force's
@@ -28,6 +29,8 @@ pub struct RestSettings {
     pub accel_sd_max: f64,
     /// Shortest stretch that yields a bias estimate, s.
     pub min_rest_s: f64,
+    /// Kept from the motion on either side of a stretch, s.
+    pub margin_s: f64,
     /// The ends of a stretch whose vectors are averaged for its start and end attitude, s.
     pub end_average_s: f64,
     /// Time constant of the weighting that carries rest estimates to other times, s: the bias
@@ -37,7 +40,7 @@ pub struct RestSettings {
 
 impl Default for RestSettings {
     fn default() -> Self {
-        RestSettings { window_s: 1.0, accel_sd_max: 0.5, min_rest_s: 3.0, end_average_s: 0.5, carry_s: 300.0 }
+        RestSettings { window_s: 1.0, accel_sd_max: 0.5, min_rest_s: 3.0, margin_s: 1.0, end_average_s: 0.5, carry_s: 300.0 }
     }
 }
 
@@ -48,8 +51,9 @@ pub struct RestEstimate {
     pub range: Range<usize>,
     /// Bias, device axes, rad/s.
     pub bias: Vector3<f64>,
-    /// Confidence: grows with the stretch's length squared (the error of a rotation
-    /// difference divided by the time), shrinks with the rotation it saw (scale errors).
+    /// Inverse variance of the estimate, (rad/s)⁻²: grows with the stretch's length squared
+    /// (the end attitudes' errors are divided by it), shrinks with the rotation it saw (scale
+    /// errors) and, without a magnetometer, with the hand's wander about gravity.
     pub weight: f64,
     /// Whether the magnetometer measured the rotation about gravity.
     pub with_mag: bool,
@@ -91,12 +95,38 @@ pub fn rest_intervals(fs: f64, acc: &[Vector3<f64>], s: &RestSettings) -> Vec<Ra
         while i < n && still[i] {
             i += 1;
         }
-        // Every sample here has a calm window around it: already half a window from motion.
-        if i - start >= min_len {
-            out.push(start..i);
+        // Every sample here has a calm window around it, but a walk starts and ends gently
+        // (the first footfall comes after the body has begun to move): a margin is kept from
+        // the motion on either side, not from the ends of the log.
+        let margin = ((s.margin_s * fs).round() as usize).min(n);
+        let a = if start == 0 { 0 } else { start + margin };
+        let b = if i == n { n } else { i.saturating_sub(margin) };
+        if b > a && b - a >= min_len {
+            out.push(a..b);
         }
     }
     out
+}
+
+/// Error of one end attitude of a stretch from gravity and field averaged over half a second,
+/// degrees.
+const END_ATTITUDE_ERR_DEG: f64 = 0.5;
+/// Gyro scale error a turn at rest is allowed to carry into the bias (fraction).
+const SCALE_ERR: f64 = 0.02;
+
+/// Standard deviation of the `k`-sample moving average of `x`.
+fn smoothed_sd(x: &[f64], k: usize) -> f64 {
+    if x.len() < k + 1 {
+        return 0.0;
+    }
+    let mut acc: f64 = x[..k].iter().sum();
+    let mut avg = vec![acc / k as f64];
+    for i in k..x.len() {
+        acc += x[i] - x[i - k];
+        avg.push(acc / k as f64);
+    }
+    let m = avg.iter().sum::<f64>() / avg.len() as f64;
+    (avg.iter().map(|a| (a - m) * (a - m)).sum::<f64>() / avg.len() as f64).sqrt()
 }
 
 /// Orthonormal triad (columns) of gravity and field in device axes: the device's attitude
@@ -141,11 +171,11 @@ pub fn estimate_rest(
             let (f0, f1) = (triad(&g0, &m0)?, triad(&g1, &m1)?);
             UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(f0 * f1.transpose()))
         }
-        // Gravity alone: the rotation taking g1 to g0 with no part about gravity, so the
-        // bias about gravity comes out as the gyro's own mean rate about it (wander included,
-        // hence the lower weight below).
+        // Gravity alone: the rotation taking g1 to g0, with no part about gravity (that part
+        // is set from the gyro's median rate below).
         None => UnitQuaternion::rotation_between(&g1, &g0).unwrap_or_else(UnitQuaternion::identity),
     };
+    let up = (g0 + g1).try_normalize(1e-9)?;
     // The debiased gyro's rotation q should equal R: R⁻¹·q is exp(residual bias · t) to first
     // order; a few Gauss-Newton passes remove the second-order terms (a bias of degrees per
     // second turns with the device while it wanders).
@@ -157,14 +187,33 @@ pub fn estimate_rest(
         }
         bias += (r.inverse() * q).scaled_axis() / t;
     }
-    let rotation = r.angle();
-    if !bias.iter().all(|b| b.is_finite()) {
+    // Inverse-variance weight, (rad/s)⁻². The end attitudes err by ~0.5° each, divided by t;
+    // a stretch that turned sees the gyro's scale error (up to ~2 %) as bias.
+    let end_err = END_ATTITUDE_ERR_DEG.to_radians() / t;
+    let mut var = end_err * end_err;
+    let mut turned = r.angle();
+    if !with_mag {
+        // About gravity nothing measures the true rotation: a turn in place would pass for
+        // bias, and so would the hand's wander. The median rate about gravity ignores a turn
+        // that takes under half the stop; the wander stays, and its size is read from how
+        // much the (one-second smoothed) rate about gravity moves during the stop.
+        let about: Vec<f64> = gyro[i0..i1].iter().map(|w| w.dot(&up)).collect();
+        let total = about.iter().sum::<f64>() * dt;
+        let mut sorted = about.clone();
+        let mid = sorted.len() / 2;
+        sorted.select_nth_unstable_by(mid, f64::total_cmp);
+        let median = sorted[mid];
+        bias += up * (median - bias.dot(&up));
+        turned = turned.max((total - median * t).abs());
+        let sd = smoothed_sd(&about, (fs.round() as usize).max(1));
+        var += sd * sd;
+    }
+    let scale = SCALE_ERR * turned / t;
+    var += scale * scale;
+    if !bias.iter().all(|b| b.is_finite()) || !(var > 0.0) {
         return None;
     }
-    // Weight ∝ t²: the end attitudes' errors are fixed, divided by t. A stretch that turned
-    // far sees the gyro's scale error as bias: down-weighted past ~20°.
-    let turn = rotation.to_degrees() / 20.0;
-    let weight = t * t / (1.0 + turn * turn) * if with_mag { 1.0 } else { 0.25 };
+    let weight = 1.0 / var;
     Some(RestEstimate { range, bias, weight, with_mag })
 }
 
@@ -244,8 +293,8 @@ mod tests {
         }
         let r = rest_intervals(fs, &acc, &RestSettings::default());
         assert_eq!(r.len(), 2, "{r:?}");
-        assert!(r[0].start == 0 && (r[0].end as f64 / fs - 7.5).abs() < 0.2, "{r:?}");
-        assert!((r[1].start as f64 / fs - 12.5).abs() < 0.2 && r[1].end == acc.len(), "{r:?}");
+        assert!(r[0].start == 0 && (r[0].end as f64 / fs - 6.5).abs() < 0.2, "{r:?}");
+        assert!((r[1].start as f64 / fs - 13.5).abs() < 0.2 && r[1].end == acc.len(), "{r:?}");
     }
 
     #[test]
