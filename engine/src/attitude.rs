@@ -125,7 +125,14 @@ fn debiased_gyro(imu: &ImuSeries) -> Vec<Vector3<f64>> {
 
 /// The gyro with the bias of its rest stretches removed, the stretches, and a summary.
 fn rest_debiased_gyro(imu: &ImuSeries, s: &RestSettings) -> (Vec<Vector3<f64>>, Vec<RestEstimate>, String) {
-    let mag = (imu.mag.len() == imu.t.len() && !imu.mag.is_empty()).then_some(&imu.mag[..]);
+    // The field is a reference only if it is the earth's (see `heading`): a stuck or
+    // unscaled magnetometer would pass a turn at rest off as no rotation.
+    let mut norms: Vec<f64> = imu.mag.iter().map(|m| m.norm()).collect();
+    let plausible = !norms.is_empty() && {
+        let mid = norms.len() / 2;
+        (15.0..=90.0).contains(norms.select_nth_unstable_by(mid, f64::total_cmp).1)
+    };
+    let mag = (imu.mag.len() == imu.t.len() && plausible).then_some(&imu.mag[..]);
     let (bias, est) = rest_bias(imu.fs, &imu.acc, &imu.gyro, mag, s);
     let gyro = imu.gyro.iter().zip(&bias).map(|(g, b)| g - b).collect();
     let still_s: f64 = est.iter().map(|e| e.range.len() as f64 / imu.fs).sum();
@@ -228,11 +235,41 @@ mod tests {
     fn every_mode_finds_up_on_a_tilted_still_phone() {
         let imu = tilted_still(50.0, 20.0, 30.0);
         let truth = Vector3::new(0.0, 30f64.to_radians().sin(), 30f64.to_radians().cos());
-        for mode in [AttitudeMode::Ahrs, AttitudeMode::AhrsRestBias, AttitudeMode::Madgwick, AttitudeMode::LowPass] {
+        for mode in [AttitudeMode::Auto, AttitudeMode::Ahrs, AttitudeMode::AhrsRestBias, AttitudeMode::Madgwick, AttitudeMode::LowPass] {
             let a = estimate(&imu, mode).unwrap();
             let last = a.up[a.up.len() - 1];
             assert!(last.angle(&truth).to_degrees() < 1.0, "{mode:?}: {last:?}");
         }
+    }
+
+    #[test]
+    fn auto_debiases_the_gyro_at_rest_and_says_so() {
+        let imu = tilted_still(50.0, 20.0, 30.0);
+        let a = estimate(&imu, AttitudeMode::Auto).unwrap();
+        assert_eq!(a.mode, AttitudeMode::Ahrs);
+        assert_eq!(a.rest.len(), 1);
+        assert!(a.gyro[a.gyro.len() / 2].norm() < 1e-6, "{:?}", a.gyro[a.gyro.len() / 2]);
+        assert!(a.source.starts_with("auto:") && a.source.contains("1 rest stretches") && a.source.contains("gravity only"), "{}", a.source);
+        let mut no_gyro = imu.clone();
+        no_gyro.gyro.clear();
+        let b = estimate(&no_gyro, AttitudeMode::Auto).unwrap();
+        assert_eq!(b.mode, AttitudeMode::LowPass);
+        assert!(b.gyro.is_empty() && b.source.contains("no gyroscope"), "{}", b.source);
+    }
+
+    #[test]
+    fn levelling_takes_a_steady_tilt_error_out_of_the_filters_up() {
+        // The filter believes the phone flat while the accelerometer says 30° of pitch, plus
+        // a 2 Hz "footfall" along the true vertical: the levelled up is the true one.
+        let mut imu = tilted_still(50.0, 30.0, 30.0);
+        let truth = imu.acc[0].normalize();
+        for (i, a) in imu.acc.iter_mut().enumerate() {
+            *a += truth * 3.0 * (std::f64::consts::TAU * 2.0 * i as f64 / 50.0).sin();
+        }
+        let quat = vec![Attitude::identity(); imu.t.len()];
+        let up = levelled_up(&imu, &quat).unwrap();
+        let mid = up[up.len() / 2];
+        assert!(mid.angle(&truth).to_degrees() < 0.2, "{mid:?} vs {truth:?}");
     }
 
     #[test]

@@ -276,13 +276,17 @@ pub fn walking_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session,
         return (system_a_heading(imu, att, session, p), "no gyroscope: compass complementary filter".into());
     }
     let rel = relative_yaw(imu.fs, gyro, &att.up);
-    let (comp, weights, what): (Vec<Option<CompassSample>>, Vec<f64>, &str) = if imu.mag.len() == imu.t.len() {
-        let comp = magnetometer_compass(imu, &att.up);
-        let present: Vec<CompassSample> = comp.iter().flatten().copied().collect();
-        let w = match median_field(&present) {
-            Some(r) => comp.iter().map(|c| c.map_or(0.0, |c| compass_weight(&c, &r, p))).collect(),
-            None => vec![0.0; comp.len()],
-        };
+    let mag_comp = (imu.mag.len() == imu.t.len()).then(|| magnetometer_compass(imu, &att.up));
+    let reference = mag_comp.as_ref().and_then(|c| median_field(&c.iter().flatten().copied().collect::<Vec<_>>()));
+    // The earth's field is 22–67 µT everywhere: a median outside that (a stuck, unscaled or
+    // hard-iron-swamped magnetometer) is no compass.
+    let plausible = reference.is_some_and(|r| (EARTH_FIELD_UT.0..=EARTH_FIELD_UT.1).contains(&r.magnitude_ut));
+    let mut rejected = String::new();
+    if let (Some(r), false) = (reference, plausible) {
+        rejected = format!("magnetometer ignored (median field {:.0} µT is not the earth's); ", r.magnitude_ut);
+    }
+    let (comp, weights, what): (Vec<Option<CompassSample>>, Vec<f64>, &str) = if let (Some(comp), Some(r), true) = (mag_comp, reference, plausible) {
+        let w = comp.iter().map(|c| c.map_or(0.0, |c| compass_weight(&c, &r, p))).collect();
         (comp, w, "magnetometer")
     } else {
         let oc = orientation_compass(imu, session);
@@ -293,11 +297,11 @@ pub fn walking_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session,
         (comp, w, "orientation sensor")
     };
     if weights.iter().all(|w| *w <= 0.0) {
-        return (rel.into_iter().map(wrap_360).collect(), "gyro about up, relative to the start (no compass)".into());
+        return (rel.into_iter().map(wrap_360).collect(), format!("{rejected}gyro about up, relative to the start (no compass)"));
     }
     let off = compass_offset(imu.fs, &rel, &comp, &weights, p, false);
     let share = weights.iter().sum::<f64>() / weights.len().max(1) as f64 * 100.0;
-    let note = format!("gyro about up + {what} compass offset (±{:.0} s window; samples weigh {share:.0} % on average by field steadiness)", p.offset_window_s);
+    let note = format!("{rejected}gyro about up + {what} compass offset (±{:.0} s window; samples weigh {share:.0} % on average by field steadiness)", p.offset_window_s);
     (rel.iter().zip(&off).map(|(r, o)| wrap_360(r + o)).collect(), note)
 }
 
@@ -334,6 +338,10 @@ pub fn system_a_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session
     complementary_headings(alpha, 5.0, &rate, &comp, &vec![dt; n])
         .unwrap_or_else(|| relative_yaw(imu.fs, &gyro, &att.up).into_iter().map(wrap_360).collect())
 }
+
+/// Range of the earth's total field, µT (WMM: ~22 µT over South America to ~67 µT near the
+/// south magnetic pole), widened by a third for calibration offsets.
+const EARTH_FIELD_UT: (f64, f64) = (15.0, 90.0);
 
 /// Pass and stop edges of System A's compass smoother, Hz: walking heading changes are slower
 /// than the ~2 Hz sway of a hand-held phone.
@@ -395,6 +403,29 @@ mod tests {
         // The two ends see only one side of the window: still within a few degrees.
         assert!(wrap_180(rel[0] + off[0] - 40.0).abs() < 5.0);
         assert!(wrap_180(rel[n - 1] + off[n - 1] - 40.0).abs() < 5.0);
+    }
+
+    #[test]
+    fn a_field_that_is_not_the_earths_is_no_compass() {
+        // A flat phone turning at 10 °/s, its magnetometer stuck at 300 µT (hard iron): the
+        // heading is the gyro's alone, and the note says why.
+        let fs = 50.0;
+        let n = 500;
+        let imu = ImuSeries {
+            fs,
+            t: (0..n).map(|i| i as f64 / fs).collect(),
+            acc: vec![Vector3::new(0.0, 0.0, 9.81); n],
+            gyro: vec![Vector3::new(0.0, 0.0, -10f64.to_radians()); n],
+            mag: vec![Vector3::new(0.0, 20.0, -300.0); n],
+        };
+        let att = AttitudeSeries { up: vec![Vector3::z(); n], gyro: imu.gyro.clone(), ..AttitudeSeries::default() };
+        let (h, note) = walking_heading(&imu, &att, &Session::default(), &HeadingParams::default());
+        assert!(note.contains("magnetometer ignored") && note.contains("no compass"), "{note}");
+        assert!((h[n - 1] - 99.8).abs() < 1e-6, "{}", h[n - 1]);
+        // The same field at 46 µT is a compass.
+        let imu = ImuSeries { mag: vec![field_flat(40.0, 46.0, 63.0); n], ..imu };
+        let (_, note) = walking_heading(&imu, &att, &Session::default(), &HeadingParams::default());
+        assert!(note.contains("magnetometer compass offset") && !note.contains("ignored"), "{note}");
     }
 
     #[test]

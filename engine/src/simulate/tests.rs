@@ -379,3 +379,30 @@ fn wmm_field_for_prague_is_close_to_the_thesis_values() {
     let f = EarthField::from_wmm(&Site::fel_prague(), date).unwrap();
     assert!((45.0..=52.0).contains(&f.total_ut) && (60.0..=70.0).contains(&f.inclination_deg) && (2.0..=7.0).contains(&f.declination_deg), "{f:?}");
 }
+
+#[test]
+fn gyro_bias_scale_and_still_overrides() {
+    let opts = SimOptions { seed: 4, gyro_bias_z_dps: Some(1.0), gyro_scale: Some(1.02), still_s: Some(6.0), ..SimOptions::default() };
+    let s = simulate("turns", &opts).unwrap();
+    assert!((first_move(&s) - 6.0).abs() < 0.05, "first move at {}", first_move(&s));
+    assert_eq!(s.truth.phone.gyro_scale, [1.02; 3]);
+    let c = csv(&s, "gyroscope");
+    let t = c.t(s.truth.start_unix_ns);
+    let z = c.col("z");
+    let still: Vec<f64> = (0..c.len()).filter(|&i| t[i] < 5.9).map(|i| z[i]).collect();
+    assert!((mean(still.iter().copied()).to_degrees() - 1.0).abs() < 0.05, "z bias {}", mean(still.iter().copied()).to_degrees());
+    // One clockwise loop of the rectangle (−360° about up, the phone near flat): the gyro's
+    // integral is 2 % more than the truth's, on top of the bias.
+    let base = simulate("turns", &SimOptions { gyro_scale: None, ..opts.clone() }).unwrap();
+    let integral = |s: &Simulation| {
+        let c = csv(s, "gyroscope");
+        let (t, z) = (c.t(s.truth.start_unix_ns), c.col("z"));
+        (1..c.len()).filter(|&i| t[i] > t[i - 1]).map(|i| z[i] * (t[i] - t[i - 1])).sum::<f64>().to_degrees()
+    };
+    let bias_deg = 1.0 * s.truth.duration_s;
+    let (a, b) = (integral(&s) - bias_deg, integral(&base) - bias_deg);
+    assert!((a / b - 1.02).abs() < 0.003, "scaled {a:.1}° vs {b:.1}°");
+    for bad in [SimOptions { gyro_scale: Some(0.0), ..opts.clone() }, SimOptions { gyro_bias_z_dps: Some(f64::NAN), ..opts.clone() }, SimOptions { still_s: Some(-1.0), ..opts }] {
+        assert!(matches!(simulate("turns", &bad), Err(SimError::Phone(_))), "{bad:?}");
+    }
+}
