@@ -24,6 +24,8 @@ pub struct EvalArgs {
 #[derive(Serialize)]
 struct LogResult {
     log: String,
+    /// How the heading was made (the pipeline's diagnostics: `--attitude auto` says what it chose).
+    heading_source: String,
     #[serde(flatten)]
     eval: Evaluation,
 }
@@ -48,7 +50,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         let out = pipeline::track(&ing.session, &opts).with_context(|| path.display().to_string())?;
         let track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| path.display().to_string())?;
         let ev = eval::evaluate(&track, &ing.session.checkpoints).with_context(|| path.display().to_string())?;
-        logs.push(LogResult { log: path.display().to_string(), eval: ev });
+        logs.push(LogResult { log: path.display().to_string(), heading_source: out.diagnostics.heading_source.clone(), eval: ev });
     }
     let all: Vec<f64> = logs.iter().flat_map(|l| l.eval.checkpoints.iter().map(|c| c.error_m)).collect();
     let report = Report { system: opts.system.to_string(), strategy: a.engine.strategy.to_string(), all_checkpoints: Summary::of(&all), logs };
@@ -64,6 +66,7 @@ fn print_text(r: &Report) {
     for l in &r.logs {
         let e = &l.eval;
         println!("{} (system {}, strategy {})", l.log, r.system, r.strategy);
+        println!("  heading: {}", l.heading_source);
         println!(
             "  steps {}  walked {:.2} m  (checkpoint path {:.2} m)  end-point error {:.2} m ({:.2} %)",
             e.steps, e.walked_m, e.checkpoint_path_m, e.end_error_m, e.end_error_pct

@@ -142,3 +142,17 @@ fn radiomap_build_then_eval_with_a_strategy() {
     let o = krok(&["eval", &c, "--strategy", "wifi"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--radio-map"));
 }
+
+#[test]
+fn simulate_a_poor_gyro_and_eval_says_how_the_heading_was_made() {
+    let sim = tmp("poor-gyro");
+    let dir = sim.to_str().unwrap();
+    stdout(&krok(&["simulate", "--scenario", "fel", "--seed", "3", "--gyro-bias-dps", "1", "--gyro-scale", "1.02", "--still", "6", "--out", dir]));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&krok(&["eval", dir, "--json"]))).unwrap();
+    let source = v["logs"][0]["heading_source"].as_str().unwrap();
+    assert!(source.starts_with("auto:") && source.contains("rest stretches") && source.contains("magnetometer compass"), "{source}");
+    let text = stdout(&krok(&["eval", dir, "--attitude", "ahrs"]));
+    assert!(text.contains("heading: AHRS (no magnetometer), raw gyro"), "{text}");
+    let o = krok(&["simulate", "--scenario", "fel", "--gyro-scale", "3", "--out", dir]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--gyro-scale must be between 0.5 and 1.5"));
+}
