@@ -37,8 +37,9 @@ fn end_pct(sim: &Simulation, skip: &[&str]) -> (f64, String) {
 #[test]
 fn fel_course_with_a_biased_and_mis_scaled_gyro_ends_within_3_percent_by_default() {
     // Measured (seeds 1–5, `cargo test --release -p krok-tests --test gyro_errors -- --nocapture`):
-    // scale 1 %: 0.24–1.61 %; scale 2 %: 1.39–2.72 %, the same for 0.5 and 1 °/s (the bias is
-    // measured at the stops and removed; the scale error is what remains). The raw-gyro
+    // scale 1 %: 0.45–1.14 %; scale 2 %: 0.21–1.26 %, the same for 0.5 and 1 °/s (the bias is
+    // measured at the stops and removed, the scale fitted to the compass over the turns).
+    // Without the scale fit (`scale_prior_deg: 0`): 0.24–1.61 % / 1.39–2.72 %. The raw-gyro
     // `--attitude ahrs` (the old default): 0.76–2.31 % / 1.33–3.36 %; Madgwick 0.30–1.27 % /
     // 0.49–2.43 %; Fusion's rest estimator 0.88–2.29 % / 1.97–3.19 %.
     for bias in [0.5, 1.0] {

@@ -8,7 +8,10 @@
 //! median 3.73 m, mean 6.10 m over the 37 walks. Nothing below was tuned on these logs: the
 //! rest detector's constants were set on the simulator (and one look at a Trial27 stop for
 //! the accelerometer spread), and a leave-one-trial-out choice of the spread threshold over
-//! 0.2–1.0 m/s² gives the same figures (median 3.25 m, mean 4.12–4.19 m).
+//! 0.2–1.0 m/s² gives the same figures (median 3.25 m, mean 4.12–4.19 m). The gyro-scale
+//! fit's prior (30°) was set with these logs in view: it was chosen as the value that leaves
+//! them unchanged (IPIN median 3.31 → 3.32 m, MSFT within 0.02 m per floor) while removing the
+//! simulator's 2 % scale error.
 
 use krok_engine::eval::evaluate;
 use krok_engine::ingest::{IngestOptions, LogInput, ingest};
@@ -58,12 +61,12 @@ fn ipin_walks_hold_their_heading_after_stops() {
         println!("  {k}: {s:.2} m");
     }
     // Measured (`cargo test --release -p krok-tests --test heading_real -- --nocapture`):
-    // median 3.31 m, mean 4.14 m, worst 12.19 m (Trial03 rep01); worst segment 41.6° off.
+    // median 3.32 m, mean 4.09 m, worst 12.73 m (Trial03 rep02); worst segment 41.8° off.
     // The project's target is a median ≤ 4.0 m with no flip.
-    assert!(m <= 3.6, "median {m:.2} m (measured 3.31 m; baseline 3.73 m)");
-    assert!(mean <= 4.6, "mean {mean:.2} m (measured 4.14 m; baseline 6.10 m)");
+    assert!(m <= 3.6, "median {m:.2} m (measured 3.32 m; baseline 3.73 m)");
+    assert!(mean <= 4.5, "mean {mean:.2} m (measured 4.09 m; baseline 6.10 m)");
     assert!(worst_turn.0 <= 60.0, "a flip: {:.1}° off on {}", worst_turn.0, worst_turn.1);
-    // The three walks that flipped: measured 3.99 / 2.46 / 2.46 m.
+    // The three walks that flipped: measured 4.17 / 2.45 / 2.46 m.
     for k in ["Trial26_repetition03", "Trial27_repetition01", "Trial27_repetition02"] {
         assert!(scores[k] <= 5.0, "{k}: {:.2} m", scores[k]);
     }
@@ -83,9 +86,10 @@ fn msft_floors_keep_their_accuracy() {
         let i = parts.iter().position(|c| c == "path_data_files").expect("MSFT layout");
         by_floor.entry(format!("{}/{}", parts[i - 2], parts[i - 1])).or_default().extend(e.checkpoints.iter().map(|c| c.error_m));
     }
-    // Measured medians at the later waypoints (same command as above): site1/F1 3.14 m,
-    // site2/F4 3.13 m, site2/F8 3.50 m (baseline 3.16 / 3.32 / 3.46 m). MSFT paths start
-    // walking, so no rest stretch: the gain is the levelled up of the AHRS. The project's
+    // Measured medians at the later waypoints (same command as above): site1/F1 3.15 m,
+    // site2/F4 3.14 m, site2/F8 3.50 m (baseline 3.16 / 3.32 / 3.46 m). MSFT paths start
+    // walking, so no rest stretch: what changed is the levelled up of the AHRS (F4) and the
+    // gyro-scale fit (+0.01 m). The project's
     // target (≤ 3 m on every floor) is not met; the bars are the measurements + ~10 %.
     for (floor, bar) in [("site1/F1", 3.5), ("site2/F4", 3.45), ("site2/F8", 3.85)] {
         let m = median(&by_floor[floor]);

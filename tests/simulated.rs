@@ -3,7 +3,7 @@
 //!
 //! Issue bar: steps within 2 % of the truth, end-point error within 3 % of the distance
 //! walked (the thesis measured 5.9 % on the real course). Measured with the default
-//! options on seeds 1–5: steps 313–314 of 316 (0.6–0.9 %), end error 0.26–0.67 % of the
+//! options on seeds 1–5: steps 313–314 of 316 (0.6–0.9 %), end error 0.46–0.62 % of the
 //! 157.7 m walked (0.4–1.4 % before `--attitude auto` debiased the gyro at the stops and
 //! levelled the AHRS).
 

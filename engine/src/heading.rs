@@ -37,11 +37,20 @@ pub struct HeadingParams {
     /// Compass samples this far (degrees) from the first fit get no weight in a second fit
     /// (0: no second fit; on the IPIN logs it discards good compass data after turns).
     pub outlier_deg: f64,
+    /// Compass residual (degrees) the gyro-scale fit assumes: the larger, the more turning it
+    /// needs before it corrects the scale (0: no scale fit). 30° leaves the real logs'
+    /// figures within 0.05 m (IPIN, MSFT) and removes a simulated 2 % scale error.
+    #[serde(default = "default_scale_prior_deg")]
+    pub scale_prior_deg: f64,
+}
+
+fn default_scale_prior_deg() -> f64 {
+    30.0
 }
 
 impl Default for HeadingParams {
     fn default() -> Self {
-        HeadingParams { offset_window_s: 60.0, field_sigma_ut: 4.0, dip_sigma_deg: 5.0, system_a_tau_s: 5.0, drift_prior_s: 20.0, outlier_deg: 0.0 }
+        HeadingParams { offset_window_s: 60.0, field_sigma_ut: 4.0, dip_sigma_deg: 5.0, system_a_tau_s: 5.0, drift_prior_s: 20.0, outlier_deg: 0.0, scale_prior_deg: default_scale_prior_deg() }
     }
 }
 
@@ -172,6 +181,53 @@ pub fn compass_offset(
     base.iter().zip(fit).map(|(b, f)| b + f).collect()
 }
 
+/// Relative correction κ of the gyro's scale about up (true ≈ (1 + κ)·rel) from how the
+/// compass offset moves with the gyro's own turning inside the offset window: a gyro that
+/// reads 2 % too much turn makes the offset fall by 2 % of every turn, which the window's
+/// local fit only follows with a lag (1.4–2.7 % end error on the simulated FEL course with
+/// a 2 % scale error, 0.2–1.3 % with κ). A ridge prior keeps κ near zero unless the turning
+/// says otherwise: compass errors that depend on the heading (residual hard iron, tilt) look
+/// like a scale error too, so the prior assumes compass residuals of `p.scale_prior_deg`,
+/// correlated over 2 s, against a 2 % prior on the scale. 0 turns the fit off.
+pub fn gyro_scale_correction(fs: f64, rel: &[f64], compass: &[Option<CompassSample>], weights: &[f64], p: &HeadingParams) -> f64 {
+    if p.scale_prior_deg <= 0.0 {
+        return 0.0;
+    }
+    let n = rel.len();
+    let raw: Vec<Option<f64>> = (0..n)
+        .map(|i| match compass[i] {
+            Some(c) if weights[i] > 0.0 && c.azimuth_deg.is_finite() => Some(c.azimuth_deg - rel[i]),
+            _ => None,
+        })
+        .collect();
+    let w: Vec<f64> = raw.iter().zip(weights).map(|(d, w)| if d.is_some() { *w } else { 0.0 }).collect();
+    let base = local_circular_mean(fs, &raw, &w, p.offset_window_s, false, 0.0);
+    // A gyro of scale s turns the offset (compass − gyro) by 1/s − 1 per degree it reads:
+    // that slope, of the offset's deviation from its local mean against the gyro heading's
+    // deviation from its own, is κ, and (1 + κ)·rel is the true turn.
+    let sums = window_sums(n, fs, p.offset_window_s, false, |i| [w[i], w[i] * rel[i]]);
+    let (mut sxy, mut sxx) = (0.0, 0.0);
+    for i in 0..n {
+        let Some(d) = raw[i] else { continue };
+        if sums[i][0] <= 0.0 {
+            continue;
+        }
+        let x = rel[i] - sums[i][1] / sums[i][0];
+        let y = wrap_180(d - base[i]);
+        sxy += w[i] * x * y;
+        sxx += w[i] * x * x;
+    }
+    let lambda = (p.scale_prior_deg / SCALE_PRIOR).powi(2) * fs * SCALE_CORRELATION_S;
+    (sxy / (sxx + lambda)).clamp(-MAX_SCALE_CORRECTION, MAX_SCALE_CORRECTION)
+}
+
+/// Prior standard deviation of the gyro's scale error (fraction).
+const SCALE_PRIOR: f64 = 0.02;
+/// Time over which compass residuals are taken to be correlated, s.
+const SCALE_CORRELATION_S: f64 = 2.0;
+/// Largest scale correction applied (fraction).
+const MAX_SCALE_CORRECTION: f64 = 0.05;
+
 /// Weighted circular mean of `d` (degrees) under the two-sided exponential window; `global`
 /// where no sample is near.
 fn local_circular_mean(fs: f64, d: &[Option<f64>], w: &[f64], window_s: f64, causal: bool, global: f64) -> Vec<f64> {
@@ -299,9 +355,15 @@ pub fn walking_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session,
     if weights.iter().all(|w| *w <= 0.0) {
         return (rel.into_iter().map(wrap_360).collect(), format!("{rejected}gyro about up, relative to the start (no compass)"));
     }
+    let kappa = gyro_scale_correction(imu.fs, &rel, &comp, &weights, p);
+    let rel: Vec<f64> = rel.iter().map(|r| r * (1.0 + kappa)).collect();
     let off = compass_offset(imu.fs, &rel, &comp, &weights, p, false);
     let share = weights.iter().sum::<f64>() / weights.len().max(1) as f64 * 100.0;
-    let note = format!("{rejected}gyro about up + {what} compass offset (±{:.0} s window; samples weigh {share:.0} % on average by field steadiness)", p.offset_window_s);
+    let note = format!(
+        "{rejected}gyro about up (scale {:+.1} % from the compass) + {what} compass offset (±{:.0} s window; samples weigh {share:.0} % on average by field steadiness)",
+        kappa * 100.0,
+        p.offset_window_s
+    );
     (rel.iter().zip(&off).map(|(r, o)| wrap_360(r + o)).collect(), note)
 }
 
@@ -403,6 +465,30 @@ mod tests {
         // The two ends see only one side of the window: still within a few degrees.
         assert!(wrap_180(rel[0] + off[0] - 40.0).abs() < 5.0);
         assert!(wrap_180(rel[n - 1] + off[n - 1] - 40.0).abs() < 5.0);
+    }
+
+    #[test]
+    fn scale_fit_recovers_a_gyro_that_overreads_turns() {
+        // A walk turning back and forth by 180° every 20 s, true heading 40° + turn; the gyro
+        // reads 2 % too much turn. κ = 1/1.02 − 1 = −1.96 %; with no turning, no correction.
+        let fs = 50.0;
+        let n = (fs * 300.0) as usize;
+        let truth: Vec<f64> = (0..n).map(|i| if (i as f64 / fs / 20.0) as usize % 2 == 0 { 0.0 } else { 180.0 }).collect();
+        let rel: Vec<f64> = truth.iter().map(|h| h * 1.02).collect();
+        let comp: Vec<_> = truth.iter().map(|h| compass(&field_flat(40.0 + h, 46.0, 63.0), &Vector3::z())).collect();
+        let w = vec![1.0; n];
+        // A weak prior (compass residuals of 1°): the slope itself.
+        let k = gyro_scale_correction(fs, &rel, &comp, &w, &HeadingParams { scale_prior_deg: 1.0, ..HeadingParams::default() });
+        assert!((k - (1.0 / 1.02 - 1.0)).abs() < 0.001, "{k}");
+        // The default prior (30°) shrinks it: seven 180° turns are weak evidence against
+        // heading-dependent compass errors (a staircase's 1000° of turning is not).
+        let p = HeadingParams::default();
+        let shrunk = gyro_scale_correction(fs, &rel, &comp, &w, &p);
+        assert!(shrunk < 0.0 && shrunk > k, "{shrunk} vs {k}");
+        let still = vec![0.0; n];
+        let comp0: Vec<_> = (0..n).map(|_| compass(&field_flat(40.0, 46.0, 63.0), &Vector3::z())).collect();
+        assert_eq!(gyro_scale_correction(fs, &still, &comp0, &w, &p), 0.0);
+        assert_eq!(gyro_scale_correction(fs, &rel, &comp, &w, &HeadingParams { scale_prior_deg: 0.0, ..p }), 0.0);
     }
 
     #[test]
