@@ -15,8 +15,11 @@ use serde::{Deserialize, Serialize};
 pub enum AttitudeMode {
     /// Chosen per log from what it carries: no gyro → `LowPass`; a gyro → the AHRS on the
     /// gyro with the bias of every rest stretch removed ([`crate::orientation::rest`]: the
-    /// hand's wander measured by gravity and the field and taken out), or on the raw gyro
-    /// when the log has no stretch of rest. [`AttitudeSeries::source`] says which and why.
+    /// hand's wander measured by gravity and the field, when the field is the earth's, and
+    /// taken out), or on the raw gyro when the log has no stretch of rest; the AHRS's up is
+    /// then levelled by the accelerometer's mean direction in its own earth frame.
+    /// [`AttitudeSeries::source`] says which and why (with the heading's own choices, the
+    /// pipeline's `heading_source`).
     #[default]
     Auto,
     /// A Fusion-style AHRS with acceleration rejection on the raw gyro. The bias about the

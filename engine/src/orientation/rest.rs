@@ -235,21 +235,38 @@ pub fn rest_bias(
     if est.is_empty() {
         return (vec![Vector3::zeros(); n], est);
     }
-    let mids: Vec<f64> = est.iter().map(|e| (e.range.start + e.range.end) as f64 / 2.0 / fs).collect();
-    let out = (0..n)
-        .map(|i| {
-            let t = i as f64 / fs;
-            let (mut sw, mut sb) = (0.0, Vector3::zeros());
-            for (e, m) in est.iter().zip(&mids) {
-                // The stretch's own samples use its estimate at full weight.
-                let d = if e.range.contains(&i) { 0.0 } else { (t - m).abs() };
-                let w = e.weight * (-d / s.carry_s).exp();
-                sw += w;
-                sb += e.bias * w;
-            }
-            if sw > 0.0 { sb / sw } else { Vector3::zeros() }
-        })
-        .collect();
+    // Σ wₑ·e^(−|t − mₑ|/τ) and the same with wₑ·bₑ, at every sample, by one forward and one
+    // backward recursion over impulses at the stretches' midpoints (O(n), however many stops
+    // a day-long log has).
+    let k = (-1.0 / (s.carry_s.max(1e-3) * fs)).exp();
+    let mut impulse = vec![(0.0, Vector3::zeros()); n];
+    for e in &est {
+        let m = ((e.range.start + e.range.end) / 2).min(n - 1);
+        impulse[m].0 += e.weight;
+        impulse[m].1 += e.bias * e.weight;
+    }
+    let mut sums = vec![(0.0, Vector3::zeros()); n];
+    let mut acc = (0.0, Vector3::zeros());
+    for i in 0..n {
+        acc = (acc.0 * k + impulse[i].0, acc.1 * k + impulse[i].1);
+        sums[i] = acc;
+    }
+    let mut acc = (0.0, Vector3::zeros());
+    for i in (0..n).rev() {
+        sums[i].0 += acc.0;
+        sums[i].1 += acc.1;
+        acc = (acc.0 * k + impulse[i].0, acc.1 * k + impulse[i].1);
+    }
+    // A stretch's own samples weigh its estimate in full, not decayed from its midpoint.
+    for e in &est {
+        let m = (e.range.start + e.range.end) / 2;
+        for i in e.range.clone().take_while(|i| *i < n) {
+            let lost = 1.0 - k.powi((i as i64 - m as i64).unsigned_abs() as i32);
+            sums[i].0 += e.weight * lost;
+            sums[i].1 += e.bias * (e.weight * lost);
+        }
+    }
+    let out = sums.into_iter().map(|(w, b)| if w > 0.0 { b / w } else { Vector3::zeros() }).collect();
     (out, est)
 }
 
