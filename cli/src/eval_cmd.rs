@@ -24,6 +24,9 @@ pub struct EvalArgs {
 #[derive(Serialize)]
 struct LogResult {
     log: String,
+    /// How the heading was made (the pipeline's diagnostics: `--attitude auto` says what it
+    /// chose); empty for a log scored on its steps alone.
+    heading_source: String,
     /// Against the checkpoints; absent for a log without them (step truth only).
     #[serde(flatten)]
     eval: Option<Evaluation>,
@@ -73,14 +76,20 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             for w in &st.warnings {
                 tracing::warn!("{}: {w}", path.display());
             }
-            LogResult { log: ctx(), eval: None, step_count: eval::step_count(&st.times, &s.true_steps), warnings: st.warnings }
+            LogResult {
+                log: ctx(),
+                heading_source: String::new(),
+                eval: None,
+                step_count: eval::step_count(&st.times, &s.true_steps),
+                warnings: st.warnings,
+            }
         } else {
             // make_track shows the track's warnings.
             let out = make_track(s, &opts, path)?;
             let step_count = eval::step_count(&out.diagnostics.step_times, &s.true_steps);
             let track = crate::radiomap_cmd::apply(&a.engine, aids, s, out.track).with_context(ctx)?;
             let ev = eval::evaluate(&track, &s.checkpoints).with_context(ctx)?;
-            LogResult { log: ctx(), eval: Some(ev), step_count, warnings: out.diagnostics.warnings }
+            LogResult { log: ctx(), heading_source: out.diagnostics.heading_source, eval: Some(ev), step_count, warnings: out.diagnostics.warnings }
         };
         logs.push(r);
     }
@@ -121,6 +130,7 @@ fn print_text(r: &Report) {
             println!("  warning: {w}");
         }
         let Some(e) = &l.eval else { continue };
+        println!("  heading: {}", l.heading_source);
         println!(
             "  steps {}  walked {:.2} m  (checkpoint path {:.2} m)  end-point error {:.2} m ({:.2} %)",
             e.steps, e.walked_m, e.checkpoint_path_m, e.end_error_m, e.end_error_pct

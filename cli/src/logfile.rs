@@ -38,8 +38,8 @@ pub struct EngineArgs {
     /// The walker's height in metres: step lengths scale with it (the model is for 1.75 m).
     #[arg(long, value_name = "METRES")]
     pub walker_height: Option<f64>,
-    /// Attitude filter for System B: ahrs (default), ahrs-rest-bias, madgwick (the thesis's) or lowpass.
-    #[arg(long, default_value = "ahrs")]
+    /// Attitude filter for System B: auto (default: chosen per log, the gyro debiased at rest), ahrs (raw gyro), ahrs-rest-bias (Fusion's rest estimator), madgwick (the thesis's) or lowpass.
+    #[arg(long, default_value = "auto")]
     pub attitude: AttitudeMode,
     /// System B's step detector: thesis (default: the thesis's fixed 1.8 m/s² peak/valley
     /// detector) or adaptive (gait rhythm and the signal's own amplitude; docs/steps.md).

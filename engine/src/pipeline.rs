@@ -8,6 +8,7 @@ use crate::dead_reckoning::{self, Step};
 use crate::geodesy::Geodetic;
 use crate::heading::{self, HeadingParams};
 use crate::height::{self, HeightParams, HeightSeries};
+use crate::orientation::RestSettings;
 use crate::session::{CheckpointPos, Session};
 use crate::step_length::{StepFeatures, StepLengthModel};
 use crate::steps::{self, AdaptiveParams, DetectorParams, StepDetector, StepSignal};
@@ -75,6 +76,9 @@ pub struct TrackOptions {
     /// walker of the reference height.
     #[serde(default)]
     pub walker_height_m: Option<f64>,
+    /// The rest detector and the gyro-bias estimate it feeds (`AttitudeMode::Auto`).
+    #[serde(default)]
+    pub rest: RestSettings,
 }
 
 impl Default for TrackOptions {
@@ -91,6 +95,7 @@ impl Default for TrackOptions {
             declination: Declination::Auto,
             attitude: AttitudeMode::default(),
             walker_height_m: None,
+            rest: RestSettings::default(),
         }
     }
 }
@@ -117,7 +122,9 @@ pub struct Diagnostics {
     pub steps_detected: usize,
     pub steps_before_start: usize,
     pub step_source: &'static str,
-    pub heading_source: &'static str,
+    /// Which attitude, gyro bias and compass made the heading, and why (`--attitude auto`
+    /// chooses per log).
+    pub heading_source: String,
     pub declination_deg: Option<f64>,
     pub has_barometer: bool,
     /// Where the track starts: `first checkpoint`, `first good GNSS fix` or `given position`.
@@ -266,7 +273,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let decl = if start_heading.is_some() { None } else { declination(&opts.declination, org.anchor.as_ref(), session) };
     let mut warnings = Vec::new();
 
-    let att = attitude::estimate(&imu, opts.attitude).map_err(|e| PipelineError::Filter(e.to_string()))?;
+    let att = attitude::estimate_with(&imu, opts.attitude, &opts.rest).map_err(|e| PipelineError::Filter(e.to_string()))?;
 
     // Steps.
     let (step_times, ranges, step_source): (Vec<f64>, Vec<f64>, &'static str) =
@@ -278,13 +285,16 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
 
     // Heading per sample.
     let (mut head, mut heading_source) = match opts.system {
-        System::B => (heading::walking_heading(&imu, &att, session, &opts.heading), "gyro + weighted compass offset"),
-        System::A => (heading::system_a_heading(&imu, &att, session, &opts.heading), "complementary filter (compass + gyro)"),
+        System::B => {
+            let (h, note) = heading::walking_heading(&imu, &att, session, &opts.heading);
+            (h, format!("{}; {note}", att.source))
+        }
+        System::A => (heading::system_a_heading(&imu, &att, session, &opts.heading), format!("complementary filter (compass + gyro); {}", att.source)),
     };
     if let Some(h0) = start_heading {
         let at = session.checkpoints.first().map_or(org.t, |c| c.t);
         anchor_heading(&mut head, &imu.t, &step_times, at, h0);
-        heading_source = "gyro, anchored to the log's starting heading";
+        heading_source = format!("{}; gyro, anchored to the log's starting heading", att.source);
     } else if compassless {
         warnings.push(
             "the log has no magnetometer or orientation sensor and no starting heading: headings are relative to the phone's direction at the start"
