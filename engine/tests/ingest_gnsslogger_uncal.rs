@@ -107,8 +107,20 @@ fn an_uncalibrated_only_walk_is_tracked_with_its_biases_applied() {
     for u in s.accel_uncal.iter_mut().chain(s.gyro_uncal.iter_mut()).chain(s.mag_uncal.iter_mut()) {
         u.bias = nalgebra::Vector3::zeros();
     }
-    let raw = evaluate(&track(&s, &TrackOptions::default()).unwrap().track, &cps).unwrap();
-    assert!(raw.errors.max > 12.0, "ignoring the biases should hurt: max {:.2} m", raw.errors.max);
+    // Krok copes with much of that itself now (`auto` measures the gyro's bias at rest and
+    // drops a magnetometer whose field is implausible, as the hard iron makes it), so what
+    // shows the bias columns are applied is the heading source and the distance from the
+    // native track, not the checkpoint error alone.
+    let out = track(&s, &TrackOptions::default()).unwrap();
+    let first_fix = &s.gnss[0];
+    let native = native_track(&sim, first_fix.lat, first_fix.lon);
+    let worst = native.points.iter().zip(&out.track.points).map(|(a, b)| (a.east_m - b.east_m).hypot(a.north_m - b.north_m)).fold(0.0, f64::max);
+    let raw = evaluate(&out.track, &cps).unwrap();
+    println!("bias columns zeroed: {worst:.2} m from the native track, max checkpoint error {:.2} m; {}", raw.errors.max, out.diagnostics.heading_source);
+    // The hard iron left in, the field reads 325 µT: not the earth's, so no compass.
+    assert!(out.diagnostics.heading_source.contains("magnetometer ignored"), "{}", out.diagnostics.heading_source);
+    let applied = track(&read(&to_gnsslogger_uncal(&sim, GnssLoggerLayout::V3_0).unwrap()).session, &TrackOptions::default()).unwrap();
+    assert!(!applied.diagnostics.heading_source.contains("magnetometer ignored"), "{}", applied.diagnostics.heading_source);
 }
 
 #[test]
