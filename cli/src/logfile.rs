@@ -27,7 +27,7 @@ pub struct EngineArgs {
     pub start: Start,
     /// Step-length model: linear (a + b·f), weinberg, or auto (linear; `krok evaluate
     /// --folds` fits both on the training groups and takes the one that explains them best).
-    #[arg(long, default_value = "linear")]
+    #[arg(long, default_value = "auto")]
     pub step_model: String,
     /// Walker's step-length constants for the linear model, metres and metre-seconds.
     #[arg(long, num_args = 2, value_names = ["A", "B"])]
