@@ -196,19 +196,16 @@ fn leave_one_group_out<'m>(
         bail!("--folds {by} needs logs of at least two {by}s (found {}){why}", groups.len());
     }
     let fit_on = |system: System, keep: &dyn Fn(&str) -> bool| -> StepFit {
-        let fits: Vec<StepFit> = candidates
-            .iter()
-            .enumerate()
-            .map(|(m, &model)| {
-                let rows: Vec<_> = rows_of
-                    .iter()
-                    .filter(|(k, s, mi, _)| *s == system && *mi == m && keep(k))
-                    .flat_map(|(.., r)| r.iter().copied())
-                    .collect();
-                folds::fit_step_model(&rows, model)
-            })
-            .collect();
-        folds::best_fit(&fits).unwrap_or_else(|| folds::fit_step_model(&[], base.step_length))
+        // The training groups' stretches, per candidate model.
+        let mut by_group: BTreeMap<&str, Vec<Rows>> = BTreeMap::new();
+        for (k, s, m, r) in &rows_of {
+            if *s == system && keep(k) {
+                let g = by_group.entry(k.as_str()).or_insert_with(|| vec![Vec::new(); candidates.len()]);
+                g[*m].extend(r.iter().copied());
+            }
+        }
+        let by_group: Vec<Vec<Rows>> = by_group.into_values().collect();
+        folds::select_model(&by_group, &candidates).unwrap_or_else(|| folds::fit_step_model(&[], base.step_length))
     };
     let mut fits: BTreeMap<(String, System), StepFit> = BTreeMap::new();
     let mut reports = Vec::new();

@@ -178,6 +178,71 @@ pub struct StepFit {
     /// RMS of the fitted model's relative error over the training stretches, % (weighted by
     /// their true length): how well the model explains the training walks.
     pub residual_pct: f64,
+    /// The same error, each training group predicted by the model fitted on the other
+    /// training groups (where there are two or more): how well the model transfers to a
+    /// walker / trial / floor it was not fitted on, which is what chose it.
+    pub transfer_pct: Option<f64>,
+    /// True / PDR distance of a [`FitKind::Scale`] fit (1 otherwise).
+    pub scale: f64,
+}
+
+impl StepFit {
+    /// What the fitted model predicts for a stretch whose PDR length came from the base model.
+    fn predict(&self, r: &Stretch) -> f64 {
+        match (self.kind, self.model) {
+            (FitKind::Linear, StepLengthModel::Linear { a, b }) => a * r.steps + b * r.sum_freq_hz,
+            _ => self.scale * r.pdr_m,
+        }
+    }
+}
+
+/// Squared relative error and weight (true metres) of `fit` over `rows`.
+fn error_sums(fit: &StepFit, rows: &[Stretch]) -> (f64, f64) {
+    rows.iter().filter(|r| r.truth_m > 0.0).fold((0.0, 0.0), |(se, w), r| {
+        let e = fit.predict(r) / r.truth_m - 1.0;
+        (se + r.truth_m * e * e, w + r.truth_m)
+    })
+}
+
+fn rms_pct((se, w): (f64, f64)) -> f64 {
+    if w > 0.0 { 100.0 * (se / w).sqrt() } else { f64::NAN }
+}
+
+/// Choose and fit the step-length model from the training groups: `by_group[g][m]` holds
+/// training group `g`'s stretches with candidate `m`'s PDR lengths.
+///
+/// Each candidate is fitted on all the groups; with two or more groups, it is also scored
+/// on each group by the fit on the others ([`StepFit::transfer_pct`]) and the candidate
+/// that transfers best wins: how well a model explains the walks it was fitted on says
+/// little about a walker it has not seen (HuMoLiRe: a linear model scaled on one walker
+/// explained him to 2.7 % and missed the other by 10 %). With one training group
+/// transfer cannot be measured, and the candidate that takes each step's length from that
+/// step's own signal (Weinberg) is kept over a pace-to-length line fitted on one group.
+pub fn select_model(by_group: &[Vec<Vec<Stretch>>], candidates: &[StepLengthModel]) -> Option<StepFit> {
+    let rows_of = |m: usize, skip: Option<usize>| -> Vec<Stretch> {
+        by_group.iter().enumerate().filter(|(g, _)| Some(*g) != skip).flat_map(|(_, c)| c.get(m).into_iter().flatten().copied()).collect()
+    };
+    let fits: Vec<StepFit> = candidates
+        .iter()
+        .enumerate()
+        .map(|(m, &model)| {
+            let mut fit = fit_step_model(&rows_of(m, None), model);
+            if by_group.len() >= 2 {
+                let sums = (0..by_group.len()).fold((0.0, 0.0), |(se, w), h| {
+                    let inner = fit_step_model(&rows_of(m, Some(h)), model);
+                    let (s, v) = error_sums(&inner, by_group[h].get(m).map_or(&[][..], |r| &r[..]));
+                    (se + s, w + v)
+                });
+                fit.transfer_pct = Some(rms_pct(sums)).filter(|v| v.is_finite());
+            }
+            fit
+        })
+        .collect();
+    let fitted = || fits.iter().copied().filter(|f| f.kind != FitKind::Unchanged);
+    let by_transfer = fitted().filter_map(|f| f.transfer_pct.map(|t| (t, f))).min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, f)| f);
+    by_transfer
+        .or_else(|| fitted().find(|f| matches!(f.model, StepLengthModel::Weinberg { .. })))
+        .or_else(|| best_fit(&fits))
 }
 
 /// Of several fits on the same training walks (one per candidate model), the one whose
@@ -211,7 +276,7 @@ fn pace_span(rows: &[Stretch]) -> f64 {
 /// PDR lengths must come from `base`.
 pub fn fit_step_model(rows: &[Stretch], base: StepLengthModel) -> StepFit {
     let Some(cal) = calibrate::fit(rows) else {
-        return StepFit { model: base, kind: FitKind::Unchanged, stretches: 0, true_distance_m: 0.0, residual_pct: f64::NAN };
+        return StepFit { model: base, kind: FitKind::Unchanged, stretches: 0, true_distance_m: 0.0, residual_pct: f64::NAN, transfer_pct: None, scale: 1.0 };
     };
     let spread = pace_span(rows) >= MIN_PACE_SPAN_HZ;
     let (model, kind) = match (cal.a, cal.b, base) {
@@ -219,19 +284,10 @@ pub fn fit_step_model(rows: &[Stretch], base: StepLengthModel) -> StepFit {
         (_, _, StepLengthModel::Linear { a, b }) => (StepLengthModel::Linear { a: a * cal.scale, b: b * cal.scale }, FitKind::Scale),
         (_, _, StepLengthModel::Weinberg { k }) => (StepLengthModel::Weinberg { k: k * cal.scale }, FitKind::Scale),
     };
-    // What the fitted model predicts for each stretch, against its truth.
-    let predict = |r: &Stretch| match (kind, model) {
-        (FitKind::Linear, StepLengthModel::Linear { a, b }) => a * r.steps + b * r.sum_freq_hz,
-        _ => cal.scale * r.pdr_m,
-    };
-    let (mut se, mut w) = (0.0, 0.0);
-    for r in rows.iter().filter(|r| r.truth_m > 0.0) {
-        let e = predict(r) / r.truth_m - 1.0;
-        se += r.truth_m * e * e;
-        w += r.truth_m;
-    }
-    let residual_pct = if w > 0.0 { 100.0 * (se / w).sqrt() } else { f64::NAN };
-    StepFit { model, kind, stretches: cal.segments, true_distance_m: cal.true_distance_m, residual_pct }
+    let scale = if kind == FitKind::Scale { cal.scale } else { 1.0 };
+    let mut fit = StepFit { model, kind, stretches: cal.segments, true_distance_m: cal.true_distance_m, residual_pct: f64::NAN, transfer_pct: None, scale };
+    fit.residual_pct = rms_pct(error_sums(&fit, rows));
+    fit
 }
 
 /// One held-out group of one system: what its model was fitted on.
@@ -318,9 +374,10 @@ pub fn markdown(by: FoldBy, folds: &[FoldReport], held_out: &[Run], in_sample: &
             let rs = of(held_out, Some(&f.group));
             let refs: Vec<&Run> = rs.iter().collect();
             let [steps, step_err, dist, err, ipin] = figures(&refs);
+            let transfer = f.fit.transfer_pct.map_or_else(String::new, |t| format!(", {t:.1} % on each training {by} from the others"));
             let kind = match f.fit.kind {
-                FitKind::Linear => format!("a, b from {} stretches (residual {:.1} %)", f.fit.stretches, f.fit.residual_pct),
-                FitKind::Scale => format!("scale from {} stretches (residual {:.1} %)", f.fit.stretches, f.fit.residual_pct),
+                FitKind::Linear => format!("a, b from {} stretches (residual {:.1} %{transfer})", f.fit.stretches, f.fit.residual_pct),
+                FitKind::Scale => format!("scale from {} stretches (residual {:.1} %{transfer})", f.fit.stretches, f.fit.residual_pct),
                 FitKind::Unchanged => "none (no stretch of known length)".into(),
             };
             let _ = writeln!(out, "| {} | {} | {} | {kind} | {steps} | {step_err} | {dist} | {err} | {ipin} |", f.group, rs.len(), model_text(&f.fit.model));
@@ -440,6 +497,29 @@ mod tests {
         assert_eq!(best_fit(&[wb, lin]).unwrap().model, lin.model);
         let none = fit_step_model(&[], base);
         assert_eq!(best_fit(&[none, wb]).unwrap().model, wb.model);
+    }
+
+    #[test]
+    fn the_model_that_transfers_between_groups_wins() {
+        // Two walkers whose true step length is 0.70 m and 0.80 m at the same pace. The
+        // "linear" candidate's PDR lengths do not see the difference (0.70 m for both); the
+        // "Weinberg" candidate's follow each walker's truth within ±1 %.
+        let walker = |truth: f64, lin_pdr: f64, wb_pdr: f64| -> Vec<Vec<Stretch>> {
+            let st = |pdr: f64| (0..4).map(|_| Stretch { steps: 20.0, sum_freq_hz: 36.0, pdr_m: 20.0 * pdr, truth_m: 20.0 * truth }).collect();
+            vec![st(lin_pdr), st(wb_pdr)]
+        };
+        let cands = [StepLengthModel::Linear { a: 0.26, b: 0.22 }, StepLengthModel::Weinberg { k: 0.5 }];
+        let groups = vec![walker(0.70, 0.70, 0.70 * 1.01), walker(0.80, 0.70, 0.80 * 0.99)];
+        let fit = select_model(&groups, &cands).unwrap();
+        assert!(matches!(fit.model, StepLengthModel::Weinberg { .. }), "{fit:?}");
+        assert!(fit.transfer_pct.unwrap() < 3.0, "{fit:?}");
+        // One training group: both explain it exactly, transfer is unmeasured, and the
+        // per-step (Weinberg) model is kept over the line.
+        let one = vec![walker(0.70, 0.70, 0.70)];
+        let fit = select_model(&one, &cands).unwrap();
+        assert!(matches!(fit.model, StepLengthModel::Weinberg { .. }) && fit.transfer_pct.is_none(), "{fit:?}");
+        // A single candidate is fitted whatever the groups.
+        assert!(matches!(select_model(&one, &cands[..1]).unwrap().model, StepLengthModel::Linear { .. }));
     }
 
     #[test]
