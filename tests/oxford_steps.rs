@@ -8,7 +8,9 @@
 //! by grid search on one walker and are scored here on the other. Chosen on Jamie: the
 //! defaults (magnitude, band 1.7, fraction 0.35); chosen on Carmelo: the same with fraction
 //! 0.2. The rest (window 4 s, periodicity 0.5, stability 1 s, RMS fraction 0.3) were set on
-//! synthetic signals and one IPIN log's standing still, not on these recordings.
+//! synthetic signals and one IPIN log's standing still, not on these recordings; the edge
+//! rule (a quarter window of sure walking, then cycles of at least half the walk's height)
+//! was set a priori against steps counted while standing at IPIN and MSFT landmarks.
 //!
 //! Truth: rising foot-contact edges, less the device's contact bounces (a foot touching
 //! down twice within half its stride with no other-foot step between; dropped at ingest and
@@ -16,8 +18,8 @@
 //! SwingingArm_1/2, where the detector, like the thesis's, sees that many fewer steps).
 //!
 //! Measured (`cargo test --release -p krok-tests --test oxford_steps -- --nocapture`):
-//! Carmelo (12) with Jamie's parameters: mean |error| 0.60 %, max 1.81 %; Jamie (24) with
-//! Carmelo's: mean 0.57 %, max 3.23 % (Pixel_Jamie_Hard_NeckPouch_1: the pouch swings on
+//! Carmelo (12) with Jamie's parameters: mean |error| 0.72 %, max 2.17 %; Jamie (24) with
+//! Carmelo's: mean 0.44 %, max 3.23 % (Pixel_Jamie_Hard_NeckPouch_1: the pouch swings on
 //! after the walk stops; the only recording over the 2.5 % target). The thesis's detector on
 //! the same truth: mean 2.60 %, max 27.2 % (the hand-held carpet walks).
 
@@ -99,8 +101,8 @@ fn adaptive_detector_counts_steps_of_the_unseen_walker() {
     for r in &carmelo {
         assert!(r.err_pct.abs() <= 2.5, "{} ({}): {:+.2} %", r.name, r.walker, r.err_pct);
     }
-    assert!(mc <= 1.0, "Carmelo mean |error| {mc:.2} % (measured 0.60 %)");
-    assert!(mj <= 1.0, "Jamie mean |error| {mj:.2} % (measured 0.57 %)");
+    assert!(mc <= 1.0, "Carmelo mean |error| {mc:.2} % (measured 0.72 %)");
+    assert!(mj <= 1.0, "Jamie mean |error| {mj:.2} % (measured 0.44 %)");
     // Jamie: the neck pouch swinging on after the walk (measured +3.23 %) misses the target;
     // every other recording meets it.
     for r in &jamie {

@@ -187,14 +187,22 @@ fn an_iphone_walk_in_the_real_layout_finds_its_steps() {
     assert!((got - want).abs() <= 0.03 * want, "{got} steps of {want}");
     assert!(out.diagnostics.warnings.is_empty(), "{:?}", out.diagnostics.warnings);
     // The failure as reported, for contrast: the file's values taken as m/s² with no sign
-    // change give no steps (measured 0, median |a| 1.01), and the track now says so.
+    // change. The thesis's fixed 1.8 m/s² threshold then finds no steps (measured 0, median
+    // |a| 1.01), and the track says so; the adaptive detector has no amplitude threshold and
+    // still counts the walk.
     let mut as_documented = s.clone();
     for a in &mut as_documented.accel {
         a.v /= -9.80665;
     }
-    let bad = track(&as_documented, &TrackOptions { start: Start::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, ..TrackOptions::default() }).unwrap();
+    let start = Start::Geodetic { lat: c.lat_deg, lon: c.lon_deg };
+    let thesis = TrackOptions { start, step_detector: krok_engine::steps::StepDetector::Thesis, ..TrackOptions::default() };
+    let bad = track(&as_documented, &thesis).unwrap();
     assert!(bad.track.steps() < 5);
     assert!(bad.diagnostics.warnings.iter().any(|w| w.contains("no steps")), "{:?}", bad.diagnostics.warnings);
+    let adaptive = TrackOptions { start, step_detector: krok_engine::steps::StepDetector::Adaptive, ..TrackOptions::default() };
+    let adaptive = track(&as_documented, &adaptive).unwrap();
+    let got = adaptive.track.steps() as f64;
+    assert!((got - want).abs() <= 0.03 * want, "adaptive on the mis-scaled log: {got} steps of {want}");
 }
 
 #[test]

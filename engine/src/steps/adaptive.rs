@@ -95,13 +95,27 @@ const HYSTERESIS: f64 = 0.15;
 const LOCAL_RMS_S: f64 = 1.0;
 const LOCAL_CYCLES_S: f64 = 5.0;
 
-/// A stretch of walking: sample indices and the step period.
+/// A stretch of walking: sample indices, its core, and the step period.
 #[derive(Debug, Clone, Copy)]
 struct Stretch {
+    /// Everything within `reach` windows of a walking window's centre.
     i0: usize,
     i1: usize,
+    /// Within [`CORE_REACH`] of the outermost walking windows' centres: surely walking.
+    c0: usize,
+    c1: usize,
     step_s: f64,
 }
+
+/// How far either side of the outermost walking windows' centres is surely walking, in
+/// windows. Beyond it, up to `reach`, a window may hold the walk's last steps or the
+/// walker already standing (a phone swaying in the hand, a pouch swinging on): there a
+/// cycle is a step only while the cycles keep the walk's height and period.
+const CORE_REACH: f64 = 0.25;
+/// Beyond the core, a cycle is a step when it is at least this fraction of the height of
+/// the core's nearest cycles, lasts 0.6–1.6 step periods, and every cycle between it and
+/// the core was a step.
+const EDGE_FRACTION: f64 = 0.5;
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
@@ -133,21 +147,24 @@ fn stretches(win: &[GaitWindow], t: &[f64], p: &AdaptiveParams) -> Vec<Stretch> 
         .map(|(_, w)| w)
         .collect();
     let half = p.window_s * p.reach;
+    let core = p.window_s * CORE_REACH.min(p.reach);
+    // (first centre, last centre, step periods)
     let mut spans: Vec<(f64, f64, Vec<f64>)> = Vec::new();
     for w in walking {
-        let (a, b) = (w.t - half, w.t + half);
         match spans.last_mut() {
-            Some(last) if a <= last.1 => {
-                last.1 = b;
+            Some(last) if w.t - half <= last.1 + half => {
+                last.1 = w.t;
                 last.2.push(w.step_s);
             }
-            _ => spans.push((a, b, vec![w.step_s])),
+            _ => spans.push((w.t, w.t, vec![w.step_s])),
         }
     }
     let idx = |x: f64| t.partition_point(|&s| s < x).min(t.len().saturating_sub(1));
     spans
         .into_iter()
-        .filter_map(|(a, b, steps)| Some(Stretch { i0: idx(a), i1: idx(b), step_s: median(steps)? }))
+        .filter_map(|(a, b, steps)| {
+            Some(Stretch { i0: idx(a - half), i1: idx(b + half), c0: idx(a - core), c1: idx(b + core), step_s: median(steps)? })
+        })
         .filter(|s| s.i1 > s.i0)
         .collect()
 }
@@ -226,13 +243,37 @@ pub fn detect(t: &[f64], fs: f64, x: &[f64], range_of: &[f64], p: &AdaptiveParam
         let cyc: Vec<Cycle> =
             cycles(&y, fs).into_iter().filter(|c| (st.i0..=st.i1).contains(&(a + c.peak))).collect();
         let reach = LOCAL_CYCLES_S * fs;
-        for c in &cyc {
-            let near: Vec<f64> =
-                cyc.iter().filter(|d| (d.peak as f64 - c.peak as f64).abs() <= reach).map(|d| d.height).collect();
-            let local = median(near).unwrap_or(c.height);
-            if c.height < p.min_cycle_fraction * local {
-                continue;
-            }
+        let in_core = |c: &Cycle| (st.c0..=st.c1).contains(&(a + c.peak));
+        let core: Vec<&Cycle> = cyc
+            .iter()
+            .filter(|c| in_core(c))
+            .filter(|c| {
+                let near: Vec<f64> = cyc
+                    .iter()
+                    .filter(|d| in_core(d) && (d.peak as f64 - c.peak as f64).abs() <= reach)
+                    .map(|d| d.height)
+                    .collect();
+                c.height >= p.min_cycle_fraction * median(near).unwrap_or(c.height)
+            })
+            .collect();
+        // Outward from the core, while the cycles keep the walk's height and period.
+        let period = st.step_s * fs;
+        let edge = |outward: &mut dyn Iterator<Item = &Cycle>, nearest: &[&Cycle]| -> Vec<Cycle> {
+            let Some(h) = median(nearest.iter().map(|c| c.height).collect()) else { return Vec::new() };
+            outward
+                .take_while(|c| {
+                    let len = (c.end - c.start) as f64;
+                    c.height >= EDGE_FRACTION * h && (0.6 * period..=1.6 * period).contains(&len)
+                })
+                .copied()
+                .collect()
+        };
+        let n = core.len();
+        let mut keep: Vec<Cycle> = core.iter().map(|c| **c).collect();
+        keep.extend(edge(&mut cyc.iter().rev().filter(|c| a + c.peak < st.c0), &core[..n.min(4)]));
+        keep.extend(edge(&mut cyc.iter().filter(|c| a + c.peak > st.c1), &core[n.saturating_sub(4)..]));
+        keep.sort_by_key(|c| c.peak);
+        for c in &keep {
             let r = &range_of[a + c.start..(a + c.end).min(range_of.len())];
             let range = r.iter().copied().fold(f64::NEG_INFINITY, f64::max) - r.iter().copied().fold(f64::INFINITY, f64::min);
             let step = DetectedStep { t: t[a + c.peak], t_valley: t[a + c.trough], range };
