@@ -10,9 +10,10 @@ pub use detector::{DetectedStep, DetectorParams, detect};
 
 use serde::{Deserialize, Serialize};
 
-/// Which detector System B runs. The default stays the thesis's for now: with the adaptive
-/// one the 37 IPIN walks' median IPIN score went from 3.73 m to 4.06 m (steps counted while
-/// standing at landmarks; docs/steps.md), failing the positioning bars.
+/// Which detector System B runs. The default stays the thesis's for now: with the default
+/// (uncalibrated) step-length constants, fitted to its step times, the adaptive one moves the
+/// 37 IPIN walks' median IPIN score from 3.32 m to 3.74 m and comes out 169° off on a segment
+/// where the walker turns on the spot (docs/steps.md, with the leave-one-group-out figures).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StepDetector {
