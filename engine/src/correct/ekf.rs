@@ -10,6 +10,13 @@
 //! WiFi fixes likewise carry a bias: where the radio map has no point near the walker, kNN
 //! lands consistently on the nearest mapped area. Checkpoint fixes measure position alone.
 //! Every fix but a checkpoint passes a Mahalanobis gate.
+//! A source's noise is not taken at its word: per source, the fixes' innovations (how far
+//! each lands from where the filter expected it, beyond what the filter's own uncertainty
+//! explains) are averaged over its last ~20 fixes, and a source whose fixes scatter more
+//! than they claim has its noise raised to what they show, and its bias allowed to wander
+//! as far (innovation-based adaptive estimation; GNSS bias only: on WiFi it cost IPIN
+//! 0.14 m). Indoor GNSS that claims 8 m while scattering 20 m then weighs as 20 m. Fixes
+//! the gate refused do not count, so a multipath jump cannot widen its own gate.
 //! Uploaded sessions are smoothed backwards (RTS); live ones are not.
 
 use crate::track::TrackPoint;
@@ -171,6 +178,45 @@ pub(super) fn buckets(points: &[TrackPoint], meas: &[Measurement]) -> Vec<Vec<us
 }
 
 /// Run the filter over `points` (the PDR track) with `meas` (any order).
+/// Weight of each new fix in a source's scatter estimate (≈ the last 20 fixes).
+const SCATTER_WEIGHT: f64 = 0.05;
+/// One fix's excess is capped here (m² per axis): a single wild fix should not silence a
+/// source, only a run of them.
+const SCATTER_CAP_M2: f64 = 30.0 * 30.0;
+
+/// Per source: what its fixes' scatter says their variance per axis is, m².
+#[derive(Debug, Default)]
+struct Scatter {
+    var_m2: [f64; 3],
+    fixes: [usize; 3],
+}
+
+impl Scatter {
+    /// The variance to use for a fix claiming `claimed_m2`: the claim, or what the
+    /// source's earlier fixes showed if that is more (once it has a few).
+    fn variance(&self, source: u8, claimed_m2: f64) -> f64 {
+        let s = usize::from(source.min(2));
+        if source >= 2 || self.fixes[s] < 5 { claimed_m2 } else { claimed_m2.max(self.var_m2[s]) }
+    }
+
+    /// The bias variance the source's scatter allows (0 until it has a few fixes).
+    fn bias_m2(&self, source: usize) -> f64 {
+        if self.fixes[source] < 5 { 0.0 } else { self.var_m2[source] }
+    }
+
+    /// Learn from a fix's innovation `y` whose predicted covariance (without the fix's
+    /// noise) is `hph`.
+    fn learn(&mut self, source: u8, y: &Vector2<f64>, hph: &Matrix2<f64>, claimed_m2: f64) {
+        if source >= 2 {
+            return;
+        }
+        let s = usize::from(source);
+        let excess = ((y.norm_squared() - hph.trace()) / 2.0).clamp(0.0, SCATTER_CAP_M2);
+        self.var_m2[s] = if self.fixes[s] == 0 { excess.max(claimed_m2) } else { (1.0 - SCATTER_WEIGHT) * self.var_m2[s] + SCATTER_WEIGHT * excess };
+        self.fixes[s] += 1;
+    }
+}
+
 pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing) -> Fusion {
     let n = points.len();
     let mut accepted = vec![false; meas.len()];
@@ -210,6 +256,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
         (Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap));
     let mut estimates = Vec::with_capacity(n);
     let mut gates = GateState::default();
+    let mut scatter = Scatter::default();
     let mut h_pos = Mat2x6::zeros();
     h_pos[(0, 0)] = 1.0;
     h_pos[(1, 1)] = 1.0;
@@ -238,8 +285,11 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             let phi = (-dt / p.gnss_bias_tau_s.max(1e-3)).exp();
             f[(4, 4)] = phi;
             f[(5, 5)] = phi;
-            qk[(4, 4)] = (1.0 - phi * phi) * gb2;
-            qk[(5, 5)] = (1.0 - phi * phi) * gb2;
+            // A source that scatters more than its prior bias allows may be that far off
+            // for a while too: its bias may wander as far as its fixes scatter.
+            let gb2k = gb2.max(scatter.bias_m2(0));
+            qk[(4, 4)] = (1.0 - phi * phi) * gb2k;
+            qk[(5, 5)] = (1.0 - phi * phi) * gb2k;
             x[4] *= phi;
             x[5] *= phi;
             let psi = (-dt / p.wifi_bias_tau_s.max(1e-3)).exp();
@@ -258,20 +308,25 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
         }
         for &m in &buckets[k] {
             let z = &meas[m];
-            let r = Matrix2::from_diagonal_element(z.sd_m.max(0.05).powi(2));
+            let claimed = z.sd_m.max(0.05).powi(2);
+            let r = Matrix2::from_diagonal_element(scatter.variance(z.source, claimed));
             let h = match z.source {
                 0 => h_gnss,
                 1 => h_wifi,
                 _ => h_pos,
             };
             let y = Vector2::new(z.east_m, z.north_m) - h * x;
-            let s = h * pm * h.transpose() + r;
+            let hph = h * pm * h.transpose();
+            let s = hph + r;
             let Some(si) = s.try_inverse() else { continue };
             let d2 = (y.transpose() * si * y)[(0, 0)];
             if !gates.admit(&gate, z, d2) {
                 gated[m] = true;
                 continue;
             }
+            // Only admitted fixes teach the scatter: a refused jump must not widen the gate
+            // that refused it.
+            scatter.learn(z.source, &y, &hph, claimed);
             let kg = pm * h.transpose() * si;
             x += kg * y;
             // Joseph form: stays symmetric positive definite.
