@@ -422,6 +422,31 @@ mod tests {
     }
 
     #[test]
+    fn a_source_that_scatters_more_than_it_claims_weighs_less() {
+        // The PDR walks east at 1 m/step along north = 0 (the truth). GNSS fixes claim 2 m
+        // but scatter ±12 m north, alternating sign every 10 s; with the claim taken at its
+        // word the track follows them, with the learned scatter it stays near the truth.
+        let pdr: Vec<TrackPoint> = (0..200).map(|i| pt(i as f64, i as f64, 0.0)).collect();
+        let meas: Vec<Measurement> = (0..200)
+            .map(|i| {
+                let off = if (i / 10) % 2 == 0 { 12.0 } else { -12.0 };
+                Measurement { t: i as f64, east_m: i as f64, north_m: off, sd_m: 2.0, gate: true, source: 0 }
+            })
+            .collect();
+        let gate = Gate { chi2: 1e9, reopen_after_s: 30.0 };
+        let f = fuse(&pdr, &meas, &EkfParams::default(), gate, Smoothing::ForwardOnly);
+        let mean_off = f.estimates[50..].iter().map(|e| e.north_m.abs()).sum::<f64>() / 150.0;
+        // Measured: 3.43 m (without the adaptation the same filter averages 5.47 m off).
+        assert!(mean_off < 4.5, "mean |north| {mean_off:.2} m");
+        let mut s = Scatter::default();
+        let (y, hph) = (Vector2::new(12.0, 0.0), Matrix2::identity());
+        for _ in 0..40 {
+            s.learn(0, &y, &hph, 4.0);
+        }
+        assert!(s.variance(0, 4.0) > 50.0 && s.variance(2, 4.0) == 4.0, "{s:?}");
+    }
+
+    #[test]
     fn forward_only_is_causal_and_rts_uses_the_future() {
         let pdr: Vec<_> = (0..=100).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
         let meas: Vec<_> = (1..=50)
