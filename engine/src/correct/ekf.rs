@@ -177,46 +177,50 @@ pub(super) fn buckets(points: &[TrackPoint], meas: &[Measurement]) -> Vec<Vec<us
     buckets
 }
 
-/// Run the filter over `points` (the PDR track) with `meas` (any order).
 /// Weight of each new fix in a source's scatter estimate (≈ the last 20 fixes).
 const SCATTER_WEIGHT: f64 = 0.05;
 /// One fix's excess is capped here (m² per axis): a single wild fix should not silence a
 /// source, only a run of them.
 const SCATTER_CAP_M2: f64 = 30.0 * 30.0;
+/// Fixes a source needs before its scatter overrides its claim.
+const SCATTER_MIN_FIXES: usize = 5;
 
-/// Per source: what its fixes' scatter says their variance per axis is, m².
+/// Per learning source (GNSS, WiFi; checkpoints are truth and learn nothing): what its
+/// fixes' scatter says their variance per axis is, m².
 #[derive(Debug, Default)]
 struct Scatter {
-    var_m2: [f64; 3],
-    fixes: [usize; 3],
+    var_m2: [f64; 2],
+    fixes: [usize; 2],
 }
 
 impl Scatter {
-    /// The variance to use for a fix claiming `claimed_m2`: the claim, or what the
-    /// source's earlier fixes showed if that is more (once it has a few).
-    fn variance(&self, source: u8, claimed_m2: f64) -> f64 {
-        let s = usize::from(source.min(2));
-        if source >= 2 || self.fixes[s] < 5 { claimed_m2 } else { claimed_m2.max(self.var_m2[s]) }
+    /// The slot of a source that learns its scatter: 0 GNSS, 1 WiFi.
+    fn slot(source: u8) -> Option<usize> {
+        (source < 2).then_some(usize::from(source))
     }
 
-    /// The bias variance the source's scatter allows (0 until it has a few fixes).
-    fn bias_m2(&self, source: usize) -> f64 {
-        if self.fixes[source] < 5 { 0.0 } else { self.var_m2[source] }
+    /// What the source's fixes have shown, once it has enough of them.
+    fn learned_m2(&self, source: u8) -> Option<f64> {
+        Self::slot(source).filter(|&s| self.fixes[s] >= SCATTER_MIN_FIXES).map(|s| self.var_m2[s])
+    }
+
+    /// The variance to use for a fix claiming `claimed_m2`: the claim, or what the
+    /// source's earlier fixes showed if that is more.
+    fn variance(&self, source: u8, claimed_m2: f64) -> f64 {
+        self.learned_m2(source).map_or(claimed_m2, |v| claimed_m2.max(v))
     }
 
     /// Learn from a fix's innovation `y` whose predicted covariance (without the fix's
     /// noise) is `hph`.
     fn learn(&mut self, source: u8, y: &Vector2<f64>, hph: &Matrix2<f64>, claimed_m2: f64) {
-        if source >= 2 {
-            return;
-        }
-        let s = usize::from(source);
+        let Some(s) = Self::slot(source) else { return };
         let excess = ((y.norm_squared() - hph.trace()) / 2.0).clamp(0.0, SCATTER_CAP_M2);
         self.var_m2[s] = if self.fixes[s] == 0 { excess.max(claimed_m2) } else { (1.0 - SCATTER_WEIGHT) * self.var_m2[s] + SCATTER_WEIGHT * excess };
         self.fixes[s] += 1;
     }
 }
 
+/// Run the filter over `points` (the PDR track) with `meas` (any order).
 pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing) -> Fusion {
     let n = points.len();
     let mut accepted = vec![false; meas.len()];
@@ -287,7 +291,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             f[(5, 5)] = phi;
             // A source that scatters more than its prior bias allows may be that far off
             // for a while too: its bias may wander as far as its fixes scatter.
-            let gb2k = gb2.max(scatter.bias_m2(0));
+            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0));
             qk[(4, 4)] = (1.0 - phi * phi) * gb2k;
             qk[(5, 5)] = (1.0 - phi * phi) * gb2k;
             x[4] *= phi;
