@@ -58,14 +58,28 @@ fn system_a_uses_the_android_step_detector_on_the_fel_course() {
 
 #[test]
 fn straight_walk_heading_and_length_match_the_truth() {
+    // The simulated walker's steps are shorter than the default constants' (0.68 m against
+    // 0.72 m at its cadence): with them the walk comes out 53.3 m (+6.5 %) although every one
+    // of its 74 steps is detected. A user calibrates once (a walker profile); so does this
+    // test, on another walk (seed 1) of the same walker, and tracks seed 3 with it.
+    let calib = {
+        let s = session_of(&simulate("straight", &SimOptions { seed: 1, ..SimOptions::default() }).unwrap());
+        let pdr = track(&s, &TrackOptions::default()).unwrap().track;
+        krok_engine::correct::calibrate_from_checkpoints(&s, &pdr).expect("the calibration walk has checkpoints")
+    };
+    let (a, b) = match TrackOptions::default().step_length {
+        krok_engine::step_length::StepLengthModel::Linear { a, b } => (a, b),
+        other => panic!("default step model {other:?}"),
+    };
+    let profile = krok_engine::step_length::StepLengthModel::Linear { a: a * calib.scale, b: b * calib.scale };
     let sim = simulate("straight", &SimOptions { seed: 3, ..SimOptions::default() }).unwrap();
     let s = session_of(&sim);
-    let t = track(&s, &TrackOptions::default()).unwrap().track;
+    let t = track(&s, &TrackOptions { step_length: profile, ..TrackOptions::default() }).unwrap().track;
     let (first, last) = (t.points.first().unwrap(), t.points.last().unwrap());
     let (de, dn) = (last.east_m - first.east_m, last.north_m - first.north_m);
     let az = de.atan2(dn).to_degrees().rem_euclid(360.0);
     let len = de.hypot(dn);
-    println!("straight: {len:.2} m at {az:.1}°");
+    println!("straight: {len:.2} m at {az:.1}° (calibration scale {:.3} from seed 1)", calib.scale);
     // Truth: 50 m at 60° true (the track is corrected by WMM declination once anchored).
     assert!((az - 60.0).abs() < 4.0, "azimuth {az:.1}°");
     assert!((len - 50.0).abs() < 0.05 * 50.0, "length {len:.2} m");

@@ -41,9 +41,9 @@ pub struct EngineArgs {
     /// Attitude filter for System B: auto (default: chosen per log, the gyro debiased at rest), ahrs (raw gyro), ahrs-rest-bias (Fusion's rest estimator), madgwick (the thesis's) or lowpass.
     #[arg(long, default_value = "auto")]
     pub attitude: AttitudeMode,
-    /// System B's step detector: thesis (default: the thesis's fixed 1.8 m/s² peak/valley
-    /// detector) or adaptive (gait rhythm and the signal's own amplitude; docs/steps.md).
-    #[arg(long, default_value = "thesis")]
+    /// System B's step detector: adaptive (default: gait rhythm and the signal's own
+    /// amplitude; docs/steps.md) or thesis (the thesis's fixed 1.8 m/s² peak/valley detector).
+    #[arg(long, default_value = "adaptive")]
     pub step_detector: StepDetector,
     /// Make the first malformed line fatal instead of skipping it.
     #[arg(long)]

@@ -42,7 +42,7 @@ async fn whole_flow_upload_track_report() {
 
     let j = ok_json(srv.get(&format!("/v1/sessions/{sid}/track?format=json"), &key).await, 200).await;
     assert!(j["track"]["points"].as_array().unwrap().len() > 10);
-    assert_eq!(j["diagnostics"]["step_source"], "krok peak/valley detector");
+    assert_eq!(j["diagnostics"]["step_source"], "krok adaptive detector");
 
     // MSFT checkpoints are local metres: GeoJSON/GPX need a start position.
     problem(srv.get(&format!("/v1/sessions/{sid}/track?format=gpx"), &key).await, 422).await;

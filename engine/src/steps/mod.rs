@@ -10,17 +10,16 @@ pub use detector::{DetectedStep, DetectorParams, detect};
 
 use serde::{Deserialize, Serialize};
 
-/// Which detector System B runs. The default stays the thesis's for now: with the default
-/// (uncalibrated) step-length constants, fitted to its step times, the adaptive one moves the
-/// 37 IPIN walks' median IPIN score from 3.32 m to 3.74 m and comes out 169° off on a segment
-/// where the walker turns on the spot (docs/steps.md, with the leave-one-group-out figures).
+/// Which detector System B runs. The default is the adaptive one: the thesis's fixed
+/// 1.8 m/s² threshold misses gentle hand-held steps (27 % of one Oxford walk), which no
+/// step-length constant can make up for on a phone nobody tuned on (docs/steps.md).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum StepDetector {
     /// Thesis 3.4.2: fixed peak-to-valley threshold on the band-passed vertical acceleration.
-    #[default]
     Thesis,
     /// Gait rhythm by autocorrelation, steps by cycle in a band around the step frequency.
+    #[default]
     Adaptive,
 }
 
