@@ -316,6 +316,7 @@ mod tests {
                     step_length_m: (i > 0).then_some(1.0),
                 })
                 .collect(),
+            ..Track::empty(System::B)
         }
     }
 

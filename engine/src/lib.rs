@@ -4,7 +4,9 @@
 //! The `krok` CLI and the server both call it.
 
 pub mod align;
+pub mod altitude;
 pub mod attitude;
+pub mod clock;
 pub mod correct;
 pub mod dead_reckoning;
 pub mod dsp;

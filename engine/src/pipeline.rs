@@ -79,6 +79,10 @@ pub struct TrackOptions {
     /// The rest detector and the gyro-bias estimate it feeds (`AttitudeMode::Auto`).
     #[serde(default)]
     pub rest: RestSettings,
+    /// Altitude of the start, metres (`--start-alt`, `start_alt_m`): with the barometer's
+    /// change it gives the exports' absolute elevation. `None`: from GNSS altitudes if any.
+    #[serde(default)]
+    pub start_alt_m: Option<f64>,
 }
 
 impl Default for TrackOptions {
@@ -96,6 +100,7 @@ impl Default for TrackOptions {
             attitude: AttitudeMode::default(),
             walker_height_m: None,
             rest: RestSettings::default(),
+            start_alt_m: None,
         }
     }
 }
@@ -372,14 +377,18 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
             before, org.t
         ));
     }
-    let track = Track {
+    let mut track = Track {
         system: opts.system,
         frame: org.frame,
         anchor: org.anchor,
         anchor_offset: (org.east, org.north),
         declination_deg: decl,
         points,
+        clock: crate::clock::Clock::of_session(session, t_first),
+        start_altitude: None,
+        correction: None,
     };
+    track.start_altitude = crate::altitude::start_altitude(session, &track, opts.start_alt_m);
     Ok(TrackOutput {
         diagnostics: Diagnostics {
             grid_hz: imu.fs,

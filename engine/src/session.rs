@@ -196,6 +196,9 @@ pub struct SessionMeta {
     pub floor_name: Option<String>,
     /// Unix time (s) of `t = 0` when the log clock is not Unix time itself (IPIN), if known.
     pub clock_unix_offset_s: Option<f64>,
+    /// Where `clock_unix_offset_s` comes from (GNSS UTC, a header start time, the client).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_source: Option<crate::clock::ClockSource>,
     /// Walking direction at the first checkpoint, degrees clockwise from the checkpoints'
     /// north (HuMoLiRe's `starting_heading`): anchors the heading of a log without compass.
     #[serde(default, skip_serializing_if = "Option::is_none")]

@@ -1,5 +1,8 @@
 //! A dead-reckoned track: one point for the start and one per step.
 
+use crate::altitude::StartAltitude;
+use crate::clock::Clock;
+use crate::correct::CorrectionNote;
 use crate::geodesy::Geodetic;
 use serde::{Deserialize, Serialize};
 
@@ -76,12 +79,42 @@ pub struct Track {
     /// Declination applied to the headings (degrees, east positive); `None`: magnetic headings.
     pub declination_deg: Option<f64>,
     pub points: Vec<TrackPoint>,
+    /// How `TrackPoint::t` maps to UTC (exports write times only when it does).
+    pub clock: Clock,
+    /// Altitude of the start point when known: GPX `<ele>` is it plus the barometric change.
+    pub start_altitude: Option<StartAltitude>,
+    /// A corrected track's strategy and fix verdicts (the report lists them for JSON).
+    #[serde(skip)]
+    pub correction: Option<CorrectionNote>,
 }
 
 impl Track {
     /// A track of `system` with no points (a log whose steps were counted but not walked).
     pub fn empty(system: System) -> Track {
-        Track { system, frame: Frame::StartRelative, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: Vec::new() }
+        Track {
+            system,
+            frame: Frame::StartRelative,
+            anchor: None,
+            anchor_offset: (0.0, 0.0),
+            declination_deg: None,
+            points: Vec::new(),
+            clock: Clock::Relative,
+            start_altitude: None,
+            correction: None,
+        }
+    }
+
+    /// Unix seconds (UTC) of a point, when the log's clock maps to UTC.
+    pub fn unix_time(&self, p: &TrackPoint) -> Option<f64> {
+        self.clock.unix(p.t)
+    }
+
+    /// Altitude of a point, metres: the start altitude plus the barometer's change since the
+    /// start. `None` unless both are known (relative height alone is not an elevation).
+    pub fn elevation(&self, p: &TrackPoint) -> Option<f64> {
+        let start = self.start_altitude?;
+        let up0 = self.points.first()?.up_m?;
+        Some(start.m + p.up_m? - up0)
     }
 
     /// Number of steps (every point but the start).
@@ -156,6 +189,7 @@ mod tests {
             anchor_offset: (0.0, 0.0),
             declination_deg: None,
             points: vec![pt(0.0, 0.0, 0.0), pt(1.0, 2.0, 0.0), pt(3.0, 2.0, 4.0)],
+            ..Track::empty(System::B)
         };
         assert_eq!(tr.position_at(-1.0), Some((0.0, 0.0)));
         assert_eq!(tr.position_at(0.5), Some((1.0, 0.0)));

@@ -234,7 +234,7 @@ mod tests {
     use crate::track::{Frame, System, Track};
 
     fn local_frame() -> TrackFrame {
-        TrackFrame::of(&Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] })
+        TrackFrame::of(&Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) })
     }
 
     #[test]
@@ -257,7 +257,7 @@ mod tests {
         assert!(!w.crosses((50.0, 30.0), (70.0, 50.0)), "inside the shop");
         assert!(w.crosses((10.0, 10.0), (-5.0, 10.0)), "out through the outline");
         // A local plan does not place on a geodetic track, nor a geodetic one on a local.
-        let geo = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] } };
+        let geo = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) } };
         assert!(plan.place(&TrackFrame::of(&geo)).is_none());
         assert!(FloorPlan::from_geojson(gj, None).unwrap().place(&local_frame()).is_none());
     }

@@ -235,6 +235,7 @@ mod tests {
             anchor_offset: (0.0, 0.0),
             declination_deg: None,
             points: vec![],
+            ..Track::empty(System::B)
         })
     }
 

@@ -12,6 +12,7 @@ pub mod floor_plan;
 pub mod floors;
 pub mod frame;
 pub mod gnss_gate;
+pub mod note;
 pub mod particles;
 pub mod radiomap;
 pub mod score;
@@ -24,6 +25,7 @@ pub use floors::FloorParams;
 pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
 pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
+pub use note::{CorrectionNote, FixNote, FixSource};
 pub use radiomap::{Fingerprint, RadioMap, RadioMapError, ScanFilter};
 pub use wknn::{WifiFix, WknnParams};
 
@@ -239,6 +241,10 @@ pub fn correct_with(session: &Session, pdr: &Track, aids: Aids<'_>, opts: &Corre
         for v in out.gnss.iter_mut().filter(|v| v.used) {
             v.reject(RejectReason::NotUsed);
         }
+    }
+    // A corrected track says how (its exports list the strategy and the fixes' verdicts).
+    if opts.strategy != Strategy::Pdr {
+        out.track.correction = Some(CorrectionNote::of(opts.strategy, &out.gnss, &out.wifi));
     }
     Ok(out)
 }

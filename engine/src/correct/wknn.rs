@@ -336,7 +336,7 @@ mod tests {
                 map.add_survey_point(CheckpointPos::Local { east_m: x, north_m: y }, Some(if x < 15.0 { 0 } else { 1 }), &scan(&rss(x, y)), None);
             }
         }
-        let tr = Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] };
+        let tr = Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) };
         let loc = Locator::new(&map, &TrackFrame::of(&tr), WknnParams::default());
         assert_eq!(loc.placed(), 49);
         let f = loc.locate(&scan(&rss(12.0, 21.0)), None).unwrap();
@@ -360,7 +360,7 @@ mod tests {
         let rss = |x: f64, y: f64| -> Vec<(&str, f64)> {
             aps.iter().map(|(b, ax, ay)| (*b, -40.0 - 25.0 * ((x - ax).hypot(y - ay).max(1.0)).log10())).collect()
         };
-        let tr = Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![] };
+        let tr = Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) };
         let build = |survey_of: &dyn Fn(usize, usize) -> &'static str| {
             let mut map = RadioMap::new(None);
             for i in 0..=12 {

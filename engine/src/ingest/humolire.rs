@@ -234,7 +234,10 @@ fn properties(f: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>) -> Result<(
             b"Manufacturer" => maker = text(v),
             b"Model" => model = text(v),
             b"StartTime" if !v.is_empty() => match parse_f64(v) {
-                Some(t) => s.meta.clock_unix_offset_s = Some(t),
+                Some(t) => {
+                    s.meta.clock_unix_offset_s = Some(t);
+                    s.meta.clock_source = Some(crate::clock::ClockSource::LogHeader);
+                }
                 None => sink.malformed(&f.name, ln, super::lines::bad_number(1, "StartTime", v))?,
             },
             _ => {}

@@ -62,6 +62,7 @@ pub(crate) fn parse(file: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>, sk
     if !offsets.is_empty() {
         offsets.sort_by(f64::total_cmp);
         s.meta.clock_unix_offset_s = offsets.get(offsets.len() / 2).copied();
+        s.meta.clock_source = Some(crate::clock::ClockSource::GnssUtc);
     }
     s.wifi.extend(group_wifi(wifi));
     unknown.merge_into(&mut sink.report.unknown_types, "");

@@ -1,4 +1,6 @@
-//! Track writers: CSV (the `krok track` contract), GeoJSON (RFC 7946) and GPX 1.1.
+//! Track writers: CSV (the `krok track` contract), GeoJSON (RFC 7946) and GPX 1.1, for the
+//! CLI and the API alike. GeoJSON and GPX carry UTC times when the log's clock maps to UTC
+//! ([`crate::clock`]) and elevation only when the absolute altitude is known.
 
 mod csv;
 mod geojson;
@@ -6,7 +8,7 @@ mod gpx;
 
 pub use csv::{CSV_HEADER, write_csv};
 pub use geojson::to_geojson;
-pub use gpx::write_gpx;
+pub use gpx::{KROK_NS, write_gpx};
 
 use serde::{Deserialize, Serialize};
 
@@ -40,8 +42,6 @@ pub enum OutputError {
     NoAnchor(&'static str),
     #[error("writing the track: {0}")]
     Io(#[from] std::io::Error),
-    #[error("writing GPX: {0}")]
-    Gpx(String),
 }
 
 /// Write `track` in `format` to `out`.
@@ -57,3 +57,6 @@ pub fn write(track: &crate::track::Track, format: OutputFormat, out: &mut impl s
         OutputFormat::Gpx => write_gpx(track, out),
     }
 }
+
+#[cfg(test)]
+mod tests;
