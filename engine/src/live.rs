@@ -14,6 +14,11 @@ use serde::{Deserialize, Serialize};
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct Batch {
     pub seq: u64,
+    /// Unix time (seconds, UTC) of `t = 0` when the batches' times are not Unix seconds (a
+    /// clock from app start or boot): exports then carry UTC times. Every batch may repeat
+    /// it; the first batch's (lowest seq) is used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_unix_offset_s: Option<f64>,
     #[serde(default)]
     pub steps: Vec<LiveStep>,
     #[serde(default)]
@@ -144,6 +149,9 @@ fn check_opt(v: Option<f64>, lo: f64, hi: f64, field: impl FnOnce() -> String) -
 impl Batch {
     /// Reject values the engine cannot use, naming the first bad field.
     pub fn validate(&self) -> Result<(), LiveError> {
+        if let Some(o) = self.clock_unix_offset_s {
+            check_t(o, || "clock_unix_offset_s".into())?;
+        }
         for (i, s) in self.steps.iter().enumerate() {
             check_t(s.t, || format!("steps[{i}].t"))?;
             check_opt(s.length_m, 0.0, 10.0, || format!("steps[{i}].length_m"))?;
@@ -274,6 +282,11 @@ pub fn to_session(batches: &[Batch]) -> Session {
         }));
     }
     s.wifi = crate::ingest::group_wifi(wifi_rows);
+    // Order-free like the rest: the offset of the lowest seq that gives one.
+    if let Some(o) = batches.iter().filter(|b| b.clock_unix_offset_s.is_some()).min_by_key(|b| b.seq).and_then(|b| b.clock_unix_offset_s) {
+        s.meta.clock_unix_offset_s = Some(o);
+        s.meta.clock_source = Some(crate::clock::ClockSource::Client);
+    }
     s.finish();
     s
 }
@@ -299,6 +312,20 @@ mod tests {
         assert_eq!(a.step_events, b.step_events);
         assert_eq!(a.orientation, b.orientation);
         assert_eq!(a.orientation[0].azimuth_deg, 350.0);
+    }
+
+    #[test]
+    fn a_client_clock_offset_maps_relative_times_to_utc() {
+        let mut late = batch(2, &[2.0]);
+        late.clock_unix_offset_s = Some(1_686_729_000.0);
+        let mut first = batch(1, &[1.0]);
+        first.clock_unix_offset_s = Some(1_686_729_677.0);
+        let s = to_session(&[late.clone(), first]);
+        assert_eq!(s.meta.clock_unix_offset_s, Some(1_686_729_677.0));
+        assert_eq!(s.meta.clock_source, Some(crate::clock::ClockSource::Client));
+        assert_eq!(crate::clock::Clock::of_session(&s, 1.0).unix(1.0), Some(1_686_729_678.0));
+        late.clock_unix_offset_s = Some(f64::NAN);
+        assert_eq!(late.validate().unwrap_err().field, "clock_unix_offset_s");
     }
 
     #[test]

@@ -83,6 +83,7 @@ pub async fn track_options(state: &AppState, rec: &SessionRec, system: System) -
     if let (Some(lat), Some(lon)) = (rec.start_lat, rec.start_lon) {
         opts.start = Start::Geodetic { lat, lon };
     }
+    opts.start_alt_m = rec.start_alt_m;
     if let Some(w) = &rec.walker_id {
         // A deleted walker leaves the default profile.
         if let Ok(w) = state.store.get_walker(&rec.tenant_id, w).await {

@@ -53,7 +53,7 @@ pub async fn seed(store: &dyn Store) -> Result<Demo, DemoError> {
         .create_session(
             &tenant.id,
             // No start: the track starts at the log's first checkpoint (WGS84, floor 4).
-            &NewSession { walker_id: Some(walker.id), device: Some(DEVICE.into()), site: Some("FEL CTU (simulated)".into()), floor: None, start: None },
+            &NewSession { walker_id: Some(walker.id), device: Some(DEVICE.into()), site: Some("FEL CTU (simulated)".into()), floor: None, start: None, start_alt_m: None },
         )
         .await?;
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());

@@ -120,6 +120,8 @@ pub struct SessionRec {
     pub floor: Option<String>,
     pub start_lat: Option<f64>,
     pub start_lon: Option<f64>,
+    /// Altitude of the start, metres (see `CreateSession::start_alt_m`).
+    pub start_alt_m: Option<f64>,
     pub created_at: String,
     pub source: Source,
     /// Steps received in live batches.
@@ -138,6 +140,7 @@ pub struct NewSession {
     pub site: Option<String>,
     pub floor: Option<String>,
     pub start: Option<(f64, f64)>,
+    pub start_alt_m: Option<f64>,
 }
 
 /// Filters and page of a session listing.

@@ -31,6 +31,11 @@ pub struct CreateSession {
     pub start_lat: Option<f64>,
     #[serde(default)]
     pub start_lon: Option<f64>,
+    /// Altitude of the start, metres (as GPS reports it): GPX `<ele>` and GeoJSON elevations
+    /// are it plus the barometer's change. Without it, the first good GNSS fixes' altitude if
+    /// any; else the exports carry relative height only.
+    #[serde(default)]
+    pub start_alt_m: Option<f64>,
 }
 
 #[derive(Debug, Deserialize, IntoParams)]
@@ -90,7 +95,12 @@ pub async fn create_session(State(st): State<AppState>, Auth(g): Auth, Json(req)
         }
         _ => return Err(ApiError::invalid_field("start_lat", "give both start_lat and start_lon, or neither")),
     };
-    let new = NewSession { walker_id: req.walker_id, device: req.device, site: req.site, floor: req.floor, start };
+    if let Some(a) = req.start_alt_m {
+        if !(a.is_finite() && (-1000.0..=10000.0).contains(&a)) {
+            return Err(ApiError::invalid_field("start_alt_m", "start_alt_m must be within −1000..10000 metres"));
+        }
+    }
+    let new = NewSession { walker_id: req.walker_id, device: req.device, site: req.site, floor: req.floor, start, start_alt_m: req.start_alt_m };
     match st.store.create_session(&g.tenant_id, &new).await {
         Err(crate::store::StoreError::NotFound(_)) => Err(ApiError::invalid_field("walker_id", "no walker with that id")),
         r => Ok((StatusCode::CREATED, Json(r?))),

@@ -85,7 +85,7 @@ fn walker_row(r: &SqliteRow) -> Result<Walker> {
 }
 
 const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, created_ms, source, rev, steps_total";
+    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total";
 
 fn session_row(r: &SqliteRow) -> Result<SessionRec> {
     let created_ms: i64 = r.try_get("created_ms")?;
@@ -98,6 +98,7 @@ fn session_row(r: &SqliteRow) -> Result<SessionRec> {
         floor: r.try_get("floor")?,
         start_lat: r.try_get("start_lat")?,
         start_lon: r.try_get("start_lon")?,
+        start_alt_m: r.try_get("start_alt_m")?,
         created_at: rfc3339(created_ms),
         created_ms,
         source: Source::parse(&r.try_get::<String, _>("source")?),
@@ -267,7 +268,7 @@ impl Store for SqliteStore {
         let id = new_id("ses");
         let now = now_ms();
         sqlx::query(
-            "INSERT INTO sessions (id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)",
+            "INSERT INTO sessions (id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
         )
         .bind(&id)
         .bind(tenant_id)
@@ -277,6 +278,7 @@ impl Store for SqliteStore {
         .bind(&s.floor)
         .bind(s.start.map(|p| p.0))
         .bind(s.start.map(|p| p.1))
+        .bind(s.start_alt_m)
         .bind(now)
         .execute(&self.writer)
         .await?;
@@ -289,6 +291,7 @@ impl Store for SqliteStore {
             floor: s.floor.clone(),
             start_lat: s.start.map(|p| p.0),
             start_lon: s.start.map(|p| p.1),
+            start_alt_m: s.start_alt_m,
             created_at: rfc3339(now),
             created_ms: now,
             source: Source::None,
@@ -483,7 +486,7 @@ impl Store for SqliteStore {
         let s = self
             .create_session(
                 &grant.tenant_id,
-                &NewSession { walker_id: grant.walker_id.clone(), device: Some(grant.device.clone()), site: None, floor: None, start: None },
+                &NewSession { walker_id: grant.walker_id.clone(), device: Some(grant.device.clone()), site: None, floor: None, start: None, start_alt_m: None },
             )
             .await?;
         // Two first pushes at once: the loser's session is dropped and the winner's used.
