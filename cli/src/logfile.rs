@@ -25,6 +25,10 @@ pub struct EngineArgs {
     /// Where the track starts: first-checkpoint, or LAT,LON in degrees.
     #[arg(long, default_value = "first-checkpoint")]
     pub start: Start,
+    /// Altitude of the start, metres: GPX <ele> and GeoJSON elevations are it plus the
+    /// barometer's change (default: the first good GNSS fixes' altitude, if the log has any).
+    #[arg(long, allow_hyphen_values = true)]
+    pub start_alt: Option<f64>,
     /// Step-length model: linear (a + b·f), weinberg, or auto (linear; `krok evaluate
     /// --folds` fits both on the training groups and takes the one that explains them best).
     #[arg(long, default_value = "auto")]
@@ -94,6 +98,9 @@ impl EngineArgs {
         if let Some(h) = self.walker_height.filter(|h| !(h.is_finite() && (lo..=hi).contains(h))) {
             bail!("--walker-height {h}: expected the height in metres, {lo}–{hi}");
         }
+        if let Some(a) = self.start_alt.filter(|a| !(a.is_finite() && (-1000.0..=10000.0).contains(a))) {
+            bail!("--start-alt {a}: expected the start's altitude in metres, −1000–10000");
+        }
         Ok(TrackOptions {
             system: self.system,
             start: self.start,
@@ -101,6 +108,7 @@ impl EngineArgs {
             attitude: self.attitude,
             step_detector: self.step_detector,
             walker_height_m: self.walker_height,
+            start_alt_m: self.start_alt,
             ..TrackOptions::default()
         })
     }
