@@ -74,13 +74,18 @@ pub struct NewSession {
     pub walker_id: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub site: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Sent as the contract's `start_lat` / `start_lon`.
+    #[serde(default, flatten, skip_serializing_if = "Option::is_none")]
     pub start: Option<LatLon>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_alt_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LatLon {
+    #[serde(rename = "start_lat")]
     pub lat: f64,
+    #[serde(rename = "start_lon")]
     pub lon: f64,
 }
 

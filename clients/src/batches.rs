@@ -80,6 +80,9 @@ pub struct CheckpointRec {
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Batch {
     pub seq: u64,
+    /// Unix time of `t = 0` when the times are not Unix seconds (see [`clock_offset`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clock_unix_offset_s: Option<f64>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub steps: Vec<StepRec>,
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
@@ -294,6 +297,16 @@ impl Streams {
             None => Some((t, t)),
             Some((lo, hi)) => Some((f64::min(lo, t), f64::max(hi, t))),
         })
+    }
+}
+
+/// The offset from the streams' clock to Unix time when that clock is not Unix time itself
+/// and the log knows it (IPIN's GNSS UTC, HuMoLiRe's start time); `None` otherwise.
+pub fn clock_offset(session: &Session, streams: &Streams) -> Option<f64> {
+    let t0 = streams.span()?.0;
+    match krok_engine::clock::Clock::of_session(session, t0) {
+        krok_engine::clock::Clock::Offset { offset_s, .. } => Some(offset_s),
+        _ => None,
     }
 }
 

@@ -164,6 +164,7 @@ fn non_finite_records_are_dropped() {
 fn json_matches_the_contract() {
     let b = Batch {
         seq: 17,
+        clock_unix_offset_s: None,
         steps: vec![StepRec { t: 1700000000.12, length_m: Some(0.71) }],
         azimuth: vec![AzimuthRec { t: 1700000000.10, azimuth_deg: 41.5 }],
         pressure: vec![PressureRec { t: 1700000000.00, hpa: 985.12 }],

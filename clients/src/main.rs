@@ -57,11 +57,15 @@ pub struct SessionArgs {
     /// Start position of a new session, LAT,LON in degrees.
     #[arg(long, value_parser = parse_lat_lon)]
     pub start: Option<LatLon>,
+    /// Start altitude of a new session, metres: its exports' elevations are it plus the
+    /// barometer's change.
+    #[arg(long, allow_hyphen_values = true)]
+    pub start_alt: Option<f64>,
 }
 
 impl SessionArgs {
     pub fn new_session(&self) -> NewSession {
-        NewSession { device: self.device.clone(), walker_id: self.walker_id.clone(), site: self.site.clone(), start: self.start }
+        NewSession { device: self.device.clone(), walker_id: self.walker_id.clone(), site: self.site.clone(), start: self.start, start_alt_m: self.start_alt }
     }
 }
 

@@ -52,7 +52,13 @@ pub fn prepare(path: &Path, opts: &IngestOptions, batch_seconds: f64) -> Result<
     if dropped > 0 {
         tracing::warn!("{}: {dropped} record(s) with impossible values are not sent", path.display());
     }
-    let plan = batches::plan(&streams, batch_seconds)?;
+    let mut plan = batches::plan(&streams, batch_seconds)?;
+    // A log timed from app start or boot (IPIN) says in every batch how its clock maps to
+    // UTC, so the session's exports carry UTC times.
+    let offset = batches::clock_offset(&ing.session, &streams);
+    for p in &mut plan {
+        p.batch.clock_unix_offset_s = offset;
+    }
     Ok(Prepared { plan, steps: streams.steps.len(), step_source })
 }
 
