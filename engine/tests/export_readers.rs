@@ -114,6 +114,26 @@ fn check_geojson(what: &str, track: &Track, first_utc: Option<f64>) {
 fn check(what: &str, track: &Track, first_utc: Option<f64>) {
     check_gpx(what, track, first_utc);
     check_geojson(what, track, first_utc);
+    export(what, track, first_utc);
+}
+
+/// With `KROK_EXPORT_DIR` set (`.ci/gpx_readers.sh`), the files and what they must hold go
+/// there for gpxpy and Python's geojson to read: `NAME.gpx`, `NAME.geojson`, a line of
+/// `manifest.jsonl`.
+fn export(what: &str, track: &Track, first_utc: Option<f64>) {
+    let Some(dir) = std::env::var_os("KROK_EXPORT_DIR") else { return };
+    let dir = Path::new(&dir);
+    std::fs::create_dir_all(dir).unwrap();
+    let name = what.replace(|c: char| !c.is_ascii_alphanumeric(), "_");
+    for (format, ext) in [(OutputFormat::Gpx, "gpx"), (OutputFormat::Geojson, "geojson")] {
+        let mut f = std::fs::File::create(dir.join(format!("{name}.{ext}"))).unwrap();
+        output::write(track, format, &mut f).unwrap();
+    }
+    let line = serde_json::json!({ "name": name, "points": track.points.len(), "first_utc": first_utc, "writer": "engine test" });
+    use std::io::Write;
+    // One write per line: tests run in parallel, appends of one write do not interleave.
+    let mut m = std::fs::OpenOptions::new().create(true).append(true).open(dir.join("manifest.jsonl")).unwrap();
+    m.write_all(format!("{line}\n").as_bytes()).unwrap();
 }
 
 /// Median of `UTC_s − AppTimestamp` over a GetSensorData file's GNSS lines (fields 2 and 3).
@@ -238,4 +258,14 @@ fn sensor_logger_exports_are_unix_timed() {
     let s = session(names.iter().map(|n| file(&format!("android/{n}"), std::fs::read(dir.join(n)).unwrap())).collect());
     let (t0, _) = s.motion_span().unwrap();
     assert_eq!(krok_engine::clock::Clock::of_session(&s, t0), krok_engine::clock::Clock::Unix);
+}
+
+#[test]
+fn a_log_on_a_boot_clock_exports_relative_times_and_no_date() {
+    // The simulator's walk timed from an hour after boot (1970 as Unix time): no UTC anywhere.
+    let sim = simulate("turns", &SimOptions { seed: 3, start_unix_ns: Some(3_600_000_000_000), ..SimOptions::default() }).unwrap();
+    let files = sim.files.iter().map(|(n, b)| file(&format!("walk/{n}"), b.clone().into_bytes())).collect();
+    let t = track(&session(files), &TrackOptions::default());
+    assert_eq!(t.clock, krok_engine::clock::Clock::Relative);
+    check("native boot clock", &t, None);
 }
