@@ -165,3 +165,34 @@ async fn live_track_equals_uploaded_native_log() {
     let rb = ok_json(srv.get(&format!("/v1/sessions/{live}/report"), &key).await, 200).await;
     assert_eq!(ra["evaluation"], rb["evaluation"]);
 }
+
+/// A phone timing from app start sends `clock_unix_offset_s`, and a session created with
+/// `start_alt_m` has absolute elevation: the GPX has both, the rest relative in extensions.
+#[tokio::test]
+async fn a_client_clock_offset_and_a_start_altitude_reach_the_exports() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("utc").await;
+    let bad = srv.post_json("/v1/sessions", &key, json!({"device": "p", "start_alt_m": 1e9})).await;
+    assert_eq!(problem(bad, 422).await["field"], "start_alt_m");
+    let sid = srv.session(&key, json!({"device": "p", "start_lat": 49.2, "start_lon": 16.6, "start_alt_m": 250.0})).await;
+    // Ten seconds from t = 5 s after app start, the pressure falling 0.12 hPa (~1 m up).
+    let batch = json!({"seq": 1, "clock_unix_offset_s": 1_686_729_677.25,
+        "steps": (1..=20).map(|k| json!({"t": 5.0 + 0.5 * k as f64})).collect::<Vec<_>>(),
+        "azimuth": (0..52).map(|k| json!({"t": 5.0 + 0.2 * k as f64, "azimuth_deg": 41.5})).collect::<Vec<_>>(),
+        "pressure": (0..=10).map(|k| json!({"t": 5.0 + k as f64, "hpa": 1000.0 - 0.012 * k as f64})).collect::<Vec<_>>()});
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch).await, 200).await;
+    let gpx = srv.get(&format!("/v1/sessions/{sid}/track?format=gpx"), &key).await.text().await.unwrap();
+    assert_eq!(gpx.matches("<trkpt").count(), 21, "{gpx}");
+    assert_eq!(gpx.matches("<time>").count(), 22, "metadata and every point");
+    // The start is the first azimuth sample (t = 5), 08:01:17.250 + 5 s.
+    assert!(gpx.contains("<time>2023-06-14T08:01:22.250Z</time>"), "{gpx}");
+    assert!(gpx.contains("<krok:time_source>client</krok:time_source>") && gpx.contains("<krok:ele_source>given</krok:ele_source>"));
+    let first_ele: f64 = gpx.split("<ele>").nth(1).unwrap().split('<').next().unwrap().parse().unwrap();
+    let last_ele: f64 = gpx.rsplit("<ele>").next().unwrap().split('<').next().unwrap().parse().unwrap();
+    assert!((first_ele - 250.0).abs() < 0.05 && (0.5..1.5).contains(&(last_ele - first_ele)), "{first_ele} → {last_ele}");
+    let g: Value = serde_json::from_str(&srv.get(&format!("/v1/sessions/{sid}/track?format=geojson"), &key).await.text().await.unwrap()).unwrap();
+    let p = &g["features"][0]["properties"];
+    assert_eq!(p["start_time"], "2023-06-14T08:01:22.250Z");
+    assert_eq!(p["coordTimes"].as_array().unwrap().len(), 21);
+    assert_eq!(g["features"][0]["geometry"]["coordinates"][0].as_array().unwrap().len(), 3, "lon, lat, ele");
+}
