@@ -320,6 +320,14 @@ mod tests {
     }
 
     #[test]
+    fn a_new_session_sends_the_contracts_start_fields() {
+        let n = NewSession { device: "p".into(), start: Some(LatLon { lat: 49.2, lon: 16.6 }), start_alt_m: Some(310.5), ..NewSession::default() };
+        let v = serde_json::to_value(&n).unwrap();
+        assert_eq!(v, serde_json::json!({"device": "p", "start_lat": 49.2, "start_lon": 16.6, "start_alt_m": 310.5}));
+        assert_eq!(serde_json::to_value(NewSession { device: "p".into(), ..NewSession::default() }).unwrap(), serde_json::json!({"device": "p"}));
+    }
+
+    #[test]
     fn status_errors_classify_per_contract() {
         assert_eq!(status_err(503).verdict(), Verdict::Retry);
         assert_eq!(status_err(429).verdict(), Verdict::Retry);
