@@ -74,13 +74,18 @@ pub struct NewSession {
     pub walker_id: Option<String>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub site: Option<String>,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    /// Sent as the contract's `start_lat` / `start_lon`.
+    #[serde(default, flatten, skip_serializing_if = "Option::is_none")]
     pub start: Option<LatLon>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_alt_m: Option<f64>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LatLon {
+    #[serde(rename = "start_lat")]
     pub lat: f64,
+    #[serde(rename = "start_lon")]
     pub lon: f64,
 }
 
@@ -312,6 +317,14 @@ mod tests {
 
     fn status_err(status: u16) -> ApiError {
         ApiError::Status { method: "GET", url: "u".into(), status, message: String::new(), problem: None, retry_after: None }
+    }
+
+    #[test]
+    fn a_new_session_sends_the_contracts_start_fields() {
+        let n = NewSession { device: "p".into(), start: Some(LatLon { lat: 49.2, lon: 16.6 }), start_alt_m: Some(310.5), ..NewSession::default() };
+        let v = serde_json::to_value(&n).unwrap();
+        assert_eq!(v, serde_json::json!({"device": "p", "start_lat": 49.2, "start_lon": 16.6, "start_alt_m": 310.5}));
+        assert_eq!(serde_json::to_value(NewSession { device: "p".into(), ..NewSession::default() }).unwrap(), serde_json::json!({"device": "p"}));
     }
 
     #[test]
