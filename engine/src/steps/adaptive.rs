@@ -10,8 +10,9 @@
 //! 3. Which steps: in each walking stretch the signal is band-passed around that stretch's
 //!    step frequency, which turns a pocket's two-peaked step, or a swinging arm's stride
 //!    wave, into one cycle per step; each cycle (a Schmitt trigger at ±15 % of the local RMS)
-//!    whose height is at least `min_cycle_fraction` of the local median cycle is a step, at
-//!    the cycle's maximum.
+//!    whose height is at least `min_cycle_fraction` of the local median cycle, and 0.3 of
+//!    the session's median step cycle (shuffling in place at a landmark is a stretch whose
+//!    local median is its own), is a step, at the cycle's maximum.
 
 use super::DetectedStep;
 use super::period::{GaitWindow, PeriodSearch, gait_windows};
@@ -116,6 +117,11 @@ const CORE_REACH: f64 = 0.25;
 /// the core's nearest cycles, lasts 0.6–1.6 step periods, and every cycle between it and
 /// the core was a step.
 const EDGE_FRACTION: f64 = 0.5;
+/// A cycle lower than this fraction of the session's median step cycle is not a step.
+/// Chosen on the Oxford recordings (all 36, foot-sensor truth: 0 → 0.3 → 0.35 → 0.4 gives
+/// mean / max |error| 0.61 / 2.42, 0.59 / 2.17, 0.72 / 2.43, 0.91 / 2.54 %) and MSFT; the
+/// IPIN walks, where the stops were seen, were not used to choose it.
+const SESSION_FRACTION: f64 = 0.3;
 
 fn median(mut v: Vec<f64>) -> Option<f64> {
     if v.is_empty() {
@@ -230,7 +236,7 @@ pub fn detect(t: &[f64], fs: f64, x: &[f64], range_of: &[f64], p: &AdaptiveParam
     let t0 = t.first().copied().unwrap_or(0.0);
     let win = gait_windows(&z, t0, fs / k as f64, &p.search());
     let pad = fs.round() as usize;
-    let mut out: Vec<DetectedStep> = Vec::new();
+    let mut found: Vec<(DetectedStep, f64, f64)> = Vec::new();
     for st in stretches(&win, t, p) {
         let f = 1.0 / st.step_s;
         let (a, b) = (st.i0.saturating_sub(pad), (st.i1 + pad + 1).min(x.len()));
@@ -276,12 +282,23 @@ pub fn detect(t: &[f64], fs: f64, x: &[f64], range_of: &[f64], p: &AdaptiveParam
         for c in &keep {
             let r = &range_of[a + c.start..(a + c.end).min(range_of.len())];
             let range = r.iter().copied().fold(f64::NEG_INFINITY, f64::max) - r.iter().copied().fold(f64::INFINITY, f64::min);
-            let step = DetectedStep { t: t[a + c.peak], t_valley: t[a + c.trough], range };
-            // Stretches overlap by at most their padding: a step seen twice is one.
-            match out.last() {
-                Some(last) if step.t - last.t < 0.5 * st.step_s => {}
-                _ => out.push(step),
-            }
+            found.push((DetectedStep { t: t[a + c.peak], t_valley: t[a + c.trough], range }, c.height, st.step_s));
+        }
+    }
+    // The local median is the walk's own only where the walker walks: a stretch of
+    // shuffling in place at a landmark is its own low neighbourhood. Against the session's
+    // steps its cycles are a third as high (IPIN stops: median 0.33, walking 5th percentile
+    // 0.53).
+    let session = median(found.iter().map(|f| f.1).collect()).unwrap_or(0.0);
+    let mut out: Vec<DetectedStep> = Vec::new();
+    for (step, height, step_s) in found {
+        if height < SESSION_FRACTION * session {
+            continue;
+        }
+        // Stretches overlap by at most their padding: a step seen twice is one.
+        match out.last() {
+            Some(last) if step.t - last.t < 0.5 * step_s => {}
+            _ => out.push(step),
         }
     }
     Ok(out)
@@ -357,6 +374,27 @@ mod tests {
         assert!((n - 80).abs() <= 3, "{n} of 80");
         let still = steps.iter().filter(|s| s.t > 21.0 && s.t < 34.0).count();
         assert_eq!(still, 0, "no steps while standing");
+    }
+
+    #[test]
+    fn shuffling_in_place_between_two_walks_is_not_walking() {
+        // 30 s walking (0.5 s steps: 60), 10 s shuffling in place at a landmark (a steady
+        // rhythm a fifth as high), 30 s walking; then a walk whose steps fade to 40 % of their
+        // height, all of them steps. (On this clean signal the walking-RMS floor already
+        // refuses the shuffle; the session-cycle floor is measured on IPIN's real stops in
+        // tests/real_logs.rs.)
+        let mut x = walk(30.0, 0.5, 2.5, 0.0, 0.0);
+        x.extend(walk(10.0, 0.55, 0.5, 0.0, 0.0));
+        x.extend(walk(30.0, 0.5, 2.5, 0.0, 0.0));
+        let steps = run(&x);
+        let shuffled = steps.iter().filter(|s| s.t > 31.5 && s.t < 38.5).count();
+        assert_eq!(shuffled, 0, "steps while shuffling in place");
+        assert!((steps.len() as i64 - 120).abs() <= 4, "{} of 120", steps.len());
+
+        let mut y = walk(30.0, 0.5, 2.5, 0.0, 0.0);
+        y.extend(walk(30.0, 0.5, 1.0, 0.0, 0.0));
+        let n = run(&y).len() as i64;
+        assert!((n - 120).abs() <= 3, "{n} of 120 with the steps fading to 40 %");
     }
 
     #[test]
