@@ -143,19 +143,25 @@ fn print_text(r: &Report) {
             };
             println!("  {:>4} {:>10.2} {:>9.2} {:>9}", c.index, c.t, c.error_m, floor);
         }
+        // The segment columns of the API's report (SegmentReport): a distance error only
+        // where the walked length is known or the segment was walked straight.
         println!(
-            "  {:>7} {:>5} {:>9} {:>9} {:>7} {:>8} {:>8} {:>7} {:>7} {:>9} {:>7} {:>5}",
-            "segment", "steps", "dist_m", "truth_m", "dist%", "az_deg", "true_az", "dh_m", "true_dh", "end_err_m", "end%", "floor"
+            "  {:>7} {:>5} {:>10} {:>14} {:>10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>9} {:>7} {:>5}",
+            "segment", "steps", "measured_m", "truth_walked_m", "straight_m", "walk/str", "vs", "dist_err%", "az_deg", "true_az", "dh_m",
+            "true_dh", "end_err_m", "end%", "floor"
         );
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.2}"));
         for g in &e.segments {
             println!(
-                "  {:>7} {:>5} {:>9.2} {:>9.2} {:>7.1} {:>8.1} {:>8.1} {:>7} {:>7} {:>9.2} {:>7.1} {:>5}",
+                "  {:>7} {:>5} {:>10.2} {:>14} {:>10.2} {:>8} {:>8} {:>8} {:>8.1} {:>8.1} {:>7} {:>7} {:>9.2} {:>7.1} {:>5}",
                 format!("{}-{}", g.from, g.to),
                 g.steps,
                 g.measured_m,
-                g.truth_m,
-                g.distance_error_pct,
+                opt(g.truth_walked_m),
+                g.straight_m,
+                g.walked_straight_ratio.map_or_else(|| "-".to_string(), |r| format!("{r:.2}")),
+                basis_name(g.distance_basis),
+                g.distance_error_pct.map_or_else(|| "-".to_string(), |p| format!("{p:+.1}")),
                 g.measured_azimuth_deg,
                 g.truth_azimuth_deg,
                 opt(g.measured_height_change_m),
@@ -163,6 +169,12 @@ fn print_text(r: &Report) {
                 g.end_error_m,
                 g.end_error_pct,
                 g.floor_correct.map_or("-", |ok| if ok { "ok" } else { "wrong" }),
+            );
+        }
+        if let Some(d) = &e.distance {
+            println!(
+                "  distance over {} segment(s) of known length: measured {:.2} m of {:.2} m ({:+.2} %)",
+                d.segments, d.measured_m, d.truth_m, d.error_pct
             );
         }
         print_summary("  checkpoints", &e.errors);
@@ -180,6 +192,15 @@ fn print_text(r: &Report) {
                 s.logs, s.detected, s.truth, s.mean_abs_error_pct, s.max_abs_error_pct
             );
         }
+    }
+}
+
+/// What a segment's distance error is against (`-`: not comparable, no percentage).
+fn basis_name(b: Option<eval::DistanceBasis>) -> &'static str {
+    match b {
+        Some(eval::DistanceBasis::Walked) => "walked",
+        Some(eval::DistanceBasis::Straight) => "straight",
+        None => "-",
     }
 }
 

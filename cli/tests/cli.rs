@@ -82,6 +82,58 @@ fn eval_json_has_the_thesis_summary() {
     assert!(text.contains("end-point error") && text.contains("median"));
 }
 
+/// The simulated FEL course: the staircase segments (checkpoints 1.2 m apart at the foot and
+/// head of a U-shaped stair) are compared with the simulator's true walked length, not the
+/// straight line; text and JSON print the same columns.
+#[test]
+fn eval_compares_segments_with_the_walked_truth() {
+    let dir = tmp("fel-eval");
+    let sim = dir.join("fel");
+    stdout(&krok(&["simulate", "--scenario", "fel", "--out", sim.to_str().unwrap()]));
+    // The simulator's own per-step truth, summed between the checkpoints' times.
+    let file = |suffix: &str| {
+        let p = std::fs::read_dir(&sim).unwrap().flatten().map(|e| e.path()).find(|p| p.to_string_lossy().ends_with(suffix)).unwrap();
+        std::fs::read_to_string(p).unwrap()
+    };
+    let cp_t: Vec<i64> = file("-checkpoints.csv").lines().skip(1).map(|l| l.split(',').next().unwrap().parse().unwrap()).collect();
+    let steps: Vec<(i64, f64)> = file("-truth.csv")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (f[0].parse().unwrap(), f[7].parse().unwrap())
+        })
+        .collect();
+    let walked = |a: i64, b: i64| steps.iter().filter(|(t, _)| *t > a && *t <= b).map(|s| s.1).sum::<f64>();
+    let v: serde_json::Value = serde_json::from_str(&stdout(&krok(&["eval", sim.to_str().unwrap(), "--json"]))).unwrap();
+    let segs = v["logs"][0]["segments"].as_array().unwrap();
+    assert_eq!(segs.len(), cp_t.len() - 1);
+    let stairs: Vec<&serde_json::Value> = segs.iter().filter(|g| g["straight_m"].as_f64().unwrap() < 2.0).collect();
+    assert_eq!(stairs.len(), 2, "two staircase segments");
+    for g in segs {
+        let (i, j) = (g["from"].as_u64().unwrap() as usize, g["to"].as_u64().unwrap() as usize);
+        let truth = g["truth_walked_m"].as_f64().unwrap();
+        // Within a step of the truth summed here (a checkpoint can fall inside a step).
+        assert!((truth - walked(cp_t[i], cp_t[j])).abs() < 0.8, "{g}");
+        assert_eq!(g["distance_basis"], "walked", "{g}");
+        let pct = g["distance_error_pct"].as_f64().unwrap();
+        let measured = g["measured_m"].as_f64().unwrap();
+        assert!((pct - 100.0 * (measured - truth) / truth).abs() < 1e-6, "{g}");
+    }
+    for g in &stairs {
+        assert_eq!(g["straight"], false, "{g}");
+        assert!(g["walked_straight_ratio"].as_f64().unwrap() > 10.0, "{g}");
+        assert!(g["distance_error_pct"].as_f64().unwrap().abs() < 200.0, "against the walked length, not thousands of %: {g}");
+    }
+    let text = stdout(&krok(&["eval", sim.to_str().unwrap()]));
+    let header = text.lines().find(|l| l.contains("segment")).unwrap();
+    for col in ["measured_m", "truth_walked_m", "straight_m", "walk/str", "vs", "dist_err%"] {
+        assert!(header.split_whitespace().any(|c| c == col), "{col} in {header}");
+    }
+    let row = text.lines().find(|l| l.trim_start().starts_with(&format!("{}-{}", stairs[0]["from"], stairs[0]["to"]))).unwrap();
+    assert!(row.contains("walked") && row.contains(&format!("{:.2}", stairs[0]["truth_walked_m"].as_f64().unwrap())), "{row}");
+}
+
 #[test]
 fn bad_input_is_a_clear_error_with_the_line_number() {
     let d = krok_testdata::data_or_skip!();

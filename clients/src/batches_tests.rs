@@ -39,8 +39,8 @@ fn session() -> Session {
             ],
         });
     }
-    s.checkpoints.push(Checkpoint { t: T0, pos: CheckpointPos::Geodetic { lat: 49.2, lon: 16.6 }, floor: Some(0), label: None, up_m: None });
-    s.checkpoints.push(Checkpoint { t: T0 + 9.9, pos: CheckpointPos::Local { east_m: 3.0, north_m: 4.0 }, floor: None, label: Some("end".into()), up_m: None });
+    s.checkpoints.push(Checkpoint { t: T0, pos: CheckpointPos::Geodetic { lat: 49.2, lon: 16.6 }, floor: Some(0), label: None, up_m: None, walked_m: None });
+    s.checkpoints.push(Checkpoint { t: T0 + 9.9, pos: CheckpointPos::Local { east_m: 3.0, north_m: 4.0 }, floor: None, label: Some("end".into()), up_m: None, walked_m: None });
     s
 }
 

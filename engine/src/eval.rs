@@ -50,10 +50,25 @@ pub struct SegmentReport {
     pub steps: usize,
     /// Sum of the step lengths in the segment, metres.
     pub measured_m: f64,
-    /// Straight distance between the two checkpoints.
+    /// True length walked between the two checkpoints, where the log knows it (their
+    /// `walked_m`: the simulator's per-step truth, a checkpoints file's column).
+    pub truth_walked_m: Option<f64>,
+    /// Straight distance between the two checkpoints: a lower bound of the length walked.
+    pub straight_m: f64,
+    /// The same as `straight_m` (the field's old name, kept for existing readers).
     pub truth_m: f64,
-    /// (measured − truth) / truth, %.
-    pub distance_error_pct: f64,
+    /// Walked length over the straight line: the true walked length where known, else the
+    /// measured one; `None` for checkpoints at one place.
+    pub walked_straight_ratio: Option<f64>,
+    /// The segment was walked straight, so that the straight line is the length walked: by
+    /// the truth where it knows the walked length (straight ≥ [`STRAIGHT_CHORD_RATIO`] of
+    /// it), else by the track (its chord ≥ that share of its path, on one floor).
+    pub straight: bool,
+    /// What `measured_m` is compared with: the true walked length where known, else the
+    /// straight line where the segment is straight; `None`: nothing to compare with.
+    pub distance_basis: Option<DistanceBasis>,
+    /// (measured − compared) / compared, %; only with a `distance_basis`.
+    pub distance_error_pct: Option<f64>,
     /// Direction of the track's displacement over the segment, degrees from north.
     pub measured_azimuth_deg: f64,
     /// Direction from one checkpoint to the next.
@@ -66,22 +81,61 @@ pub struct SegmentReport {
     pub truth_height_change_m: Option<f64>,
     /// Position error at the segment's end checkpoint (accumulated, as the track stands).
     pub end_error_m: f64,
-    /// `end_error_m` as a % of the segment's straight length.
+    /// `end_error_m` as a % of the segment's length: the true walked one where known, else
+    /// the straight line.
     pub end_error_pct: f64,
     /// Estimated floor at the end checkpoint equals its true floor (where both are known).
     pub floor_correct: Option<bool>,
 }
 
-/// Walked distance against the truth over the segments where the straight line between
-/// checkpoints is the distance walked: the track walked them straight (chord ≥
-/// [`STRAIGHT_CHORD_RATIO`] of its path) and on one floor. A turn between checkpoints makes
-/// the straight line a lower bound only, so such segments are left out, not scored short.
+/// The true length a segment's measured distance is compared with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum DistanceBasis {
+    /// The length walked, from the log's truth.
+    Walked,
+    /// The straight line between the checkpoints, on a segment walked straight.
+    Straight,
+}
+
+impl SegmentReport {
+    /// The length `distance_error_pct` is against, metres.
+    pub fn compared_m(&self) -> Option<f64> {
+        match self.distance_basis? {
+            DistanceBasis::Walked => self.truth_walked_m,
+            DistanceBasis::Straight => Some(self.straight_m),
+        }
+    }
+}
+
+/// How a segment's distance can be scored (the one rule the CLI, API, tables and dashboard
+/// all print from): whether it is straight, and what its measured length is compared with.
+/// `track_chord_m`: the track's own displacement over the segment; `one_floor`: the
+/// checkpoints do not say the floor changed.
+pub fn distance_basis(truth_walked_m: Option<f64>, straight_m: f64, measured_m: f64, track_chord_m: f64, one_floor: bool) -> (bool, Option<DistanceBasis>) {
+    let straight = match truth_walked_m {
+        Some(w) if w > 0.0 => straight_m >= STRAIGHT_CHORD_RATIO * w,
+        _ => one_floor && measured_m > 0.0 && track_chord_m >= STRAIGHT_CHORD_RATIO * measured_m,
+    };
+    let basis = match truth_walked_m {
+        Some(w) if w >= MIN_DISTANCE_SEGMENT_M => Some(DistanceBasis::Walked),
+        _ if straight && straight_m >= MIN_DISTANCE_SEGMENT_M => Some(DistanceBasis::Straight),
+        _ => None,
+    };
+    (straight, basis)
+}
+
+/// Walked distance against the truth over the segments whose length is known (those with
+/// a [`SegmentReport::distance_basis`]): the true walked length where the log has it, else
+/// the straight line between checkpoints where that is the distance walked (the track
+/// walked it straight and on one floor). A turn between checkpoints makes the straight line
+/// a lower bound only, so such segments are left out, not scored short.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct DistanceCheck {
     pub segments: usize,
     /// Sum of step lengths over those segments.
     pub measured_m: f64,
-    /// Sum of their straight checkpoint-to-checkpoint lengths.
+    /// Sum of their true lengths (walked, or straight).
     pub truth_m: f64,
     /// (measured − truth) / truth, %.
     pub error_pct: f64,
@@ -212,7 +266,7 @@ pub fn evaluate(track: &Track, checkpoints: &[Checkpoint]) -> Result<Evaluation,
     let steps = in_span.clone().count();
     let walked_m: f64 = in_span.filter_map(|p| p.step_length_m).sum();
     let end_error_m = rows.last().map_or(f64::NAN, |r| r.error_m);
-    let distance = distance_check(track, checkpoints, &segments);
+    let distance = distance_check(&segments);
     Ok(Evaluation {
         steps,
         walked_m,
@@ -228,20 +282,13 @@ pub fn evaluate(track: &Track, checkpoints: &[Checkpoint]) -> Result<Evaluation,
 }
 
 /// [`DistanceCheck`] over the segments that qualify.
-fn distance_check(track: &Track, checkpoints: &[Checkpoint], segments: &[SegmentReport]) -> Option<DistanceCheck> {
+fn distance_check(segments: &[SegmentReport]) -> Option<DistanceCheck> {
     let (mut n, mut measured, mut truth) = (0, 0.0, 0.0);
     for g in segments {
-        let (a, b) = (&checkpoints[g.from], &checkpoints[g.to]);
-        let (Some(pa), Some(pb)) = (track.position_at(a.t), track.position_at(b.t)) else { continue };
-        let chord = (pb.0 - pa.0).hypot(pb.1 - pa.1);
-        let one_floor = match (a.floor, b.floor) {
-            (Some(x), Some(y)) => x == y,
-            _ => true,
-        };
-        if one_floor && g.truth_m >= MIN_DISTANCE_SEGMENT_M && g.measured_m > 0.0 && chord >= STRAIGHT_CHORD_RATIO * g.measured_m {
+        if let Some(c) = g.compared_m() {
             n += 1;
             measured += g.measured_m;
-            truth += g.truth_m;
+            truth += c;
         }
     }
     (n > 0).then(|| DistanceCheck { segments: n, measured_m: measured, truth_m: truth, error_pct: 100.0 * (measured - truth) / truth })
@@ -263,28 +310,44 @@ fn segment(
 ) -> SegmentReport {
     let in_seg = || track.points.iter().filter(|p| p.t > from.t && p.t <= to.t);
     let est_from = track.position_at(from.t).unwrap_or((f64::NAN, f64::NAN));
-    let truth_m = (truth_to.0 - truth_from.0).hypot(truth_to.1 - truth_from.1);
+    let straight_m = (truth_to.0 - truth_from.0).hypot(truth_to.1 - truth_from.1);
     let measured_m: f64 = in_seg().filter_map(|p| p.step_length_m).sum();
     let measured_azimuth_deg = azimuth_deg(est_to.0 - est_from.0, est_to.1 - est_from.1);
     let truth_azimuth_deg = azimuth_deg(truth_to.0 - truth_from.0, truth_to.1 - truth_from.1);
     let end_error_m = (est_to.0 - truth_to.0).hypot(est_to.1 - truth_to.1);
-    let pct = |x: f64| if truth_m > 0.0 { 100.0 * x / truth_m } else { f64::NAN };
-    SegmentReport {
+    let truth_walked_m = to.walked_m.zip(from.walked_m).map(|(b, a)| (b - a).max(0.0));
+    let chord = (est_to.0 - est_from.0).hypot(est_to.1 - est_from.1);
+    let one_floor = match (from.floor, to.floor) {
+        (Some(x), Some(y)) => x == y,
+        _ => true,
+    };
+    let (straight, basis) = distance_basis(truth_walked_m, straight_m, measured_m, chord, one_floor);
+    let walked = truth_walked_m.unwrap_or(measured_m);
+    let length = truth_walked_m.filter(|w| *w > 0.0).unwrap_or(straight_m);
+    let pct = |x: f64, of: f64| if of > 0.0 { 100.0 * x / of } else { f64::NAN };
+    let mut seg = SegmentReport {
         from: index - 1,
         to: index,
         steps: in_seg().count(),
         measured_m,
-        truth_m,
-        distance_error_pct: pct(measured_m - truth_m),
+        truth_walked_m,
+        straight_m,
+        truth_m: straight_m,
+        walked_straight_ratio: (straight_m > 0.0).then(|| walked / straight_m),
+        straight,
+        distance_basis: basis,
+        distance_error_pct: None,
         measured_azimuth_deg,
         truth_azimuth_deg,
         azimuth_error_deg: crate::orientation::quat::wrap_180(measured_azimuth_deg - truth_azimuth_deg),
         measured_height_change_m: track.up_at(to.t).zip(track.up_at(from.t)).map(|(b, a)| b - a),
         truth_height_change_m: to.up_m.zip(from.up_m).map(|(b, a)| b - a),
         end_error_m,
-        end_error_pct: pct(end_error_m),
+        end_error_pct: pct(end_error_m, length),
         floor_correct: to.floor.zip(track.floor_at(to.t)).map(|(a, b)| a == b),
-    }
+    };
+    seg.distance_error_pct = seg.compared_m().map(|c| pct(measured_m - c, c));
+    seg
 }
 
 #[cfg(test)]
@@ -293,7 +356,7 @@ mod tests {
     use crate::track::{System, TrackPoint};
 
     fn local(t: f64, e: f64, n: f64, floor: Option<i32>) -> Checkpoint {
-        Checkpoint { t, pos: CheckpointPos::Local { east_m: e, north_m: n }, floor, label: None, up_m: None }
+        Checkpoint { t, pos: CheckpointPos::Local { east_m: e, north_m: n }, floor, label: None, up_m: None, walked_m: None }
     }
 
     fn track(points: &[(f64, f64, f64, i32)]) -> Track {
@@ -371,6 +434,35 @@ mod tests {
     }
 
     #[test]
+    fn a_u_turn_is_scored_against_its_walked_truth_or_not_at_all() {
+        // Out 4 m east, back 3 m west along the same line: the checkpoints are 1 m apart
+        // (a staircase's foot and head), the track walked 7 m.
+        let mut tr = track(&[(0.0, 0.0, 0.0, 0), (1.0, 4.0, 0.0, 0), (2.0, 1.0, 0.0, 0)]);
+        for (p, l) in tr.points.iter_mut().zip([None, Some(4.0), Some(3.0)]) {
+            p.step_length_m = l;
+        }
+        let mut cps = [local(0.0, 0.0, 0.0, Some(0)), local(2.0, 1.0, 0.0, Some(0))];
+        // Only the straight line known: not straight (ratio 7), no percentage, no check.
+        let ev = evaluate(&tr, &cps).unwrap();
+        let g = &ev.segments[0];
+        assert!(!g.straight && g.distance_basis.is_none() && g.distance_error_pct.is_none(), "{g:?}");
+        assert!((g.straight_m - 1.0).abs() < 1e-12 && (g.walked_straight_ratio.unwrap() - 7.0).abs() < 1e-12);
+        assert!(ev.distance.is_none());
+        // The truth walked 7.5 m (checkpoints' walked_m 10 and 17.5): −6.67 % against it.
+        cps[0].walked_m = Some(10.0);
+        cps[1].walked_m = Some(17.5);
+        let ev = evaluate(&tr, &cps).unwrap();
+        let g = &ev.segments[0];
+        assert_eq!((g.straight, g.distance_basis, g.truth_walked_m), (false, Some(DistanceBasis::Walked), Some(7.5)));
+        assert!((g.distance_error_pct.unwrap() - (-0.5 / 7.5 * 100.0)).abs() < 1e-9);
+        assert!((g.walked_straight_ratio.unwrap() - 7.5).abs() < 1e-12);
+        // End error 0 m here; its % is of the walked length.
+        assert!(g.end_error_pct.abs() < 1e-9);
+        let d = ev.distance.unwrap();
+        assert!((d.truth_m - 7.5).abs() < 1e-12 && d.segments == 1);
+    }
+
+    #[test]
     fn hand_computed_segments() {
         // Same track and truth as above, with heights: up 0 m, 0 m, 3 m on the track; the
         // truth's up_m 0, 0.5, 3.5.
@@ -387,7 +479,8 @@ mod tests {
         // Segment 0→1: one 1 m step, truth 7 m due north; the track moved 4 m north.
         assert_eq!((a.from, a.to, a.steps), (0, 1, 1));
         assert!((a.measured_m - 1.0).abs() < 1e-12 && (a.truth_m - 7.0).abs() < 1e-12);
-        assert!((a.distance_error_pct - (-600.0 / 7.0)).abs() < 1e-9);
+        assert!((a.distance_error_pct.unwrap() - (-600.0 / 7.0)).abs() < 1e-9);
+        assert_eq!((a.straight, a.distance_basis, a.truth_walked_m), (true, Some(DistanceBasis::Straight), None));
         assert!(a.measured_azimuth_deg.abs() < 1e-9 && a.truth_azimuth_deg.abs() < 1e-9);
         assert_eq!(a.measured_height_change_m, Some(0.0));
         assert_eq!(a.truth_height_change_m, Some(0.5));
@@ -426,7 +519,7 @@ mod tests {
     fn errors_for_unscorable_inputs() {
         let tr = track(&[(0.0, 0.0, 0.0, 0)]);
         assert_eq!(evaluate(&tr, &[local(0.0, 0.0, 0.0, None)]), Err(EvalError::TooFewCheckpoints(1)));
-        let geo = Checkpoint { t: 1.0, pos: CheckpointPos::Geodetic { lat: 50.0, lon: 14.0 }, floor: None, label: None, up_m: None };
+        let geo = Checkpoint { t: 1.0, pos: CheckpointPos::Geodetic { lat: 50.0, lon: 14.0 }, floor: None, label: None, up_m: None, walked_m: None };
         assert_eq!(evaluate(&tr, &[local(0.0, 0.0, 0.0, None), geo]), Err(EvalError::NoAnchor { index: 1 }));
     }
 }

@@ -278,7 +278,7 @@ pub fn to_session(batches: &[Batch]) -> Session {
             )
         }));
         s.checkpoints.extend(b.checkpoints.iter().filter_map(|c| {
-            Some(Checkpoint { t: snap_t(c.t), pos: checkpoint_pos(c).ok()?, floor: c.floor, up_m: c.up_m, label: c.label.clone() })
+            Some(Checkpoint { t: snap_t(c.t), pos: checkpoint_pos(c).ok()?, floor: c.floor, up_m: c.up_m, label: c.label.clone(), walked_m: None })
         }));
     }
     s.wifi = crate::ingest::group_wifi(wifi_rows);

@@ -185,6 +185,12 @@ pub struct Checkpoint {
     /// simulator); per-segment reports compare the barometer's height change with it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub up_m: Option<f64>,
+    /// True distance walked (horizontal, along the path) from the log's start to here,
+    /// metres, where the truth knows it (the simulator's per-step truth, a checkpoints
+    /// file's `walked_m`): a segment's true length is the difference of its two ends', where
+    /// the straight line between them is only a lower bound.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walked_m: Option<f64>,
 }
 
 /// What the log says about itself.

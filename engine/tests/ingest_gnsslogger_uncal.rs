@@ -26,7 +26,7 @@ fn truth_checkpoints(sim: &Simulation) -> Vec<Checkpoint> {
     sim.truth
         .checkpoints
         .iter()
-        .map(|c| Checkpoint { t: c.timestamp_ns as f64 / 1e9, pos: CheckpointPos::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, floor: None, label: Some(c.label.clone()), up_m: None })
+        .map(|c| Checkpoint { t: c.timestamp_ns as f64 / 1e9, pos: CheckpointPos::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, floor: None, label: Some(c.label.clone()), up_m: None, walked_m: None })
         .collect()
 }
 

@@ -438,7 +438,7 @@ mod tests {
 
     #[test]
     fn only_checkpoint_strategies_see_later_checkpoints() {
-        let cp = |t| Checkpoint { t, pos: crate::session::CheckpointPos::Local { east_m: t, north_m: 0.0 }, floor: None, label: None, up_m: None };
+        let cp = |t| Checkpoint { t, pos: crate::session::CheckpointPos::Local { east_m: t, north_m: 0.0 }, floor: None, label: None, up_m: None, walked_m: None };
         let s = Session { checkpoints: vec![cp(0.0), cp(1.0), cp(2.0)], ..Session::default() };
         for st in Strategy::ALL {
             let n = Sources::for_strategy(&s, st).checkpoint_count();

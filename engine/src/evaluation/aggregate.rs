@@ -100,7 +100,20 @@ pub struct SegmentGroup {
     pub from: usize,
     pub to: usize,
     pub measured_m: MeanStd,
+    /// True walked length over the runs whose log knows it (see `SegmentReport`).
+    pub truth_walked_m: Option<MeanStd>,
+    /// Straight line between the checkpoints (of the first run).
+    pub straight_m: f64,
+    /// The same as `straight_m` (the field's old name).
     pub truth_m: f64,
+    /// Every run's segment was straight.
+    pub straight: bool,
+    /// Walked (true where known, else measured) over straight, over the runs.
+    pub walked_straight_ratio: Option<MeanStd>,
+    /// What the distance error is against, when every run agrees.
+    pub distance_basis: Option<crate::eval::DistanceBasis>,
+    /// Over the runs whose segment has a distance error (`SegmentReport::distance_error_pct`).
+    pub distance_error_pct: Option<MeanStd>,
     pub azimuth_deg: MeanStd,
     pub truth_azimuth_deg: f64,
     pub height_change_m: Option<MeanStd>,
@@ -180,7 +193,13 @@ fn segments(rs: &[&Run]) -> Vec<SegmentGroup> {
                 from: segs[0].from,
                 to: segs[0].to,
                 measured_m: col(&|s| s.measured_m)?,
-                truth_m: segs[0].truth_m,
+                truth_walked_m: MeanStd::of(&segs.iter().filter_map(|s| s.truth_walked_m).collect::<Vec<_>>()),
+                straight_m: segs[0].straight_m,
+                truth_m: segs[0].straight_m,
+                straight: segs.iter().all(|s| s.straight),
+                walked_straight_ratio: MeanStd::of(&segs.iter().filter_map(|s| s.walked_straight_ratio).collect::<Vec<_>>()),
+                distance_basis: segs[0].distance_basis.filter(|b| segs.iter().all(|s| s.distance_basis == Some(*b))),
+                distance_error_pct: MeanStd::of(&segs.iter().filter_map(|s| s.distance_error_pct).collect::<Vec<_>>()),
                 // Azimuths averaged on the circle, spread as the std of wrapped differences.
                 azimuth_deg: circular(&segs.iter().map(|s| s.measured_azimuth_deg).collect::<Vec<_>>())?,
                 truth_azimuth_deg: segs[0].truth_azimuth_deg,

@@ -411,7 +411,7 @@ mod tests {
                 floor_name: floor.map(String::from),
                 ..SessionMeta::default()
             },
-            checkpoints: vec![Checkpoint { t: 0.0, pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }, floor: cp_floor, label: None, up_m: None }],
+            checkpoints: vec![Checkpoint { t: 0.0, pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }, floor: cp_floor, label: None, up_m: None, walked_m: None }],
             ..Session::default()
         }
     }

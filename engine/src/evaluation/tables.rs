@@ -54,17 +54,27 @@ pub fn markdown(groups: &[Group]) -> String {
         let _ = writeln!(out, "\n## Segments: {} / System {} ({} runs)\n", g.strategy, g.system.to_string().to_uppercase(), g.runs);
         let _ = writeln!(
             out,
-            "| segment | measured (m) | truth (m) | azimuth (°) | true azimuth (°) | height change (m) | true height change (m) | end error (m) | end error (% of segment) | floor right |"
+            "| segment | measured (m) | truth walked (m) | straight line (m) | walked / straight | compared with | distance error (%) | azimuth (°) | true azimuth (°) | height change (m) | true height change (m) | end error (m) | end error (% of segment) | floor right |"
         );
-        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|");
         for s in &g.segments {
+            // A distance error only against a known walked length or a straight segment's
+            // line (eval::distance_basis), as in `krok eval` and the API's report.
             let _ = writeln!(
                 out,
-                "| {}–{} | {} | {:.2} | {} | {:.1} | {} | {} | {} | {} | {} |",
+                "| {}–{} | {} | {} | {:.2} | {} | {} | {} | {} | {:.1} | {} | {} | {} | {} | {} |",
                 s.from,
                 s.to,
                 ms(Some(s.measured_m), 2),
-                s.truth_m,
+                ms(s.truth_walked_m, 2),
+                s.straight_m,
+                ms(s.walked_straight_ratio, 2),
+                match s.distance_basis {
+                    Some(crate::eval::DistanceBasis::Walked) => "walked",
+                    Some(crate::eval::DistanceBasis::Straight) => "straight",
+                    None => "–",
+                },
+                ms(s.distance_error_pct, 1),
                 ms(Some(s.azimuth_deg), 1),
                 s.truth_azimuth_deg,
                 ms(s.height_change_m, 2),

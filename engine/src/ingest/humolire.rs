@@ -276,7 +276,7 @@ fn checkpoints(k: Option<Keypoints>, taps: Option<Vec<f64>>, s: &mut Session, si
     };
     let local = |east_m, north_m| CheckpointPos::Local { east_m, north_m };
     if let Some((x, y)) = k.start {
-        s.checkpoints.push(Checkpoint { t: 0.0, pos: local(x, y), floor: None, label: Some("start".into()), up_m: None });
+        s.checkpoints.push(Checkpoint { t: 0.0, pos: local(x, y), floor: None, label: Some("start".into()), up_m: None, walked_m: None });
     }
     if let Some(h) = k.heading_deg {
         s.meta.start_heading_deg = Some(wrap360(90.0 - h));
@@ -291,7 +291,7 @@ fn checkpoints(k: Option<Keypoints>, taps: Option<Vec<f64>>, s: &mut Session, si
         ));
     }
     for ((label, x, y), t) in k.points.into_iter().zip(taps) {
-        s.checkpoints.push(Checkpoint { t, pos: local(x, y), floor: None, label: Some(label), up_m: None });
+        s.checkpoints.push(Checkpoint { t, pos: local(x, y), floor: None, label: Some(label), up_m: None, walked_m: None });
     }
 }
 

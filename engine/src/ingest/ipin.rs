@@ -211,6 +211,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
                 floor: Some(floor),
                 label: Some(text(counter)).filter(|l| !l.is_empty()),
                 up_m: None,
+                walked_m: None,
             });
         }
     }

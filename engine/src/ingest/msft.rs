@@ -309,7 +309,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<Rec, String> {
         b"TYPE_WAYPOINT" => {
             let east_m = c.num("x")?;
             let north_m = c.num("y")?;
-            s.checkpoints.push(Checkpoint { t, pos: CheckpointPos::Local { east_m, north_m }, floor: None, label: None, up_m: None });
+            s.checkpoints.push(Checkpoint { t, pos: CheckpointPos::Local { east_m, north_m }, floor: None, label: None, up_m: None, walked_m: None });
         }
         _ => {
             out.unknown.add(ty);

@@ -21,6 +21,7 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
     // All files of one folder must share the session-start prefix (the spec's rule): two
     // sessions mixed would interleave two walks.
     let mut prefix: Option<(&str, &str)> = None;
+    let mut truth: Vec<TrueStep> = Vec::new();
     for f in files {
         let Some((p, sensor)) = native_name(&f.name) else {
             sink.ignore(format!("file:{}", f.name), 1);
@@ -43,11 +44,48 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
         }
         sink.report.files.push(f.name.clone());
         let Some(table) = Table::open(&f.name, &f.data) else { continue };
-        let (read, kept) = parse_table(&sensor, &table, s, sink)?;
+        let (read, kept) = parse_table(&sensor, &table, s, &mut truth, sink)?;
         sink.report.lines_read += read;
         sink.report.records += kept;
     }
+    walked_from_truth(&mut s.checkpoints, &mut truth);
     Ok(())
+}
+
+/// One row of the per-step truth: when the step ended, how long it took, how far it went.
+#[derive(Debug, Clone, Copy)]
+struct TrueStep {
+    t: f64,
+    period_s: Option<f64>,
+    length_m: f64,
+}
+
+/// Fill the checkpoints' `walked_m` from the per-step truth, unless the checkpoints file
+/// gave it: the true steps' lengths summed up to each checkpoint's time, a step in progress
+/// counted by the share of its period already walked.
+fn walked_from_truth(cps: &mut [Checkpoint], steps: &mut [TrueStep]) {
+    if steps.is_empty() || cps.iter().any(|c| c.walked_m.is_some()) {
+        return;
+    }
+    steps.sort_by(|a, b| a.t.total_cmp(&b.t));
+    for c in cps.iter_mut() {
+        let mut walked = 0.0;
+        let mut prev_t = f64::NEG_INFINITY;
+        for st in steps.iter() {
+            if st.t <= c.t {
+                walked += st.length_m;
+            } else {
+                // Without a period the step began at the previous heel strike.
+                let start = st.t - st.period_s.unwrap_or(st.t - prev_t);
+                if start.is_finite() && st.t > start && c.t > start {
+                    walked += st.length_m * (c.t - start) / (st.t - start);
+                }
+                break;
+            }
+            prev_t = st.t;
+        }
+        c.walked_m = Some(walked);
+    }
 }
 
 fn known_columns(sensor: &str) -> &'static [&'static str] {
@@ -57,7 +95,7 @@ fn known_columns(sensor: &str) -> &'static [&'static str] {
         "pressure" => &["timestamp_ns", "pressure_hpa"],
         "orientation" => &["timestamp_ns", "azimuth_deg", "pitch_deg", "roll_deg"],
         "stepdetector" => &["timestamp_ns", "value"],
-        // The simulator's per-step truth: only the step times are read.
+        // The simulator's per-step truth: the step times, lengths and periods are read.
         "truth" => &[
             "timestamp_ns", "step", "east_m", "north_m", "up_m", "floor", "heading_deg", "step_length_m", "period_s", "terrain",
         ],
@@ -67,7 +105,7 @@ fn known_columns(sensor: &str) -> &'static [&'static str] {
             "timestamp_ns", "latitude", "longitude", "provider", "altitude_m", "accuracy_m", "speed_mps", "bearing_deg",
             "satellites_in_view", "satellites_used", "fix_time_ns",
         ],
-        _ => &["timestamp_ns", "latitude", "longitude", "east_m", "north_m", "floor", "label"],
+        _ => &["timestamp_ns", "latitude", "longitude", "east_m", "north_m", "floor", "label", "up_m", "walked_m"],
     }
 }
 
@@ -79,7 +117,7 @@ fn u32_of(v: Option<i64>, what: &str) -> Result<Option<u32>, String> {
     v.map(|n| u32::try_from(n).map_err(|_| format!("{what} {n} is out of range"))).transpose()
 }
 
-fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_>) -> Result<(u64, u64), IngestError> {
+fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, truth: &mut Vec<TrueStep>, sink: &mut Sink<'_>) -> Result<(u64, u64), IngestError> {
     tb.ignore_unknown_columns(known_columns(sensor), &format!("column:{sensor}."), sink);
     let c = Cells { header: &tb.header };
     let ts = tb.require("timestamp_ns")?;
@@ -138,10 +176,18 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_
             s.step_events.push(c.ns_to_s(f, ts)?);
             Ok(true)
         }),
-        "truth" => tb.rows(sink, |f| {
-            s.true_steps.push(c.ns_to_s(f, ts)?);
-            Ok(true)
-        }),
+        "truth" => {
+            let (len, period) = (tb.col("step_length_m"), tb.col("period_s"));
+            tb.rows(sink, |f| {
+                let t = c.ns_to_s(f, ts)?;
+                s.true_steps.push(t);
+                // Step lengths make the checkpoints' true walked distance.
+                if let Some(length_m) = c.opt(f, len)? {
+                    truth.push(TrueStep { t, period_s: c.opt(f, period)?, length_m });
+                }
+                Ok(true)
+            })
+        }
         "wifi" => {
             let (bssid, rssi) = (tb.require("bssid")?, tb.require("rssi_dbm")?);
             let (ssid, freq, age) = (tb.col("ssid"), tb.col("frequency_mhz"), tb.col("age_ms"));
@@ -222,7 +268,7 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_
             // checkpoints: geodetic or local, whichever pair the header has.
             let geo = (tb.col("latitude"), tb.col("longitude"));
             let local = (tb.col("east_m"), tb.col("north_m"));
-            let (floor, label, up) = (tb.col("floor"), tb.col("label"), tb.col("up_m"));
+            let (floor, label, up, walked) = (tb.col("floor"), tb.col("label"), tb.col("up_m"), tb.col("walked_m"));
             let pos_cols = match (geo, local) {
                 ((Some(a), Some(b)), _) => (a, b, true),
                 (_, (Some(a), Some(b))) => (a, b, false),
@@ -245,9 +291,37 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, sink: &mut Sink<'_
                     Some(i) if f.get(i).is_some_and(|v| !v.is_empty()) => Some(c.num(f, i)?),
                     _ => None,
                 };
-                s.checkpoints.push(Checkpoint { t, pos, floor, label, up_m });
+                let walked_m = match walked {
+                    Some(i) if f.get(i).is_some_and(|v| !v.is_empty()) => Some(c.num(f, i)?),
+                    _ => None,
+                };
+                s.checkpoints.push(Checkpoint { t, pos, floor, label, up_m, walked_m });
                 Ok(true)
             })
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cp(t: f64) -> Checkpoint {
+        Checkpoint { t, pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }, floor: None, label: None, up_m: None, walked_m: None }
+    }
+
+    #[test]
+    fn checkpoints_walked_length_from_the_per_step_truth() {
+        // Steps of 0.7 m ending at 1.5, 2.0, 2.5 s (0.5 s each); a checkpoint before them,
+        // one half-way through the second step, one after the last.
+        let mut steps: Vec<TrueStep> = [2.5, 1.5, 2.0].iter().map(|&t| TrueStep { t, period_s: Some(0.5), length_m: 0.7 }).collect();
+        let mut cps = [cp(0.5), cp(1.75), cp(9.0)];
+        walked_from_truth(&mut cps, &mut steps);
+        let w: Vec<f64> = cps.iter().map(|c| c.walked_m.unwrap()).collect();
+        assert!(w[0].abs() < 1e-12 && (w[1] - 1.05).abs() < 1e-12 && (w[2] - 2.1).abs() < 1e-12, "{w:?}");
+        // A checkpoints file's own walked_m wins.
+        let mut given = [cp(0.5), Checkpoint { walked_m: Some(3.0), ..cp(9.0) }];
+        walked_from_truth(&mut given, &mut steps);
+        assert_eq!((given[0].walked_m, given[1].walked_m), (None, Some(3.0)));
     }
 }
