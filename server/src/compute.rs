@@ -2,7 +2,7 @@
 //! its track, caching both by the session's revision.
 
 use crate::error::ApiError;
-use crate::model::{SessionRec, Source};
+use crate::model::{SessionRec, SessionSummary, Source};
 use crate::state::AppState;
 use krok_engine::ingest::{self, IngestOptions, LogInput};
 use krok_engine::live::{self, Batch};
@@ -195,5 +195,43 @@ pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -
     state.metrics.tracks_computed.fetch_add(1, Relaxed);
     let out = Arc::new(out);
     state.tracks.put(key, out.clone());
+    // The default track is what the listing summarises; stored now, so listing stays cheap.
+    if system == default_system(&ses) {
+        let summary = summarize(state, rec, &ses, &out.track).await;
+        if let Err(e) = state.store.put_session_summary(&rec.id, &summary).await {
+            tracing::warn!(session = %rec.id, "session summary not stored: {e}");
+        }
+    }
     Ok((ses, out))
+}
+
+/// The listing's summary of a session's track (and, where it has checkpoints, its errors).
+pub async fn summarize(state: &AppState, rec: &SessionRec, ses: &Session, track: &krok_engine::Track) -> SessionSummary {
+    let walker = match &rec.walker_id {
+        Some(w) => state.store.get_walker(&rec.tenant_id, w).await.ok().map(|w| w.name),
+        None => None,
+    }
+    .or_else(|| ses.meta.walker.clone());
+    let (first, last) = (track.points.first(), track.points.last());
+    let ev = krok_engine::eval::evaluate(track, &ses.checkpoints).ok();
+    let finite = |v: f64| v.is_finite().then_some(v);
+    SessionSummary {
+        rev: rec.rev,
+        system: track.system.to_string(),
+        duration_s: first.zip(last).map_or(0.0, |(a, b)| b.t - a.t),
+        steps: track.steps(),
+        distance_m: track.distance_m(),
+        walker,
+        start_t: first.map(|p| p.t),
+        start_utc: first.and_then(|p| track.unix_time(p)).and_then(utc),
+        checkpoints: ev.as_ref().map_or(0, |e| e.checkpoints.len()),
+        error_median_m: ev.as_ref().and_then(|e| finite(e.errors.median)),
+        error_end_m: ev.as_ref().and_then(|e| finite(e.end_error_m)),
+    }
+}
+
+/// Unix seconds as RFC 3339 UTC (to the millisecond).
+fn utc(unix_s: f64) -> Option<String> {
+    let ns = (unix_s * 1e3).round() as i128 * 1_000_000;
+    time::OffsetDateTime::from_unix_timestamp_nanos(ns).ok()?.format(&time::format_description::well_known::Rfc3339).ok()
 }

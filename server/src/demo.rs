@@ -3,6 +3,7 @@
 //! course, uploaded as a native-format zip, so that a track can be fetched at once.
 
 use crate::auth;
+use crate::state::AppState;
 use crate::model::{NewSession, SessionFilter, StoredLog};
 use crate::store::{Store, StoreError};
 use krok_engine::ingest::{IngestOptions, LogInput, ingest};
@@ -14,6 +15,7 @@ use std::io::Write;
 pub struct Demo {
     pub key: String,
     pub session_id: String,
+    pub tenant_id: String,
     pub created: bool,
 }
 
@@ -30,8 +32,20 @@ pub enum DemoError {
 const TENANT: &str = "demo";
 const DEVICE: &str = "demo-fel-simulated";
 
-/// Create (or find) the demo tenant and session; a new key every start.
-pub async fn seed(store: &dyn Store) -> Result<Demo, DemoError> {
+/// Create (or find) the demo tenant and session; a new key every start. The session's
+/// track is computed at once, so the session list shows what the walk was.
+pub async fn seed(state: &AppState) -> Result<Demo, DemoError> {
+    let d = seed_store(state.store.as_ref()).await?;
+    let rec = state.store.get_session(&d.tenant_id, &d.session_id).await?;
+    if rec.summary.as_ref().is_none_or(|s| s.rev != rec.rev) {
+        if let Err(e) = crate::compute::track(state, &rec, None).await {
+            tracing::warn!("demo session has no track: {e}");
+        }
+    }
+    Ok(d)
+}
+
+async fn seed_store(store: &dyn Store) -> Result<Demo, DemoError> {
     let tenant = match store.tenant_by_name(TENANT).await? {
         Some(t) => t,
         None => store.create_tenant(TENANT).await?,
@@ -40,7 +54,7 @@ pub async fn seed(store: &dyn Store) -> Result<Demo, DemoError> {
     store.create_key(&tenant.id, false, Some("krok serve --demo"), &auth::hash_key(&key)).await?;
     let filter = SessionFilter { device: Some(DEVICE.into()), from_ms: None, to_ms: None, after_seq: 0, limit: 1 };
     if let Some(s) = store.list_sessions(&tenant.id, &filter).await?.0.into_iter().next() {
-        return Ok(Demo { key, session_id: s.id, created: false });
+        return Ok(Demo { key, session_id: s.id, tenant_id: tenant.id, created: false });
     }
     use krok_engine::step_length::{DEFAULT_A, DEFAULT_B};
     let profile = crate::model::WalkerProfile { name: "demo walker".into(), step_a: DEFAULT_A, step_b: DEFAULT_B, height_m: None };
@@ -61,7 +75,7 @@ pub async fn seed(store: &dyn Store) -> Result<Demo, DemoError> {
     let gz = enc.finish().map_err(|e| DemoError::Pack(e.to_string()))?;
     let log = StoredLog { name: "fel.zip".into(), content_type: "application/zip".into(), format: "native".into(), size: zip.len() as i64, gz };
     store.put_log(&tenant.id, &session.id, log, &report_json).await?;
-    Ok(Demo { key, session_id: session.id, created: true })
+    Ok(Demo { key, session_id: session.id, tenant_id: tenant.id, created: true })
 }
 
 fn pack(files: &[(String, String)]) -> Result<Vec<u8>, DemoError> {

@@ -80,6 +80,8 @@ pub struct Running {
     /// The admin key made at this start, if one was (it is shown only now).
     pub generated_admin_key: Option<String>,
     pub store: Arc<SqliteStore>,
+    /// What the handlers share (the demo seed computes its session's track with it).
+    pub state: AppState,
     shutdown: tokio::sync::oneshot::Sender<()>,
     task: tokio::task::JoinHandle<std::io::Result<()>>,
 }
@@ -141,7 +143,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?;
     let addr = listener.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let router = app(state);
+    let router = app(state.clone());
     let task = tokio::spawn(async move {
         axum::serve(listener, router)
             .with_graceful_shutdown(async move {
@@ -152,7 +154,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
             .await
     });
     tracing::info!(%addr, "krok server listening");
-    Ok(Running { addr, generated_admin_key, store, shutdown: tx, task })
+    Ok(Running { addr, generated_admin_key, store, state, shutdown: tx, task })
 }
 
 /// Serve until SIGINT or SIGTERM, then shut down gracefully.
@@ -165,7 +167,7 @@ pub async fn serve(config: Config) -> Result<(), ServerError> {
     }
     println!("krok: listening on http://{}", running.addr);
     if demo {
-        match demo::seed(running.store.as_ref()).await {
+        match demo::seed(&running.state).await {
             Ok(d) => print_demo(&running.addr, &d),
             Err(e) => tracing::warn!("demo data not created: {e}"),
         }

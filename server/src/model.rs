@@ -128,10 +128,41 @@ pub struct SessionRec {
     pub steps_total: i64,
     /// Bumped on every data change.
     pub rev: i64,
+    /// The walk at a glance, from its default track (PDR, the default system); absent until
+    /// a track of the session was computed (an upload computes one). Its `rev` says which
+    /// revision it describes: a live session's may lag behind.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub summary: Option<SessionSummary>,
     #[serde(skip)]
     pub created_ms: i64,
     #[serde(skip)]
     pub tenant_id: String,
+}
+
+/// A session's walk at a glance, for the listing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct SessionSummary {
+    /// The session revision it was computed from.
+    pub rev: i64,
+    /// The system of the track (`a` or `b`).
+    pub system: String,
+    /// First to last point of the track, seconds.
+    pub duration_s: f64,
+    pub steps: usize,
+    /// Sum of the step lengths, metres.
+    pub distance_m: f64,
+    /// The session's walker by name, else who the log says walked.
+    pub walker: Option<String>,
+    /// The track's start on the log's own clock, seconds.
+    pub start_t: Option<f64>,
+    /// The same instant in UTC (RFC 3339), where the log's clock maps to UTC.
+    pub start_utc: Option<String>,
+    /// Scored checkpoints (all but the first); 0 when the log has none.
+    pub checkpoints: usize,
+    /// Median error at the scored checkpoints, metres.
+    pub error_median_m: Option<f64>,
+    /// Error at the last checkpoint, metres.
+    pub error_end_m: Option<f64>,
 }
 
 pub struct NewSession {

@@ -130,11 +130,16 @@ pub async fn upload_log(
     st.metrics.upload_bytes.fetch_add(size as u64, Relaxed);
     // A walker's step length learns from every upload with its own truth. The log is stored
     // either way: a calibration that cannot be made is only logged.
+    let rec = st.store.get_session(&g.tenant_id, &id).await?;
     if rec.walker_id.is_some() {
-        let rec = st.store.get_session(&g.tenant_id, &id).await?;
         if let Err(e) = crate::compute::calibrate_walker_from(&st, &rec).await {
             tracing::info!(session = %id, "no step-length calibration from this upload: {e}");
         }
+    }
+    // The default track (with the calibration just made), so the listing has the walk's
+    // summary at once; a log that makes no track simply has none.
+    if let Err(e) = crate::compute::track(&st, &rec, None).await {
+        tracing::info!(session = %id, "no track (and no listing summary) from this upload: {e}");
     }
     Ok(Json(report))
 }

@@ -48,6 +48,9 @@ pub trait Store: Send + Sync + 'static {
     /// A page of sessions and the cursor of the next page.
     async fn list_sessions(&self, tenant_id: &str, f: &SessionFilter) -> Result<(Vec<SessionRec>, Option<i64>)>;
     async fn delete_session(&self, tenant_id: &str, id: &str) -> Result<()>;
+    /// Store a session's listing summary, if the session is still at `summary.rev`
+    /// (`Ok(false)`: it changed since, the summary is stale and not kept).
+    async fn put_session_summary(&self, session_id: &str, summary: &SessionSummary) -> Result<bool>;
 
     /// Store a session's log and parse report; a session has one log and no batches.
     async fn put_log(&self, tenant_id: &str, session_id: &str, log: StoredLog, report_json: &str) -> Result<()>;

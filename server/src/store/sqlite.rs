@@ -85,7 +85,7 @@ fn walker_row(r: &SqliteRow) -> Result<Walker> {
 }
 
 const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total";
+    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total, summary_json";
 
 fn session_row(r: &SqliteRow) -> Result<SessionRec> {
     let created_ms: i64 = r.try_get("created_ms")?;
@@ -104,6 +104,9 @@ fn session_row(r: &SqliteRow) -> Result<SessionRec> {
         source: Source::parse(&r.try_get::<String, _>("source")?),
         rev: r.try_get("rev")?,
         steps_total: r.try_get("steps_total")?,
+        // A summary this server version cannot read is as good as none: the next track
+        // computed replaces it.
+        summary: r.try_get::<Option<String>, _>("summary_json")?.and_then(|j| serde_json::from_str(&j).ok()),
     })
 }
 
@@ -297,6 +300,7 @@ impl Store for SqliteStore {
             source: Source::None,
             steps_total: 0,
             rev: 0,
+            summary: None,
         })
     }
 
@@ -336,6 +340,19 @@ impl Store for SqliteStore {
         }
         let next = if rows.len() as i64 > f.limit { last_seq } else { None };
         Ok((out, next))
+    }
+
+    async fn put_session_summary(&self, session_id: &str, summary: &SessionSummary) -> Result<bool> {
+        let json = serde_json::to_string(summary).map_err(|e| StoreError::Conflict(format!("summary: {e}")))?;
+        // Only for the revision it was computed from: a newer batch makes it stale.
+        let r = sqlx::query("UPDATE sessions SET summary_json = ?, summary_rev = ? WHERE id = ? AND rev = ?")
+            .bind(json)
+            .bind(summary.rev)
+            .bind(session_id)
+            .bind(summary.rev)
+            .execute(&self.writer)
+            .await?;
+        Ok(r.rows_affected() == 1)
     }
 
     async fn delete_session(&self, tenant_id: &str, id: &str) -> Result<()> {
