@@ -57,8 +57,10 @@ pub struct SegmentReport {
     pub straight_m: f64,
     /// The same as `straight_m` (the field's old name, kept for existing readers).
     pub truth_m: f64,
-    /// Walked length over the straight line: the true walked length where known, else the
-    /// measured one; `None` for checkpoints at one place.
+    /// How far the path strays from a straight line: the true walked length over
+    /// `straight_m` where the walked length is known, else the track's own path over its
+    /// chord (so a step-length error does not count); near 1 for a straight segment,
+    /// `None` where there is no line (both ends at one place).
     pub walked_straight_ratio: Option<f64>,
     /// The segment was walked straight, so that the straight line is the length walked: by
     /// the truth where it knows the walked length (straight ≥ [`STRAIGHT_CHORD_RATIO`] of
@@ -322,7 +324,6 @@ fn segment(
         _ => true,
     };
     let (straight, basis) = distance_basis(truth_walked_m, straight_m, measured_m, chord, one_floor);
-    let walked = truth_walked_m.unwrap_or(measured_m);
     let length = truth_walked_m.filter(|w| *w > 0.0).unwrap_or(straight_m);
     let pct = |x: f64, of: f64| if of > 0.0 { 100.0 * x / of } else { f64::NAN };
     let mut seg = SegmentReport {
@@ -333,7 +334,10 @@ fn segment(
         truth_walked_m,
         straight_m,
         truth_m: straight_m,
-        walked_straight_ratio: (straight_m > 0.0).then(|| walked / straight_m),
+        walked_straight_ratio: match truth_walked_m {
+            Some(w) => (straight_m > 0.0).then(|| w / straight_m),
+            None => (chord > 0.0).then(|| measured_m / chord),
+        },
         straight,
         distance_basis: basis,
         distance_error_pct: None,

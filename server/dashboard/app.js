@@ -80,8 +80,9 @@ async function loadSessions() {
       const tr = document.createElement("tr");
       tr.className = "session-row";
       tr.dataset.id = s.id;
-      for (const v of [s.created_at, s.id, s.device, s.site, s.floor, s.source, s.rev]) {
+      for (const [col, v] of sessionCells(s)) {
         const td = document.createElement("td");
+        td.dataset.col = col;
         td.textContent = v ?? "";
         tr.appendChild(td);
       }
@@ -96,6 +97,35 @@ async function loadSessions() {
   } catch (e) {
     showError("#sessions-error", e);
   }
+}
+
+/** A walk's duration as h:mm:ss or m:ss. */
+function duration(sec) {
+  if (!Number.isFinite(sec)) return "";
+  const s = Math.round(sec), h = Math.floor(s / 3600), m = Math.floor((s % 3600) / 60), r = String(s % 60).padStart(2, "0");
+  return h ? `${h}:${String(m).padStart(2, "0")}:${r}` : `${m}:${r}`;
+}
+
+/** The list's cells of one session: its record, and the summary of its walk (made by the
+ * server when its track was computed; a live session's may be of an older rev). */
+function sessionCells(s) {
+  const m = s.summary;
+  // The log's clock: UTC where it maps to UTC, else seconds on the log's own clock.
+  const start = m?.start_utc ? m.start_utc.replace("T", " ").replace(/\.\d+Z$|Z$/, " UTC") : m && Number.isFinite(m.start_t) ? `t ${m.start_t.toFixed(1)} s` : "";
+  const err = m && m.checkpoints ? `${fmt(m.error_median_m)} / ${fmt(m.error_end_m)}` : "";
+  return [
+    ["created", s.created_at],
+    ["id", s.id],
+    ["device", s.device],
+    ["site", [s.site, s.floor].filter(Boolean).join(" / ")],
+    ["walker", m?.walker],
+    ["start", start],
+    ["duration", m ? duration(m.duration_s) : ""],
+    ["steps", m?.steps],
+    ["distance", m ? `${fmt(m.distance_m, 1)} m` : ""],
+    ["error", err],
+    ["source", `${s.source} · rev ${s.rev}${m && m.rev !== s.rev ? " (summary of rev " + m.rev + ")" : ""}`],
+  ];
 }
 
 $("#filter").addEventListener("submit", (ev) => {
@@ -314,7 +344,19 @@ async function redraw() {
     k.style.background = OVERLAY_COLOURS[i % OVERLAY_COLOURS.length];
     legend.append(k, ` ${o.name}${o.error ? " (" + o.error + ")" : ""} `);
   });
-  drawHeight($("#height"), view.points);
+  // True floors where the checkpoints know them (the start is the track's first point).
+  const truth = (ev?.checkpoints ?? []).map((c) => ({ t: c.t, floor: c.truth_floor }));
+  drawHeight($("#height"), view.points, { truth, storey: serverConfig.storey_m ?? 3.5, floorName: floorNamer() });
+}
+
+/** Floor labels in the session's own names: a session floor like `F1` names the track's
+ * start floor, and the others count from it (F2 one storey up); else the log's numbers. */
+function floorNamer() {
+  const f0 = view.points.find((p) => p.floor !== null && p.floor !== undefined)?.floor;
+  const m = /^(.*?)(-?\d+)$/.exec(view.session?.floor ?? "");
+  if (m && f0 !== undefined) return (f) => (f === f0 ? view.session.floor : `${m[1]}${Number(m[2]) + f - f0}`);
+  if (view.session?.floor && f0 !== undefined) return (f) => (f === f0 ? view.session.floor : `floor ${f}`);
+  return (f) => `floor ${f}`;
 }
 
 function renderReport() {
@@ -331,10 +373,18 @@ function renderReport() {
   );
   for (const s of ev.segments ?? []) {
     const tr = document.createElement("tr");
-    const cells = [s.from, s.to, s.steps, fmt(s.measured_m), fmt(s.truth_m), fmt(s.distance_error_pct, 1), fmt(s.measured_azimuth_deg, 1), fmt(s.truth_azimuth_deg, 1),
-      fmt(s.measured_height_change_m), fmt(s.truth_height_change_m), fmt(s.end_error_m), fmt(s.end_error_pct, 1), s.floor_correct === null || s.floor_correct === undefined ? "—" : s.floor_correct ? "yes" : "no"];
-    for (const c of cells) {
+    // The distance error is the server's: against the true walked length where the log knows
+    // it, against the straight line only on a straight segment, else none.
+    tr.dataset.straight = String(!!s.straight);
+    tr.dataset.basis = s.distance_basis ?? "";
+    const pct = s.distance_error_pct === null || s.distance_error_pct === undefined ? "—" : `${s.distance_error_pct >= 0 ? "+" : ""}${fmt(s.distance_error_pct, 1)}`;
+    const cells = [["from", s.from], ["to", s.to], ["steps", s.steps], ["measured", fmt(s.measured_m)], ["truth-walked", fmt(s.truth_walked_m)],
+      ["straight", fmt(s.straight_m ?? s.truth_m)], ["ratio", fmt(s.walked_straight_ratio)], ["basis", s.distance_basis ?? "—"], ["dist-err", pct],
+      ["az", fmt(s.measured_azimuth_deg, 1)], ["truth-az", fmt(s.truth_azimuth_deg, 1)], ["dh", fmt(s.measured_height_change_m)], ["truth-dh", fmt(s.truth_height_change_m)],
+      ["end-err", fmt(s.end_error_m)], ["end-err-pct", fmt(s.end_error_pct, 1)], ["floor", s.floor_correct === null || s.floor_correct === undefined ? "—" : s.floor_correct ? "yes" : "no"]];
+    for (const [col, c] of cells) {
       const td = document.createElement("td");
+      td.dataset.col = col;
       td.textContent = String(c);
       tr.appendChild(td);
     }

@@ -142,33 +142,70 @@ export function drawMap(svg, { track, checkpoints, gnss, plan, tiles, overlays =
   }
 }
 
-/** Height (up_m, line) and floor (steps) over time since the first point. */
-export function drawHeight(svg, points) {
+/**
+ * Height and floors over time, on one axis in metres above the start: the barometric height
+ * (`points[].up_m`), the estimated floor as a step line at (floor − start floor) × `storey`
+ * (the engine's storey height), and the true floor at each checkpoint (`truth`: [{t, floor}])
+ * where the log knows it. `floorName(f)` labels floor f on the right; a legend names the lines.
+ */
+export function drawHeight(svg, points, { truth = [], storey = 3.5, floorName = (f) => `floor ${f}` } = {}) {
   svg.replaceChildren();
-  const W = 800, H = 180, L = 50, R = 40, T = 10, B = 25;
+  const W = 800, H = 200, L = 50, R = 70, T = 24, B = 25;
   svg.setAttribute("viewBox", `0 0 ${W} ${H}`);
-  const hs = points.filter((p) => p.up_m !== null && p.up_m !== undefined);
-  if (!points.length || (!hs.length && !points.some((p) => p.floor !== null && p.floor !== undefined))) {
+  const known = (v) => v !== null && v !== undefined;
+  const hs = points.filter((p) => known(p.up_m));
+  const fp = points.filter((p) => known(p.floor));
+  if (!points.length || (!hs.length && !fp.length)) {
     el("text", { x: W / 2, y: H / 2, class: "empty", "text-anchor": "middle" }, svg).textContent = "no barometer: no height or floor";
     return;
   }
+  // Floors are counted from the start's: floor f sits (f − f0) storeys above the start.
+  const f0 = fp.length ? fp[0].floor : truth.find((c) => known(c.floor))?.floor ?? 0;
+  const atFloor = (f) => (f - f0) * storey;
+  const tr = truth.filter((c) => known(c.floor) && Number.isFinite(c.t));
   const t0 = points[0].t, t1 = points[points.length - 1].t || t0 + 1;
-  const ups = hs.map((p) => p.up_m), floors = points.map((p) => p.floor).filter((f) => f !== null && f !== undefined);
-  const u0 = Math.min(0, ...ups) - 0.5, u1 = Math.max(0, ...ups) + 0.5;
-  const f0 = Math.min(0, ...floors) - 0.5, f1 = Math.max(0, ...floors) + 0.5;
-  const X = (t) => L + ((t - t0) / (t1 - t0 || 1)) * (W - L - R);
+  const ys = [0, ...hs.map((p) => p.up_m), ...fp.map((p) => atFloor(p.floor)), ...tr.map((c) => atFloor(c.floor))];
+  const u0 = Math.min(...ys) - 1, u1 = Math.max(...ys) + 1;
+  const X = (t) => L + ((Math.min(Math.max(t, t0), t1) - t0) / (t1 - t0 || 1)) * (W - L - R);
   const Y = (u) => T + (1 - (u - u0) / (u1 - u0)) * (H - T - B);
-  const YF = (f) => T + (1 - (f - f0) / (f1 - f0)) * (H - T - B);
   el("line", { x1: L, y1: H - B, x2: W - R, y2: H - B, class: "axis" }, svg);
   el("line", { x1: L, y1: T, x2: L, y2: H - B, class: "axis" }, svg);
-  el("text", { x: 4, y: T + 10, class: "axis-label" }, svg).textContent = `${u1.toFixed(1)} m`;
-  el("text", { x: 4, y: H - B, class: "axis-label" }, svg).textContent = `${u0.toFixed(1)} m`;
+  // Metre ticks on the left, floor names on the right, both of the one scale.
+  const step = niceStep(u1 - u0) * 2;
+  for (let u = Math.ceil(u0 / step) * step; u <= u1; u += step) {
+    el("line", { x1: L - 3, y1: Y(u), x2: L, y2: Y(u), class: "axis" }, svg);
+    el("text", { x: L - 5, y: Y(u) + 4, class: "axis-label", "text-anchor": "end" }, svg).textContent = `${+u.toFixed(1)} m`;
+  }
+  const floors = [...fp.map((p) => p.floor), ...tr.map((c) => c.floor)];
+  if (floors.length) {
+    for (let f = Math.min(...floors); f <= Math.max(...floors); f++) {
+      el("line", { x1: L, y1: Y(atFloor(f)), x2: W - R, y2: Y(atFloor(f)), class: "floor-grid" }, svg);
+      el("text", { x: W - R + 4, y: Y(atFloor(f)) + 4, class: "axis-label floor-label" }, svg).textContent = floorName(f);
+    }
+  }
   el("text", { x: W - R, y: H - 5, class: "axis-label", "text-anchor": "end" }, svg).textContent = `${(t1 - t0).toFixed(0)} s`;
   if (hs.length) el("polyline", { points: hs.map((p) => `${X(p.t).toFixed(1)},${Y(p.up_m).toFixed(1)}`).join(" "), class: "height-line" }, svg);
-  const fp = points.filter((p) => p.floor !== null && p.floor !== undefined);
   if (fp.length) {
-    const d = fp.map((p, i) => (i ? `H${X(p.t).toFixed(1)}V${YF(p.floor).toFixed(1)}` : `M${X(p.t).toFixed(1)} ${YF(p.floor).toFixed(1)}`)).join("");
+    const d = fp.map((p, i) => (i ? `H${X(p.t).toFixed(1)}V${Y(atFloor(p.floor)).toFixed(1)}` : `M${X(p.t).toFixed(1)} ${Y(atFloor(p.floor)).toFixed(1)}`)).join("") + `H${X(t1).toFixed(1)}`;
     el("path", { d, class: "floor-line" }, svg);
-    for (let f = Math.ceil(f0); f <= f1; f++) el("text", { x: W - R + 4, y: YF(f) + 4, class: "axis-label floor-label" }, svg).textContent = `F${f}`;
+  }
+  for (const c of tr) {
+    const m = el("circle", { cx: X(c.t), cy: Y(atFloor(c.floor)), r: 4, class: "true-floor" }, svg);
+    el("title", {}, m).textContent = `true floor ${floorName(c.floor)} at ${(c.t - t0).toFixed(0)} s`;
+  }
+  // The legend: only the lines drawn.
+  const items = [
+    hs.length && ["height-line", "estimated height (barometer)"],
+    fp.length && ["floor-line", `estimated floor (× ${storey} m storey)`],
+    tr.length && ["true-floor", "true floor (checkpoints)"],
+  ].filter(Boolean);
+  const lg = el("g", { class: "legend" }, svg);
+  let x = L + 6;
+  for (const [cls, label] of items) {
+    const g = el("g", { class: "legend-item", "data-line": cls }, lg);
+    if (cls === "true-floor") el("circle", { cx: x + 8, cy: 11, r: 4, class: "true-floor" }, g);
+    else el("line", { x1: x, y1: 11, x2: x + 16, y2: 11, class: cls }, g);
+    el("text", { x: x + 21, y: 15, class: "legend-label" }, g).textContent = label;
+    x += 30 + label.length * 6.2;
   }
 }

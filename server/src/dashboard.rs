@@ -61,7 +61,9 @@ fn asset(ctype: &'static str, body: &'static [u8], csp: &HeaderValue) -> Respons
 /// The asset routes, and `/dashboard/config.json` telling the page the server's options.
 pub fn router<S: Clone + Send + Sync + 'static>(tile_url: Option<&str>) -> Router<S> {
     let csp = HeaderValue::from_str(&csp(tile_url)).unwrap_or_else(|_| HeaderValue::from_static("default-src 'self'"));
-    let config = Arc::new(serde_json::json!({ "tile_url": tile_url }));
+    // The storey height the engine's floor estimate uses: the height chart draws floors at it.
+    let storey_m = krok_engine::height::HeightParams::default().floor_height_m;
+    let config = Arc::new(serde_json::json!({ "tile_url": tile_url, "storey_m": storey_m }));
     let r = ASSETS.iter().fold(Router::new(), |r, &(path, ctype, body)| {
         let csp = csp.clone();
         r.route(path, get(move || async move { asset(ctype, body, &csp) }))

@@ -108,7 +108,7 @@ pub struct SegmentGroup {
     pub truth_m: f64,
     /// Every run's segment was straight.
     pub straight: bool,
-    /// Walked (true where known, else measured) over straight, over the runs.
+    /// `SegmentReport::walked_straight_ratio` over the runs.
     pub walked_straight_ratio: Option<MeanStd>,
     /// What the distance error is against, when every run agrees.
     pub distance_basis: Option<crate::eval::DistanceBasis>,

@@ -1,12 +1,15 @@
-// End to end: `krok serve` on a temp database, Debian's chromium driven by playwright-core.
-// Signs in, saves the MSFT site1/F1 floor plan, uploads a real site1/F1 log, checks the drawn
+// End to end: `krok serve --demo` on a temp database, Debian's chromium driven by
+// playwright-core. Signs in with the demo's printed key as a newcomer would: the session list's
+// columns, the demo session's report (staircase segments against the simulator's true walked
+// length) and height chart legend, saved as docs/dashboard.png (and the list as
+// docs/dashboard-sessions.png). Then signs in to another tenant, saves the MSFT site1/F1 floor plan, uploads a real site1/F1 log, checks the drawn
 // track/checkpoints/plan and the report table, switches system and strategy, follows a live
 // session, and saves docs/dashboard.png.
 // Run: KROK_BIN=target/debug/krok node --test dashboard.test.mjs  (see .ci/dashboard.sh)
 
 import { test } from "node:test";
 import assert from "node:assert/strict";
-import { spawn } from "node:child_process";
+import { spawn, spawnSync } from "node:child_process";
 import { existsSync, mkdtempSync, readFileSync, readdirSync, rmSync } from "node:fs";
 import { createServer as createHttpServer } from "node:http";
 import { createServer } from "node:net";
@@ -63,22 +66,32 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
   const tmp = mkdtempSync(join(tmpdir(), "krok-e2e-"));
   const port = await freePort();
   const base = `http://127.0.0.1:${port}`;
-  // A local tile server for `--tile-url`: one tiny PNG for every tile, requests counted.
+  // A local tile server for `--tile-url`: one tiny light-grey PNG for every tile, requests counted.
   const tileHits = [];
-  const png = Buffer.from("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAYAAAAfFcSJAAAADUlEQVR42mNk+M9QDwADhgGAWjR9awAAAABJRU5ErkJggg==", "base64");
+  const png = Buffer.from("iVBORw0KGgoAAAANSUhEUgAAAAEAAAABCAIAAACQd1PeAAAADElEQVR4nGN49+EVAAWYAsndbo4cAAAAAElFTkSuQmCC", "base64");
   const tileServer = createHttpServer((req, res) => {
     tileHits.push(req.url);
     res.writeHead(200, { "content-type": "image/png" }).end(png);
   });
   await new Promise((r) => tileServer.listen(0, "127.0.0.1", r));
   const tileUrl = `http://127.0.0.1:${tileServer.address().port}/{z}/{x}/{y}.png`;
-  const proc = spawn(BIN, ["serve", "--addr", `127.0.0.1:${port}`, "--db", `sqlite://${join(tmp, "krok.db")}`, "--tile-url", tileUrl], {
+  const proc = spawn(BIN, ["serve", "--demo", "--addr", `127.0.0.1:${port}`, "--db", `sqlite://${join(tmp, "krok.db")}`, "--tile-url", tileUrl], {
     env: { ...process.env, KROK_ADMIN_KEY: ADMIN, RUST_LOG: "warn" },
-    stdio: ["ignore", "inherit", "inherit"],
+    stdio: ["ignore", "pipe", "inherit"],
+  });
+  // The demo's key and session, as `krok serve --demo` prints them.
+  let out = "";
+  proc.stdout.on("data", (b) => {
+    out += b;
+    process.stdout.write(b);
   });
   let ctx;
   try {
     await waitHealthy(base, proc);
+    for (let i = 0; i < 300 && !/demo session \S+/.test(out); i++) await new Promise((r) => setTimeout(r, 100));
+    const demoKey = /demo tenant key \(shown only now\): (\S+)/.exec(out)?.[1];
+    const demoId = /demo session (\S+)/.exec(out)?.[1];
+    assert.ok(demoKey && demoId, `demo key and session printed: ${out}`);
     const tenant = await call(base, ADMIN, "POST", "/v1/tenants", { name: "e2e" });
     const { key } = await call(base, ADMIN, "POST", "/v1/keys", { tenant_id: tenant.id });
 
@@ -98,6 +111,71 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     await page.fill("#key", "krok_wrong");
     await page.click("#signin-form button");
     await page.waitForFunction(() => document.querySelector("#signin-error").textContent.includes("401"));
+
+    // ---- The newcomer's first page: the demo tenant, its simulated FEL walk. ----
+    await page.fill("#key", demoKey);
+    await page.click("#signin-form button");
+    await page.waitForSelector(`tr.session-row[data-id="${demoId}"]`);
+    const heads = await page.$$eval("#session-table thead th", (ths) => ths.map((t) => t.textContent));
+    for (const h of ["walker", "start (log clock)", "duration", "steps", "distance walked", "error median / end (m)"]) assert.ok(heads.includes(h), `list column ${h}: ${heads}`);
+    const cell = (col) => page.textContent(`tr.session-row[data-id="${demoId}"] td[data-col=${col}]`);
+    assert.equal(await cell("walker"), "demo walker");
+    const listSteps = Number(await cell("steps"));
+    assert.ok(listSteps >= 300 && listSteps <= 330, `steps ${listSteps}`);
+    assert.match(await cell("distance"), /^\d+\.\d m$/);
+    assert.match(await cell("duration"), /^\d:\d\d$/);
+    assert.match(await cell("start"), /^2017-05-04 \d\d:\d\d:\d\d UTC$/);
+    assert.match(await cell("error"), /^\d+\.\d\d \/ \d+\.\d\d$/);
+    await page.screenshot({ path: join(ROOT, "docs/dashboard-sessions.png"), clip: { x: 0, y: 0, width: 1280, height: 240 } });
+
+    // The simulator's own truth for the same walk (`krok serve --demo` simulates fel, seed 1):
+    // true step lengths summed between checkpoint times.
+    const sim = join(tmp, "fel");
+    const r = spawnSync(BIN, ["simulate", "--scenario", "fel", "--out", sim], { stdio: ["ignore", "ignore", "inherit"] });
+    assert.equal(r.status, 0, "krok simulate");
+    const simFile = (suffix) => readFileSync(join(sim, readdirSync(sim).find((f) => f.endsWith(suffix))), "utf8").trim().split("\n").slice(1).map((l) => l.split(","));
+    const cpT = simFile("-checkpoints.csv").map((f) => BigInt(f[0]));
+    const truthSteps = simFile("-truth.csv").map((f) => [BigInt(f[0]), Number(f[7])]);
+    const walkedBetween = (a, b) => truthSteps.filter(([t]) => t > cpT[a] && t <= cpT[b]).reduce((s, [, l]) => s + l, 0);
+
+    await page.click(`tr.session-row[data-id="${demoId}"]`);
+    await page.waitForSelector("#segments tbody tr", { timeout: 60_000 });
+    const segHeads = await page.$$eval("#segments thead th", (ths) => ths.map((t) => t.textContent));
+    for (const h of ["truth walked (m)", "straight line (m)", "walked / straight", "dist. err (%)"]) assert.ok(segHeads.includes(h), `report column ${h}: ${segHeads}`);
+    assert.ok(!segHeads.includes("truth m"), "no column calls the straight line the truth");
+    const rows = await page.$$eval("#segments tbody tr", (trs) => trs.map((tr) => ({
+      isStraight: tr.dataset.straight, basis: tr.dataset.basis,
+      ...Object.fromEntries([...tr.querySelectorAll("td")].map((td) => [td.dataset.col, td.textContent])),
+    })));
+    assert.equal(rows.length, cpT.length - 1);
+    const stairs = rows.filter((g) => Number(g.straight) < 2);
+    assert.equal(stairs.length, 2, `two staircase segments: ${JSON.stringify(rows)}`);
+    for (const g of rows) {
+      const truth = Number(g["truth-walked"]), measured = Number(g.measured);
+      // The simulator's true walked length (within a step: a checkpoint may fall inside one).
+      assert.ok(Math.abs(truth - walkedBetween(Number(g.from), Number(g.to))) < 0.8, `truth walked ${JSON.stringify(g)}`);
+      assert.equal(g.basis, "walked");
+      assert.ok(Math.abs(Number(g["dist-err"]) - (100 * (measured - truth)) / truth) < 0.2, `error against the walked truth: ${JSON.stringify(g)}`);
+    }
+    for (const g of stairs) {
+      // Not straight (the ratio tells), and no thousands of per cent against the 1.2 m line.
+      assert.equal(g.isStraight, "false");
+      assert.ok(Number(g.ratio) > 10, `walked / straight ${g.ratio}`);
+      assert.ok(Math.abs(Number(g["dist-err"])) < 200, `staircase error ${g["dist-err"]}`);
+    }
+    // The height chart: one metre axis, a legend naming each line, the log's floor names.
+    await page.waitForSelector("#height .legend .legend-item");
+    const legend = await page.$$eval("#height .legend .legend-label", (ts) => ts.map((t) => t.textContent));
+    assert.deepEqual(legend.map((l) => l.split(" (")[0]), ["estimated height", "estimated floor", "true floor"]);
+    assert.ok(await page.$("#height polyline.height-line") && await page.$("#height path.floor-line"), "height and floor lines");
+    assert.equal((await page.$$("#height > circle.true-floor")).length, cpT.length - 1, "a true floor at each scored checkpoint");
+    const floorLabels = await page.$$eval("#height text.floor-label", (ts) => ts.map((t) => t.textContent));
+    assert.deepEqual(floorLabels, ["floor 4", "floor 5", "floor 6", "floor 7"], "the walk's floors, not F0–F7");
+    await page.screenshot({ path: join(ROOT, "docs/dashboard.png"), fullPage: true });
+
+    // ---- Another tenant, and the rest of the dashboard. ----
+    await page.click("#signout");
+    await page.waitForSelector("#signin:not([hidden])");
     await page.fill("#key", key);
     await page.click("#signin-form button");
     await page.waitForSelector("#sessions:not([hidden])");
@@ -144,9 +222,19 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     // The per-segment report.
     await page.waitForSelector("#segments tbody tr");
     assert.ok((await page.$$("#segments tbody tr")).length >= 1, "segment rows");
-    assert.equal(await page.$$eval("#segments tbody tr:first-child td", (t) => t.length), 13);
+    assert.equal(await page.$$eval("#segments tbody tr:first-child td", (t) => t.length), 16);
+    // MSFT knows only the waypoints: a segment the track did not walk straight has no
+    // distance error (the straight line is no truth for it); a straight one is scored on it.
+    const msftRows = await page.$$eval("#segments tbody tr", (trs) => trs.map((tr) => ({ straight: tr.dataset.straight, basis: tr.dataset.basis,
+      walked: tr.querySelector("td[data-col=truth-walked]").textContent, err: tr.querySelector("td[data-col=dist-err]").textContent })));
+    assert.ok(msftRows.every((g) => g.walked === "—" && g.basis !== "walked"), JSON.stringify(msftRows));
+    assert.ok(msftRows.some((g) => g.straight === "false"), `a segment not walked straight: ${JSON.stringify(msftRows)}`);
+    for (const g of msftRows) {
+      if (g.straight === "false") assert.equal(g.err, "—", `no percentage on a segment not straight: ${JSON.stringify(g)}`);
+      else if (g.basis === "straight") assert.match(g.err, /^[+-]\d+\.\d$/);
+    }
     assert.ok(await page.$("#height polyline.height-line, #height path.floor-line, #height text.empty"), "height chart");
-    await page.screenshot({ path: join(ROOT, "docs/dashboard.png"), fullPage: true });
+    if (process.env.KROK_E2E_SHOTS) await page.screenshot({ path: join(process.env.KROK_E2E_SHOTS, "msft.png"), fullPage: true });
 
     // System a instead of b: another track (or the server's error, shown).
     await page.selectOption("#system", "a");
@@ -190,7 +278,7 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     await page.waitForFunction((n) => document.querySelectorAll("#map circle.radiomap-point").length === n, built.fingerprints, { timeout: 60_000 });
     await page.waitForFunction(() => /strategy wifi/.test(document.querySelector("#report-summary").textContent), null, { timeout: 60_000 });
     assert.equal(await page.textContent("#track-error"), "");
-    await page.screenshot({ path: join(ROOT, "docs/dashboard.png"), fullPage: true });
+    if (process.env.KROK_E2E_SHOTS) await page.screenshot({ path: join(process.env.KROK_E2E_SHOTS, "msft-wifi.png"), fullPage: true });
     await page.selectOption("#strategy", "pdr");
     // Back to the server's default system (live sessions have no accelerometer for b).
     await page.selectOption("#system", "");
