@@ -58,22 +58,22 @@ fn run_with(l: &Log, o: &CorrectOptions, map: Option<&RadioMap>) -> (f64, f64, c
 /// 10 % over them (re-measured when the default attitude became `auto`: trial 25's PDR
 /// went from 11.11 m to 2.67 m, trial 04's from 1.56 m to 1.90 m; and when the default step
 /// detector became the adaptive one, 2026-12-22: PDR 7.55 / 1.90 / 1.75 / 2.67 / 2.97 ->
-/// 4.06 / 3.74 / 1.61 / 4.73 / 4.17 m (trial 04 and 25 count steps while the walker shuffles
-/// at a landmark, docs/steps.md; trial 01 no longer misses gentle steps), gnss = fused
-/// 4.63 / 1.84 / 2.92 / 7.60 / 3.17 -> 1.32 / 1.72 / 1.31 / 5.42 / 3.46 m). Issue target: fused
+/// 3.22 / 3.78 / 1.61 / 4.73 / 4.80 m (trials 04 and 25 count steps while the walker
+/// shuffles or turns at a landmark, docs/steps.md; trial 01 no longer misses gentle steps),
+/// gnss = fused 4.63 / 1.84 / 2.92 / 7.60 / 3.17 -> 1.24 / 1.84 / 1.31 / 5.42 / 3.58 m). Issue target: fused
 /// ≤ 5 m on every trial: MISSED on trial 25 (5.42 m:
 /// GNSS only from t = 56 s, on a basement floor where the fixes are 8–17 m off while
 /// claiming 8 m, and no WiFi: the five trials walk different parts of the museum (their
 /// checkpoints are 18–70 m apart on a shared floor), so a leave-one-out map's own
 /// cross-validation says its fixes would be 20–35 m off and it gives none; wifi = pdr and
 /// fused = gnss on every trial).
-const IPIN_PDR: [f64; 5] = [4.06, 3.74, 1.61, 4.73, 4.17];
-const IPIN_GNSS: [f64; 5] = [1.32, 1.72, 1.31, 5.42, 3.46];
+const IPIN_PDR: [f64; 5] = [3.22, 3.78, 1.61, 4.73, 4.80];
+const IPIN_GNSS: [f64; 5] = [1.24, 1.84, 1.31, 5.42, 3.58];
 const IPIN_WIFI: [f64; 5] = IPIN_PDR;
 const IPIN_FUSED: [f64; 5] = IPIN_GNSS;
 const IPIN_RAW: [f64; 5] = [3.10, 6.90, 10.60, 16.18, 7.62];
 /// `fused` with the live (forward-only) filter.
-const IPIN_FUSED_LIVE: [f64; 5] = [1.64, 2.29, 1.66, 4.94, 3.52];
+const IPIN_FUSED_LIVE: [f64; 5] = [1.58, 2.16, 1.66, 4.94, 3.60];
 
 #[test]
 fn ipin_trials_scores_per_strategy() {
@@ -177,15 +177,15 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 }
 
 /// MSFT mean error at the waypoints per floor, leave-one-out radio maps (no GNSS indoors,
-/// so fused = wifi). Measured (m): pdr 3.18 / 4.12 / 4.50, wifi and fused 3.04 / 4.15 /
-/// 4.33 for site1/F1, site2/F4, site2/F8 (with the thesis's step detector, the default until
+/// so fused = wifi). Measured (m): pdr 3.06 / 4.11 / 4.21, wifi and fused 2.93 / 4.14 /
+/// 4.09 for site1/F1, site2/F4, site2/F8 (with the thesis's step detector, the default until
 /// 2026-12-22: pdr 3.34 / 4.27 / 4.17, wifi 3.19 / 4.30 / 4.04). Issue target ≤ 3 m: MISSED, and out of reach of
 /// any fingerprinting on these maps: the other paths of a floor pass within 3 m of only a
 /// few paths, and even a perfect fix at every scan taken within 3 m of a fingerprint gives
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
 /// sets its fixes' σ (F4 and F8: 10 m and more) and refuses those it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.18, 3.04), ("site2/F4", 4.12, 4.15), ("site2/F8", 4.50, 4.33)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.93), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.09)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -276,15 +276,15 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map). Measured (m), site1/F1, site2/F4, site2/F8, seed 1:
-/// plan 2.83 / 3.18 / 2.30, fused 2.46 / 3.20 / 2.34 (pdr 3.18 / 4.12 / 4.50, wifi 3.04 /
-/// 4.15 / 4.33; with the thesis's step detector: plan 3.11 / 3.32 / 1.88, fused 2.50 / 3.33 /
+/// plan 2.76 / 3.24 / 1.92, fused 2.35 / 3.26 / 1.96 (pdr 3.06 / 4.11 / 4.21, wifi 2.93 /
+/// 4.14 / 4.09; with the thesis's step detector: plan 3.11 / 3.32 / 1.88, fused 2.50 / 3.33 /
 /// 1.87; before the `auto` attitude: plan 3.14 / 3.33 / 1.91, fused 2.56 / 3.34 / 1.94). The particle filter's seed matters on a few paths whose cloud splits
 /// between corridors: over seeds 1–5 (thesis detector) fused is 2.25–2.80 / 2.91–3.55 / 1.39–1.96 (before `auto`: 2.30–2.56 / 2.91–3.56 / 1.38–1.96)
 /// (`KROK_PARTICLE_SEEDS=1,2,3,4,5` runs them; 3000 particles spread as much). The ≤ 3 m
 /// target is met by `fused` on F1 and F8 on every seed and MISSED on F4 on four of five
 /// (two short paths start 40° and 63° off in heading, beyond what the walls undo; a wider
 /// heading prior made other paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.83, 2.46), ("site2/F4", 3.18, 3.20), ("site2/F8", 2.30, 2.34)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.35), ("site2/F4", 3.24, 3.26), ("site2/F8", 1.92, 1.96)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

@@ -64,12 +64,12 @@ fn ipin_walks_hold_their_heading_after_stops() {
     }
     // Measured (`cargo test --release -p krok-tests --test heading_real -- --nocapture`),
     // default options (the adaptive step detector, the default step-length constants):
-    // median 3.74 m, mean 4.24 m, worst 14.63 m (Trial03 rep02); worst segment WORST° off.
+    // median 3.74 m, mean 4.10 m, worst 13.98 m (Trial03 rep02); worst segment 44.0° off.
     // With `--step-detector thesis` (the default until 2026-12-22): median 3.32 m, mean 4.09 m;
     // the constants were fitted with its step times (docs/steps.md). The project's target
     // is a median ≤ 4.0 m with no flip.
     assert!(m <= 4.0, "median {m:.2} m (measured 3.74 m; thesis detector 3.32 m; baseline 3.73 m)");
-    assert!(mean <= 4.5, "mean {mean:.2} m (measured 4.24 m; baseline 6.10 m)");
+    assert!(mean <= 4.5, "mean {mean:.2} m (measured 4.10 m; baseline 6.10 m)");
     assert!(worst_turn.0 <= 60.0, "a flip: {:.1}° off on {}", worst_turn.0, worst_turn.1);
     // The three walks that flipped: measured 4.17 / 2.45 / 2.46 m.
     for k in ["Trial26_repetition03", "Trial27_repetition01", "Trial27_repetition02"] {

@@ -4,13 +4,17 @@
 //! placements, against a foot-contact device.
 //!
 //! Leave one walker out: the adaptive detector's free parameters (signal magnitude vs
-//! vertical, band 1.3–1.7, cycle fraction 0.2/0.35/0.5, window reach 0.25–0.5) were chosen
-//! by grid search on one walker and are scored here on the other. Chosen on Jamie: the
-//! defaults (magnitude, band 1.7, fraction 0.35); chosen on Carmelo: the same with fraction
-//! 0.2. The rest (window 4 s, periodicity 0.5, stability 1 s, RMS fraction 0.3) were set on
-//! synthetic signals and one IPIN log's standing still, not on these recordings; the edge
-//! rule (a quarter window of sure walking, then cycles of at least half the walk's height)
-//! was set a priori against steps counted while standing at IPIN and MSFT landmarks.
+//! vertical, band 1.3/1.5/1.7, cycle fraction 0.2/0.35/0.5, window reach 0.25/0.5) are
+//! chosen by grid search (lowest mean |error|) on one walker and scored here on the other.
+//! Re-run 2026-12-22 with the session-cycle floor: chosen on Jamie: magnitude, band 1.7,
+//! fraction 0.2, reach 0.5 (Jamie 0.42 %); chosen on Carmelo: vertical, band 1.7, reach 0.5,
+//! fraction 0.2 and 0.35 tied (Carmelo 0.67 %; the default's 0.35 taken). The rest (window
+//! 4 s, periodicity 0.5, stability 1 s, RMS fraction 0.3) were set on synthetic signals and
+//! one IPIN log's standing still, not on these recordings; the edge rule (a quarter window
+//! of sure walking, then cycles of at least half the walk's height) was set a priori against
+//! steps counted while standing at IPIN and MSFT landmarks. The session-cycle floor (0.3 of
+//! the session's median step cycle) was chosen on all 36 recordings together (and MSFT), so
+//! it is not held out here: 0 / 0.3 / 0.35 / 0.4 give 0.61 / 0.59 / 0.72 / 0.91 % mean.
 //!
 //! Truth: rising foot-contact edges, less the device's contact bounces (a foot touching
 //! down twice within half its stride with no other-foot step between; dropped at ingest and
@@ -18,15 +22,15 @@
 //! SwingingArm_1/2, where the detector, like the thesis's, sees that many fewer steps).
 //!
 //! Measured (`cargo test --release -p krok-tests --test oxford_steps -- --nocapture`):
-//! Carmelo (12) with Jamie's parameters: mean |error| 0.72 %, max 2.17 %; Jamie (24) with
-//! Carmelo's: mean 0.44 %, max 3.23 % (Pixel_Jamie_Hard_NeckPouch_1: the pouch swings on
-//! after the walk stops; the only recording over the 2.5 % target). The thesis's detector on
+//! Carmelo (12) with Jamie's parameters: mean |error| 0.81 %, max 2.17 %; Jamie (24) with
+//! Carmelo's: mean 0.50 %, max 1.65 % (before the session-cycle floor, Pixel_Jamie_Hard_
+//! NeckPouch_1 was +3.23 %: the pouch swinging on after the walk). The thesis's detector on
 //! the same truth: mean 2.60 %, max 27.2 % (the hand-held carpet walks).
 
 use krok_engine::eval::step_count;
 use krok_engine::ingest::{IngestOptions, LogFile, LogInput, ingest};
 use krok_engine::pipeline::{TrackOptions, steps};
-use krok_engine::steps::{AdaptiveParams, StepDetector};
+use krok_engine::steps::{AdaptiveParams, StepDetector, StepSignal};
 use std::path::{Path, PathBuf};
 
 struct Rec {
@@ -88,8 +92,8 @@ fn adaptive_detector_counts_steps_of_the_unseen_walker() {
     let root = krok_testdata::data_or_skip!();
     let dirs = recordings(&root);
     assert_eq!(dirs.len(), 36, "the 36 Oxford recordings");
-    let jamie_chosen = AdaptiveParams::DEFAULT;
-    let carmelo_chosen = AdaptiveParams { min_cycle_fraction: 0.2, ..AdaptiveParams::DEFAULT };
+    let jamie_chosen = AdaptiveParams { signal: StepSignal::Magnitude, band: 1.7, min_cycle_fraction: 0.2, reach: 0.5, ..AdaptiveParams::DEFAULT };
+    let carmelo_chosen = AdaptiveParams { signal: StepSignal::Vertical, band: 1.7, min_cycle_fraction: 0.35, reach: 0.5, ..AdaptiveParams::DEFAULT };
 
     let carmelo = run(&dirs, "Carmelo", jamie_chosen);
     let jamie = run(&dirs, "Jamie", carmelo_chosen);
@@ -101,13 +105,10 @@ fn adaptive_detector_counts_steps_of_the_unseen_walker() {
     for r in &carmelo {
         assert!(r.err_pct.abs() <= 2.5, "{} ({}): {:+.2} %", r.name, r.walker, r.err_pct);
     }
-    assert!(mc <= 1.0, "Carmelo mean |error| {mc:.2} % (measured 0.72 %)");
-    assert!(mj <= 1.0, "Jamie mean |error| {mj:.2} % (measured 0.44 %)");
-    // Jamie: the neck pouch swinging on after the walk (measured +3.23 %) misses the target;
-    // every other recording meets it.
+    assert!(mc <= 1.0, "Carmelo mean |error| {mc:.2} % (measured 0.81 %)");
+    assert!(mj <= 1.0, "Jamie mean |error| {mj:.2} % (measured 0.50 %)");
     for r in &jamie {
-        let limit = if r.name == "Pixel_Jamie_Hard_NeckPouch_1" { 3.5 } else { 2.5 };
-        assert!(r.err_pct.abs() <= limit, "{}: {:+.2} % (limit {limit} %)", r.name, r.err_pct);
+        assert!(r.err_pct.abs() <= 2.5, "{} ({}): {:+.2} %", r.name, r.walker, r.err_pct);
     }
 }
 
