@@ -50,8 +50,9 @@ fn msft_system_b_beats_the_reference_pdr_pooled_and_on_two_of_three_sites() {
     let (m, p75) = (median(&all), stats::percentile(&all, 75.0).unwrap());
     println!("MSFT System B: n {} median {m:.2} m P75 {p75:.2} m", all.len());
     assert!(m < MSFT_REFERENCE_MEDIAN_M, "median {m:.2} m vs reference {MSFT_REFERENCE_MEDIAN_M} m");
-    assert!(m <= 3.6, "median {m:.2} m regressed (measured 3.23 m)");
-    assert!(p75 <= 5.0, "P75 {p75:.2} m regressed (measured 4.51 m; reference 9.70 m)");
+    // Measured 3.01 / 4.24 m with the adaptive detector (the thesis's: 3.20 / 4.63 m).
+    assert!(m <= 3.6, "median {m:.2} m regressed (measured 3.01 m)");
+    assert!(p75 <= 5.0, "P75 {p75:.2} m regressed (measured 4.24 m; reference 9.70 m)");
     // Per site, against the reference's per-site medians (site1/F1 8.89, site2/F4 3.80, site2/F8 2.92).
     let mut by_site: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (p, e) in &per_log {
@@ -61,7 +62,7 @@ fn msft_system_b_beats_the_reference_pdr_pooled_and_on_two_of_three_sites() {
     for (site, r) in reference {
         let m = median(&by_site[site]);
         println!("  {site}: median {m:.2} m (reference {r} m)");
-        // site2/F8 is the one site where the reference is better (3.46 m vs 2.92 m measured);
+        // site2/F8 is the one site where the reference is better (3.53 m vs 2.92 m measured);
         // the pooled figure is what the issue asks for, so F8 is held to its own measurement.
         let bar = if site == "site2/F8" { 3.8 } else { r };
         assert!(m < bar, "{site}: median {m:.2} m, bar {bar} m");
@@ -77,7 +78,34 @@ fn ipin_system_b_beats_the_reference_pdr() {
     let m = median(&all);
     println!("IPIN System B: n {} median {m:.2} m", all.len());
     assert!(m < IPIN_REFERENCE_MEDIAN_M, "median {m:.2} m vs reference {IPIN_REFERENCE_MEDIAN_M} m");
-    assert!(m <= 4.9, "median {m:.2} m regressed (measured 4.46 m)");
+    // Measured 2.99 m (the thesis's detector 1.90 m: the default constants were fitted with
+    // its step times on logs that include these five, docs/steps.md).
+    assert!(m <= 4.9, "median {m:.2} m regressed (measured 2.99 m)");
+}
+
+#[test]
+fn ipin_walkers_standing_at_a_landmark_walk_little() {
+    // The 37 walks stop 39 times: two consecutive checkpoints at one spot. Whatever the
+    // detector counts there is walked distance that never happened (the walker shuffles or
+    // turns in place). Measured: 66 steps in all with the adaptive detector (113 before the
+    // session-cycle floor; the thesis's detector, which misses gentle steps, 17).
+    let d = data_or_skip!();
+    let mut files = data_files(&d, "ipin2023/logs");
+    files.extend(data_files(&d, "ipin2023/more"));
+    assert_eq!(files.len(), 37);
+    let (mut stops, mut steps) = (0, 0);
+    for p in &files {
+        let s = load(p).session;
+        let t = track(&s, &TrackOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", p.display())).track;
+        let e = evaluate(&t, &s.checkpoints).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+        for g in e.segments.iter().filter(|g| g.straight_m < 1.0) {
+            stops += 1;
+            steps += g.steps;
+        }
+    }
+    println!("IPIN: {steps} steps counted over {stops} stops at a landmark");
+    assert_eq!(stops, 39);
+    assert!(steps <= 73, "{steps} steps while standing (measured 66)");
 }
 
 #[test]
@@ -87,8 +115,8 @@ fn system_a_runs_on_every_real_log_and_holds_its_measured_accuracy() {
     let ipin = pooled(&errors(&data_files(&d, "ipin2023/logs"), System::A));
     let (m, i) = (median(&msft), median(&ipin));
     println!("System A: MSFT median {m:.2} m, IPIN median {i:.2} m");
-    // Measured 4.45 m and 4.40 m: the thesis's compass + gyro filter, weaker than System B
-    // on MSFT (as in the thesis), level with it on IPIN; ~10 % margin.
+    // Measured 4.04 m and 4.39 m (with the thesis's step detector on the logs without Android
+    // step events: 4.45 / 4.21 m): the thesis's compass + gyro filter, weaker than System B.
     assert!(m <= 4.9, "MSFT median {m:.2} m");
     assert!(i <= 4.9, "IPIN median {i:.2} m");
 }
