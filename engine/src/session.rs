@@ -279,6 +279,50 @@ fn sort_dedup<T: Timed + PartialEq>(v: &mut Vec<T>, counts: &mut CleanupCounts) 
 }
 
 impl Session {
+    /// Append every stream of `part` (parsed from another file of the same log) to this
+    /// one; `meta` stays this session's. Call [`Session::finish`] after the last part.
+    pub fn absorb(&mut self, part: Session) {
+        // Destructured in full: a new stream cannot be forgotten here.
+        let Session {
+            meta: _,
+            accel,
+            accel_uncal,
+            gyro,
+            gyro_uncal,
+            mag,
+            mag_uncal,
+            pressure,
+            orientation,
+            step_events,
+            gnss,
+            wifi,
+            ble,
+            checkpoints,
+            true_steps,
+        } = part;
+        fn app<T>(to: &mut Vec<T>, mut from: Vec<T>) {
+            if to.is_empty() {
+                *to = from;
+            } else {
+                to.append(&mut from);
+            }
+        }
+        app(&mut self.accel, accel);
+        app(&mut self.accel_uncal, accel_uncal);
+        app(&mut self.gyro, gyro);
+        app(&mut self.gyro_uncal, gyro_uncal);
+        app(&mut self.mag, mag);
+        app(&mut self.mag_uncal, mag_uncal);
+        app(&mut self.pressure, pressure);
+        app(&mut self.orientation, orientation);
+        app(&mut self.step_events, step_events);
+        app(&mut self.gnss, gnss);
+        app(&mut self.wifi, wifi);
+        app(&mut self.ble, ble);
+        app(&mut self.checkpoints, checkpoints);
+        app(&mut self.true_steps, true_steps);
+    }
+
     /// Sort every stream by time and drop exact duplicates. Parsers call this last.
     pub fn finish(&mut self) -> CleanupCounts {
         let mut c = CleanupCounts::default();

@@ -3,7 +3,7 @@
 
 use super::detect::native_name;
 use super::lines::text;
-use super::report::{IngestError, Sink};
+use super::report::{IngestError, ParseReport, Sink};
 use super::table::{Cells, Table};
 use super::{LogFile, group_wifi};
 use crate::session::{
@@ -21,7 +21,7 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
     // All files of one folder must share the session-start prefix (the spec's rule): two
     // sessions mixed would interleave two walks.
     let mut prefix: Option<(&str, &str)> = None;
-    let mut truth: Vec<TrueStep> = Vec::new();
+    let mut tables: Vec<(String, Table<'_>)> = Vec::new();
     for f in files {
         let Some((p, sensor)) = native_name(&f.name) else {
             sink.ignore(format!("file:{}", f.name), 1);
@@ -43,13 +43,68 @@ pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>
             continue;
         }
         sink.report.files.push(f.name.clone());
-        let Some(table) = Table::open(&f.name, &f.data) else { continue };
-        let (read, kept) = parse_table(&sensor, &table, s, &mut truth, sink)?;
-        sink.report.lines_read += read;
-        sink.report.records += kept;
+        if let Some(table) = Table::open(&f.name, &f.data) {
+            tables.push((sensor, table));
+        }
+    }
+    let mut truth: Vec<TrueStep> = Vec::new();
+    // Each file is parsed on its own (the large IMU files side by side on all cores), then
+    // the parts are joined in file order: the report and a strict run's first error are
+    // those of parsing them one after another.
+    for part in parse_all(&tables, sink.strict) {
+        let (part, report, steps) = part?;
+        s.absorb(part);
+        sink.report.absorb(report);
+        truth.extend(steps);
     }
     walked_from_truth(&mut s.checkpoints, &mut truth);
     Ok(())
+}
+
+type Part = Result<(Session, ParseReport, Vec<TrueStep>), IngestError>;
+
+/// Below this much text a folder is parsed on one thread (a thread costs more than it saves).
+const PARALLEL_BYTES: usize = 4 << 20;
+
+fn parse_one(sensor: &str, table: &Table<'_>, strict: bool) -> Part {
+    let (mut part, mut report, mut truth) = (Session::default(), ParseReport::default(), Vec::new());
+    let mut sink = Sink { report: &mut report, strict };
+    let (read, kept) = parse_table(sensor, table, &mut part, &mut truth, &mut sink)?;
+    report.lines_read += read;
+    report.records += kept;
+    Ok((part, report, truth))
+}
+
+/// Every table parsed, in the tables' order, on up to all cores, largest first.
+fn parse_all(tables: &[(String, Table<'_>)], strict: bool) -> Vec<Part> {
+    let bytes: usize = tables.iter().map(|(_, t)| t.len()).sum();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(tables.len());
+    if threads <= 1 || bytes < PARALLEL_BYTES {
+        return tables.iter().map(|(sensor, t)| parse_one(sensor, t, strict)).collect();
+    }
+    let mut order: Vec<usize> = (0..tables.len()).collect();
+    order.sort_by_key(|&i| std::cmp::Reverse(tables[i].1.len()));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut done: Vec<(usize, Part)> = std::thread::scope(|sc| {
+        let workers: Vec<_> = (0..threads)
+            .map(|_| {
+                sc.spawn(|| {
+                    let mut mine = Vec::new();
+                    loop {
+                        let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(&i) = order.get(k) else { break };
+                        let (sensor, t) = &tables[i];
+                        mine.push((i, parse_one(sensor, t, strict)));
+                    }
+                    mine
+                })
+            })
+            .collect();
+        // A panic in a worker is a bug; it goes on as it would have on one thread.
+        workers.into_iter().flat_map(|w| w.join().unwrap_or_else(|e| std::panic::resume_unwind(e))).collect()
+    });
+    done.sort_by_key(|(i, _)| *i);
+    done.into_iter().map(|(_, p)| p).collect()
 }
 
 /// One row of the per-step truth: when the step ended, how long it took, how far it went.
@@ -308,6 +363,45 @@ mod tests {
 
     fn cp(t: f64) -> Checkpoint {
         Checkpoint { t, pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }, floor: None, label: None, up_m: None, walked_m: None }
+    }
+
+    /// A native folder: accelerometer (large enough to be parsed in parallel) and gyroscope
+    /// files, each with a malformed line, and an extra column.
+    fn big_folder() -> Vec<LogFile<'static>> {
+        let imu = |bad_at: usize, rows: usize, extra: bool| {
+            let mut t = String::from(if extra { "timestamp_ns,x,y,z,spare\n" } else { "timestamp_ns,x,y,z\n" });
+            for i in 0..rows {
+                if i == bad_at {
+                    t.push_str("12,oops,0,0\n");
+                } else {
+                    t.push_str(&format!("{},0.{i:06},0.25,9.81{}\n", 1_000_000_000 + i as u64 * 10_000_000, if extra { ",7" } else { "" }));
+                }
+            }
+            t.into_bytes()
+        };
+        vec![
+            LogFile { name: "2024-01-01--00-00-00-accelerometer.csv".into(), data: imu(3, 150_000, true).into() },
+            LogFile { name: "2024-01-01--00-00-00-gyroscope.csv".into(), data: imu(1, 1_000, false).into() },
+        ]
+    }
+
+    #[test]
+    fn files_parsed_side_by_side_report_as_if_one_after_another() {
+        let files = big_folder();
+        assert!(files.iter().map(|f| f.data.len()).sum::<usize>() > PARALLEL_BYTES);
+        let refs: Vec<&LogFile<'_>> = files.iter().collect();
+        let (mut s, mut report) = (Session::default(), ParseReport::default());
+        parse(&refs, &mut s, &mut Sink { report: &mut report, strict: false }).unwrap();
+        assert_eq!((s.accel.len(), s.gyro.len()), (149_999, 999));
+        assert_eq!((report.lines_read, report.records, report.malformed), (151_000, 150_998, 2));
+        // Issues in file order although the gyroscope (smaller) may finish first.
+        let at: Vec<(&str, u64)> = report.issues.iter().map(|i| (&i.file[21..], i.line)).collect();
+        assert_eq!(at, [("accelerometer.csv", 5), ("gyroscope.csv", 3)]);
+        assert_eq!(report.ignored.values().sum::<u64>(), 1, "{:?}", report.ignored);
+        // Strict: the first file's first bad line, as one after another would stop there.
+        let mut r2 = ParseReport::default();
+        let err = parse(&refs, &mut Session::default(), &mut Sink { report: &mut r2, strict: true }).unwrap_err();
+        assert!(matches!(&err, IngestError::Malformed(i) if i.file.ends_with("accelerometer.csv") && i.line == 5), "{err}");
     }
 
     #[test]

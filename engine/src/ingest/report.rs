@@ -50,6 +50,41 @@ pub struct ParseReport {
 
 impl ParseReport {
     pub const MAX_ISSUES: usize = 100;
+
+    /// Add the report of a file parsed on its own (after this one's files, in order).
+    pub(crate) fn absorb(&mut self, part: ParseReport) {
+        let ParseReport {
+            format: _,
+            files,
+            lines_read,
+            records,
+            malformed,
+            issues,
+            unknown_types,
+            not_parsed,
+            ignored,
+            cleanup: _,
+            streams,
+            notes,
+        } = part;
+        self.files.extend(files);
+        self.lines_read += lines_read;
+        self.records += records;
+        self.malformed += malformed;
+        let room = Self::MAX_ISSUES.saturating_sub(self.issues.len());
+        self.issues.extend(issues.into_iter().take(room));
+        for (k, v) in unknown_types {
+            *self.unknown_types.entry(k).or_default() += v;
+        }
+        self.not_parsed += not_parsed;
+        for (k, v) in ignored {
+            *self.ignored.entry(k).or_default() += v;
+        }
+        for (k, v) in streams {
+            *self.streams.entry(k).or_default() += v;
+        }
+        self.notes.extend(notes);
+    }
 }
 
 /// Why a log could not be read.

@@ -12,6 +12,11 @@ pub(crate) struct Table<'a> {
 }
 
 impl<'a> Table<'a> {
+    /// Bytes of text in the file.
+    pub(crate) fn len(&self) -> usize {
+        self.data.len()
+    }
+
     /// `None` for a file without any non-blank line.
     pub(crate) fn open(file: &'a str, data: &'a [u8]) -> Option<Self> {
         let mut fields = Vec::new();
