@@ -135,6 +135,58 @@ fn ipin_trials_scores_per_strategy() {
     println!("mean IPIN score: fused {:.2} m, pdr {:.2} m", mean(&fused_all), mean(&IPIN_PDR));
 }
 
+/// Measured mean IPIN score over the 36 walks with another repetition, WiFi alone, each
+/// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.64, 2.79);
+
+/// The IPIN repetitions walk each route three times on two phones, which read the same
+/// APs 5–8 dB apart. With the phones' offsets learned (the map's surveys brought to one
+/// level from where they were taken together, the session's own from its scans), WiFi
+/// alone does better on walks whose map is another phone's or a mix.
+#[test]
+fn ipin_repetitions_wifi_learns_each_phones_offset() {
+    let d = data_or_skip!();
+    let mut all = logs(&d, "ipin2023/logs");
+    all.extend(logs(&d, "ipin2023/more"));
+    assert_eq!(all.len(), 37);
+    let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
+    let (mut on, mut off) = (vec![], vec![]);
+    let mut by_phone: BTreeMap<String, Vec<f64>> = BTreeMap::new();
+    for l in &all {
+        let others: Vec<&Log> = all.iter().filter(|o| trial(o) == trial(l) && o.name != l.name).collect();
+        if others.is_empty() {
+            continue;
+        }
+        let map = loo_map(&others, usize::MAX);
+        let score = |learn: bool| {
+            let mut o = CorrectOptions { strategy: Strategy::Wifi, ..Default::default() };
+            o.wknn.learn_device_offset = learn;
+            let c = correct::correct(&l.session, &l.pdr, Some(&map), &o).unwrap();
+            (evaluate(&c.track, &l.session.checkpoints).unwrap().ipin_score_m.unwrap(), c.wifi_device_offset_db)
+        };
+        let ((a, off_db), (b, _)) = (score(true), score(false));
+        println!("{:<44} {:>14} wifi {a:.2} m (offset {:+.1} dB), without {b:.2} m", l.name, l.session.meta.device.clone().unwrap_or_default(), off_db.unwrap_or(f64::NAN));
+        on.push(a);
+        off.push(b);
+        by_phone.entry(l.session.meta.device.clone().unwrap_or_default()).or_default().extend(off_db);
+    }
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (a, b) = (mean(&on), mean(&off));
+    println!("{} walks: mean IPIN score, wifi with offsets learned {a:.2} m, without {b:.2} m", on.len());
+    assert_eq!(on.len(), 36, "trial 52 has one repetition");
+    // The offset is the phone's, not the walk's: each SM-A520F walk reads above the map's
+    // average phone, each SM-G930F walk below (measured +2.5…+5.0 dB and −6.0…−1.8 dB).
+    let range = |p: &str| {
+        let v = by_phone.iter().find(|(k, _)| k.contains(p)).map(|(_, v)| v.clone()).unwrap_or_default();
+        assert!(v.len() >= 10, "{p}: {} offsets", v.len());
+        (v.iter().copied().fold(f64::INFINITY, f64::min), v.iter().copied().fold(f64::NEG_INFINITY, f64::max))
+    };
+    let (a520, g930) = (range("SM-A520F"), range("SM-G930F"));
+    assert!(a520.0 > g930.1, "SM-A520F {a520:?} dB vs SM-G930F {g930:?} dB");
+    assert!(a < b, "learning the phones' offsets must help: {a:.2} m vs {b:.2} m");
+    assert!(a <= 1.05 * IPIN_REPETITIONS_WIFI.0 && (b - IPIN_REPETITIONS_WIFI.1).abs() < 0.05, "{a:.2} / {b:.2} m, measured {:?}", IPIN_REPETITIONS_WIFI);
+}
+
 /// The SM-A520F trials' cached-provider fixes (UTC ~19 s older) are refused as stale, and
 /// held positions (the same coordinates again at a newer time) as frozen.
 #[test]
@@ -185,7 +237,7 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
 /// sets its fixes' σ (F4 and F8: 10 m and more) and refuses those it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.93), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.09)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.96), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.07)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -276,15 +328,16 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map). Measured (m), site1/F1, site2/F4, site2/F8, seed 1:
-/// plan 2.76 / 3.24 / 1.92, fused 2.35 / 3.26 / 1.96 (pdr 3.06 / 4.11 / 4.21, wifi 2.93 /
-/// 4.14 / 4.09; with the thesis's step detector: plan 3.11 / 3.32 / 1.88, fused 2.50 / 3.33 /
+/// plan 2.76 / 3.24 / 1.92, fused 2.42 / 3.26 / 1.95 (pdr 3.06 / 4.11 / 4.21, wifi 2.96 /
+/// 4.14 / 4.07; the phones' RSSI offsets learned: 2.35 / 3.26 / 1.96 and 2.93 / 4.14 / 4.09
+/// before; with the thesis's step detector: plan 3.11 / 3.32 / 1.88, fused 2.50 / 3.33 /
 /// 1.87; before the `auto` attitude: plan 3.14 / 3.33 / 1.91, fused 2.56 / 3.34 / 1.94). The particle filter's seed matters on a few paths whose cloud splits
 /// between corridors: over seeds 1–5 (thesis detector) fused is 2.25–2.80 / 2.91–3.55 / 1.39–1.96 (before `auto`: 2.30–2.56 / 2.91–3.56 / 1.38–1.96)
 /// (`KROK_PARTICLE_SEEDS=1,2,3,4,5` runs them; 3000 particles spread as much). The ≤ 3 m
 /// target is met by `fused` on F1 and F8 on every seed and MISSED on F4 on four of five
 /// (two short paths start 40° and 63° off in heading, beyond what the walls undo; a wider
 /// heading prior made other paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.35), ("site2/F4", 3.24, 3.26), ("site2/F8", 1.92, 1.96)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.42), ("site2/F4", 3.24, 3.26), ("site2/F8", 1.92, 1.95)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

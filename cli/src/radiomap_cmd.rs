@@ -96,6 +96,6 @@ pub fn correct_with(strategy: correct::Strategy, aids: Aids<'_>, session: &Sessi
     let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
     let c = correct::correct_with(session, &pdr, aids, &opts)?;
     let used = c.gnss.iter().filter(|v| v.used).count();
-    tracing::info!(strategy = %strategy, gnss_used = used, gnss = c.gnss.len(), wifi_fixes = c.wifi.len(), walls = ?c.walls, "corrected");
+    tracing::info!(strategy = %strategy, gnss_used = used, gnss = c.gnss.len(), wifi_fixes = c.wifi.len(), wifi_device_offset_db = ?c.wifi_device_offset_db, walls = ?c.walls, "corrected");
     Ok(c.track)
 }

@@ -17,18 +17,7 @@ async fn a_live_session_replayed_from_an_ipin_log_exports_utc_times() {
     let data = krok_testdata::data_or_skip!();
     let log = krok_testdata::find(&data, LOG);
     let raw = String::from_utf8(krok_testdata::read_plain(&log)).unwrap();
-    // UTC − AppTimestamp of the GNSS lines (median: some phones log stale cached fixes).
-    let mut d: Vec<f64> = raw
-        .lines()
-        .filter(|l| l.starts_with("GNSS;"))
-        .map(|l| {
-            let f: Vec<&str> = l.split(';').collect();
-            f[2].parse::<f64>().unwrap() - f[1].parse::<f64>().unwrap()
-        })
-        .collect();
-    d.sort_by(f64::total_cmp);
-    let posi: f64 = raw.lines().find(|l| l.starts_with("POSI;")).unwrap().split(';').nth(1).unwrap().parse().unwrap();
-    let want = posi + d[d.len() / 2];
+    let want = krok_testdata::ipin_first_checkpoint_utc(&raw).expect("IPIN logs have POSI and GNSS lines");
 
     let dir = std::env::temp_dir().join(format!("krok-live-exports-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);

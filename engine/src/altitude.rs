@@ -48,13 +48,15 @@ pub fn start_altitude(session: &Session, track: &Track, given: Option<f64>) -> O
     if track.anchor.is_none() {
         return None;
     }
-    let verdicts = gnss_gate::static_gates(&session.gnss, &TrackFrame::of(track), (first.t, last.t), &GnssGates::default());
+    // Only the first minute's fixes are gated (a gate looks back, never ahead: their
+    // verdicts are those the whole log would give them).
+    let window = &session.gnss[..session.gnss.partition_point(|f| f.t <= first.t + GNSS_WINDOW_S)];
+    let verdicts = gnss_gate::static_gates(window, &TrackFrame::of(track), (first.t, last.t), &GnssGates::default());
     let up0 = first.up_m;
-    let mut alts: Vec<f64> = session
-        .gnss
+    let mut alts: Vec<f64> = window
         .iter()
         .zip(&verdicts)
-        .filter(|(f, v)| v.used && f.t <= first.t + GNSS_WINDOW_S)
+        .filter(|(_, v)| v.used)
         .filter_map(|(f, _)| {
             let alt = f.alt_m.filter(|a| a.is_finite() && *a != 0.0)?;
             // Back to the start's level by the barometer's change since it.

@@ -21,6 +21,17 @@ fn file(name: &str, data: Vec<u8>) -> LogFile<'static> {
     LogFile { name: name.into(), data: data.into() }
 }
 
+/// Every file of `dir`, named `as_dir/NAME`, in name order.
+fn folder(dir: &Path, as_dir: &str) -> Vec<LogFile<'static>> {
+    let mut files: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| file(&format!("{as_dir}/{}", e.file_name().to_string_lossy()), std::fs::read(e.path()).unwrap()))
+        .collect();
+    files.sort_by(|a, b| a.name.cmp(&b.name));
+    files
+}
+
 fn text(path: &Path) -> String {
     String::from_utf8(krok_testdata::read_plain(path)).unwrap()
 }
@@ -136,28 +147,13 @@ fn export(what: &str, track: &Track, first_utc: Option<f64>) {
     m.write_all(format!("{line}\n").as_bytes()).unwrap();
 }
 
-/// Median of `UTC_s − AppTimestamp` over a GetSensorData file's GNSS lines (fields 2 and 3).
-fn ipin_offset(log: &str) -> f64 {
-    let mut d: Vec<f64> = log
-        .lines()
-        .filter(|l| l.starts_with("GNSS;"))
-        .map(|l| {
-            let f: Vec<&str> = l.split(';').collect();
-            f[2].parse::<f64>().unwrap() - f[1].parse::<f64>().unwrap()
-        })
-        .collect();
-    d.sort_by(f64::total_cmp);
-    d[d.len() / 2]
-}
-
 #[test]
 fn ipin_tracks_carry_the_utc_of_their_gnss_lines() {
     let data = krok_testdata::data_or_skip!();
     for log in krok_testdata::logs_under(&data, "ipin2023/logs").iter().take(2) {
         let raw = text(log);
-        // The track starts at the first POSI line, at its AppTimestamp.
-        let posi: f64 = raw.lines().find(|l| l.starts_with("POSI;")).unwrap().split(';').nth(1).unwrap().parse().unwrap();
-        let want = posi + ipin_offset(&raw);
+        // The track starts at the first POSI line.
+        let want = krok_testdata::ipin_first_checkpoint_utc(&raw).expect("IPIN logs have POSI and GNSS lines");
         let s = session(vec![file(&log.display().to_string(), raw.into_bytes())]);
         let t = track(&s, &TrackOptions::default());
         let what = log.file_name().unwrap().to_string_lossy().into_owned();
@@ -204,11 +200,7 @@ fn msft_tracks_are_timed_by_their_unix_ms() {
 fn humolire_tracks_map_through_the_start_time_header() {
     let data = krok_testdata::data_or_skip!();
     let dir = data.join("humolire/data/imus/1/forward");
-    let mut files = Vec::new();
-    for e in std::fs::read_dir(&dir).unwrap().flatten() {
-        files.push(file(&format!("imus/1/forward/{}", e.file_name().to_string_lossy()), std::fs::read(e.path()).unwrap()));
-    }
-    files.sort_by(|a, b| a.name.cmp(&b.name));
+    let files = folder(&dir, "imus/1/forward");
     let props = std::fs::read_to_string(dir.join("record.properties")).unwrap();
     let start: f64 = props.lines().find_map(|l| l.strip_prefix("StartTime=")).unwrap().trim().parse().unwrap();
     let s = session(files);
@@ -220,11 +212,7 @@ fn humolire_tracks_map_through_the_start_time_header() {
 fn oxford_recordings_have_no_track_to_export() {
     let data = krok_testdata::data_or_skip!();
     let dir = data.join("Oxford-step-counter-DataSet/optimisation/data/Pixel_Jamie_Hard_InHand_3");
-    let mut files = Vec::new();
-    for e in std::fs::read_dir(&dir).unwrap().flatten() {
-        files.push(file(&format!("rec/{}", e.file_name().to_string_lossy()), std::fs::read(e.path()).unwrap()));
-    }
-    let s = session(files);
+    let s = session(folder(&dir, "rec"));
     // Accelerometer only: steps but no heading, so no track (and its boot clock has no UTC).
     assert!(matches!(pipeline::track(&s, &TrackOptions::default()), Err(pipeline::PipelineError::NoMotion(_))));
     let t0 = s.accel[0].t;
@@ -253,9 +241,7 @@ fn sensor_logger_exports_are_unix_timed() {
     // The committed fixture is one second of motion, too short to walk: its clock is checked
     // (Sensor Logger's `time` is Unix ns, so its tracks are timed like MSFT's).
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sensorlogger/android");
-    let mut names: Vec<_> = std::fs::read_dir(&dir).unwrap().flatten().map(|e| e.file_name().to_string_lossy().into_owned()).collect();
-    names.sort();
-    let s = session(names.iter().map(|n| file(&format!("android/{n}"), std::fs::read(dir.join(n)).unwrap())).collect());
+    let s = session(folder(&dir, "android"));
     let (t0, _) = s.motion_span().unwrap();
     assert_eq!(krok_engine::clock::Clock::of_session(&s, t0), krok_engine::clock::Clock::Unix);
 }

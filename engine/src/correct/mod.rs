@@ -189,6 +189,9 @@ pub struct Corrected {
     pub floor_stretches_changed: usize,
     /// What the floor plan's walls did (map-matched strategies).
     pub walls: Option<WallStats>,
+    /// The session phone's RSSI offset against the radio map that was removed from its
+    /// scans, dB (`WknnParams::learn_device_offset`; `None`: not learned).
+    pub wifi_device_offset_db: Option<f64>,
 }
 
 /// What a correction may use besides the session: a site's radio map, the floor's plan.
@@ -288,12 +291,17 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     };
     let mut wall_stats = None;
     let mut wifi: Vec<WifiFix> = Vec::new();
+    let mut device_offset_db = None;
     if let Some(m) = map.filter(|_| s.uses_wifi()) {
-        let loc = wknn::Locator::new(m, &frame, opts.wknn);
+        let mut loc = wknn::Locator::new(m, &frame, opts.wknn);
         if loc.placed() == 0 {
             tracing::warn!("no radio-map fingerprint can be placed in this track's frame");
         }
-        wifi = src.wifi.iter().filter(|w| w.t >= span.0 && w.t <= span.1).filter_map(|w| loc.locate(w, pdr.floor_at(w.t))).collect();
+        let scans: Vec<&WifiScan> = src.wifi.iter().filter(|w| w.t >= span.0 && w.t <= span.1).collect();
+        if opts.wknn.learn_device_offset {
+            device_offset_db = loc.learn_device_offset(&scans, |t| pdr.floor_at(t));
+        }
+        wifi = scans.iter().filter_map(|w| loc.locate(w, pdr.floor_at(w.t))).collect();
     }
 
     let mut alternative = None;
@@ -359,8 +367,18 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     }
     let votes: Vec<(f64, i32, f64)> = wifi.iter().filter_map(|w| w.floor.map(|f| (w.t, f, w.floor_confidence))).collect();
     let floor_stretches_changed = if s.uses_wifi() && !s.reads_checkpoints() { floors::apply_wifi_votes(&mut points, &votes, &opts.floors) } else { 0 };
-    tracing::debug!(strategy = %s, gnss_used = gnss.iter().filter(|v| v.used).count(), wifi_fixes = wifi.len(), "corrected");
-    Ok(Corrected { strategy: s, track: Track { points, ..pdr.clone() }, alternative, gnss, wifi, estimates, floor_stretches_changed, walls: wall_stats })
+    tracing::debug!(strategy = %s, gnss_used = gnss.iter().filter(|v| v.used).count(), wifi_fixes = wifi.len(), wifi_device_offset_db = ?device_offset_db, "corrected");
+    Ok(Corrected {
+        strategy: s,
+        track: Track { points, ..pdr.clone() },
+        alternative,
+        gnss,
+        wifi,
+        estimates,
+        floor_stretches_changed,
+        walls: wall_stats,
+        wifi_device_offset_db: device_offset_db,
+    })
 }
 
 /// Step-length calibration from a session's checkpoints (for the walker profile): runs of

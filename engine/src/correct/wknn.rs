@@ -33,11 +33,24 @@ pub struct WknnParams {
     /// Fixes whose expected error (the map's [`ErrorModel`] at their signal distance) is
     /// over this give no fix, metres RMS.
     pub max_error_m: f64,
+    /// Learn the session's phone's RSSI offset against the map from its own scans (the
+    /// median difference to the nearest fingerprints over shared APs) and remove it before
+    /// comparing: the IPIN 2023 phones differ by 5–8 dB on the same route.
+    pub learn_device_offset: bool,
 }
 
 impl Default for WknnParams {
     fn default() -> Self {
-        WknnParams { k: 4, missing_rssi_dbm: -100.0, min_shared: 3, base_sd_m: 6.0, offset_invariant: false, max_distance_db: 14.0, max_error_m: 20.0 }
+        WknnParams {
+            k: 4,
+            missing_rssi_dbm: -100.0,
+            min_shared: 3,
+            base_sd_m: 6.0,
+            offset_invariant: false,
+            max_distance_db: 14.0,
+            max_error_m: 20.0,
+            learn_device_offset: true,
+        }
     }
 }
 
@@ -71,6 +84,11 @@ pub struct Locator<'a> {
     params: WknnParams,
     floors: Vec<i32>,
     errors: Option<ErrorModel>,
+    /// What the session's phone reads above the map's, dB (subtracted from its scans).
+    device_offset_db: f64,
+    /// Fingerprint index → what its survey's phone reads above the map's average phone,
+    /// dB (subtracted from its RSSI; see [`survey_offsets`]).
+    fp_offset_db: Vec<f64>,
 }
 
 /// The k nearest fingerprints of one scan, combined.
@@ -82,6 +100,8 @@ struct Knn {
     floor: Option<i32>,
     floor_confidence: f64,
     best_distance_db: f64,
+    /// Index of the nearest fingerprint.
+    nearest: usize,
 }
 
 /// How far the map's own fixes fall from where their fingerprints were taken, by signal
@@ -139,7 +159,7 @@ impl<'a> Locator<'a> {
     }
 
     pub(super) fn without_model(map: &'a RadioMap, frame: &TrackFrame, params: WknnParams) -> Self {
-        let pos = map.fingerprints.iter().map(|f| frame.place(&f.pos)).collect();
+        let pos: Vec<Option<(f64, f64)>> = map.fingerprints.iter().map(|f| frame.place(&f.pos)).collect();
         let mut heard_by: HashMap<&str, Vec<usize>> = HashMap::new();
         for (i, f) in map.fingerprints.iter().enumerate() {
             for b in f.rssi.keys() {
@@ -148,7 +168,7 @@ impl<'a> Locator<'a> {
         }
         let mut names: HashMap<&str, usize> = HashMap::new();
         let n = map.fingerprints.len();
-        let group = map
+        let group: Vec<usize> = map
             .fingerprints
             .iter()
             .enumerate()
@@ -160,7 +180,8 @@ impl<'a> Locator<'a> {
                 None => i,
             })
             .collect();
-        Locator { map, pos, heard_by, group, params, floors: map.floors(), errors: None }
+        let fp_offset_db = if params.learn_device_offset { survey_offsets(map, &pos, &group) } else { vec![0.0; n] };
+        Locator { map, pos, heard_by, group, params, floors: map.floors(), errors: None, device_offset_db: 0.0, fp_offset_db }
     }
 
     /// How many fingerprints could be placed in the frame.
@@ -185,13 +206,17 @@ impl<'a> Locator<'a> {
         ErrorModel::fit(v)
     }
 
-    fn distance(&self, q: &BTreeMap<String, f64>, fp: &BTreeMap<String, f64>) -> (f64, usize) {
+    /// Signal distance between a scan and fingerprint `i`, and how many APs they share.
+    fn distance(&self, q: &BTreeMap<String, f64>, i: usize) -> (f64, usize) {
+        let fp = &self.map.fingerprints[i].rssi;
         let miss = self.params.missing_rssi_dbm;
+        // The scan's phone and the fingerprint's both brought to the map's average phone.
+        let dev = self.device_offset_db - self.fp_offset_db[i];
         let offset = if self.params.offset_invariant {
             let (mut s, mut c) = (0.0, 0usize);
             for (b, &r) in q {
                 if let Some(&f) = fp.get(b) {
-                    s += r - f;
+                    s += r - dev - f;
                     c += 1;
                 }
             }
@@ -208,20 +233,51 @@ impl<'a> Locator<'a> {
             let d = match fp.get(b) {
                 Some(&f) => {
                     shared += 1;
-                    r - f - offset
+                    r - dev - f - offset
                 }
-                None => r - miss,
+                None => r - dev - miss,
             };
             sum += d * d;
             n += 1;
         }
         for (b, &f) in fp {
             if !q.contains_key(b) {
+                let f = f - self.fp_offset_db[i];
                 sum += (f - miss) * (f - miss);
                 n += 1;
             }
         }
         (if n > 0 { (sum / n as f64).sqrt() } else { f64::INFINITY }, shared)
+    }
+
+    /// The session phone's RSSI offset against the map, learned from its scans (`floor_of`:
+    /// the barometer's floor at a time) and kept for [`Locator::locate`]: the median of
+    /// scan − nearest fingerprint over their shared APs, twice (the second pass compares
+    /// with the first's offset removed, so the nearest fingerprints are the right ones
+    /// more often). `None`, and no offset, with fewer than [`OFFSET_MIN_SCANS`] located scans.
+    pub fn learn_device_offset(&mut self, scans: &[&WifiScan], floor_of: impl Fn(f64) -> Option<i32>) -> Option<f64> {
+        self.device_offset_db = 0.0;
+        let mut found = None;
+        for _ in 0..2 {
+            let (mut diffs, mut located) = (Vec::new(), 0usize);
+            for scan in scans {
+                let q = scan_vector(scan, &self.map.filter);
+                let Some(k) = self.knn(&q, floor_of(scan.t), None) else { continue };
+                located += 1;
+                let fp = &self.map.fingerprints[k.nearest].rssi;
+                let off = self.fp_offset_db[k.nearest];
+                diffs.extend(q.iter().filter_map(|(b, r)| fp.get(b).map(|f| r - (f - off))));
+            }
+            if located < OFFSET_MIN_SCANS || diffs.is_empty() {
+                self.device_offset_db = 0.0;
+                return None;
+            }
+            let mid = diffs.len() / 2;
+            let m = *diffs.select_nth_unstable_by(mid, f64::total_cmp).1;
+            self.device_offset_db = m;
+            found = Some(m);
+        }
+        found
     }
 
     /// Position (and floor) of one scan; `None` when too few APs match. With a floor hint
@@ -273,7 +329,7 @@ impl<'a> Locator<'a> {
             .filter(|&i| self.pos[i].is_some() && Some(self.group[i]) != leave_out)
             .filter(|&i| hint.is_none() || self.map.fingerprints[i].floor == hint)
             .filter_map(|i| {
-                let (d, shared) = self.distance(q, &self.map.fingerprints[i].rssi);
+                let (d, shared) = self.distance(q, i);
                 (shared >= self.params.min_shared).then_some((d, i))
             })
             .collect();
@@ -302,9 +358,78 @@ impl<'a> Locator<'a> {
             }
         }
         let (floor, floor_confidence) = votes.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or((None, 0.0), |(f, c)| (Some(f), c));
-        Some(Knn { east_m: e, north_m: n, var, floor, floor_confidence, best_distance_db: nn[0].0 })
+        Some(Knn { east_m: e, north_m: n, var, floor, floor_confidence, best_distance_db: nn[0].0, nearest: nn[0].1 })
     }
 }
+
+/// Fingerprints of two surveys this close (same floor) were taken at one spot, metres.
+const COLOCATED_M: f64 = 2.0;
+/// Shared-AP differences two surveys need before their offset is trusted.
+const MIN_PAIR_DIFFS: usize = 30;
+
+/// Per fingerprint, its survey's RSSI offset against the map's average survey, dB: for
+/// every two surveys with fingerprints taken at one spot (same floor, within
+/// [`COLOCATED_M`]), the median RSSI difference over their shared APs; the surveys'
+/// offsets are the least-squares fit of those pairwise medians (weighted by how many
+/// differences each has), mean zero. Surveys with no co-located partner get 0.
+fn survey_offsets(map: &RadioMap, pos: &[Option<(f64, f64)>], group: &[usize]) -> Vec<f64> {
+    let n = map.fingerprints.len();
+    let mut order: Vec<usize> = (0..n).filter(|&i| pos[i].is_some()).collect();
+    order.sort_by(|&a, &b| pos[a].map_or(0.0, |p| p.0).total_cmp(&pos[b].map_or(0.0, |p| p.0)));
+    // (group a, group b) with a < b → differences a − b.
+    let mut diffs: BTreeMap<(usize, usize), Vec<f64>> = BTreeMap::new();
+    for (k, &i) in order.iter().enumerate() {
+        let Some((ei, ni)) = pos[i] else { continue };
+        for &j in &order[k + 1..] {
+            let Some((ej, nj)) = pos[j] else { continue };
+            if ej - ei > COLOCATED_M {
+                break;
+            }
+            let (fi, fj) = (&map.fingerprints[i], &map.fingerprints[j]);
+            if group[i] == group[j] || fi.floor != fj.floor || (ei - ej).hypot(ni - nj) > COLOCATED_M {
+                continue;
+            }
+            let (a, b, fa, fb) = if group[i] < group[j] { (group[i], group[j], fi, fj) } else { (group[j], group[i], fj, fi) };
+            let d = diffs.entry((a, b)).or_default();
+            d.extend(fa.rssi.iter().filter_map(|(bssid, ra)| fb.rssi.get(bssid).map(|rb| ra - rb)));
+        }
+    }
+    let pairs: Vec<(usize, usize, f64, f64)> = diffs
+        .into_iter()
+        .filter(|(_, d)| d.len() >= MIN_PAIR_DIFFS)
+        .map(|((a, b), mut d)| {
+            let mid = d.len() / 2;
+            let m = *d.select_nth_unstable_by(mid, f64::total_cmp).1;
+            (a, b, m, d.len() as f64)
+        })
+        .collect();
+    let mut off: BTreeMap<usize, f64> = pairs.iter().flat_map(|p| [(p.0, 0.0), (p.1, 0.0)]).collect();
+    // Gauss–Seidel on o_a − o_b ≈ m_ab (the surveys' graph is small; it converges in a few).
+    for _ in 0..50 {
+        for g in off.keys().copied().collect::<Vec<_>>() {
+            let (mut num, mut den) = (0.0, 0.0);
+            for &(a, b, m, w) in &pairs {
+                if a == g {
+                    num += w * (m + off[&b]);
+                    den += w;
+                } else if b == g {
+                    num += w * (off[&a] - m);
+                    den += w;
+                }
+            }
+            if den > 0.0 {
+                off.insert(g, num / den);
+            }
+        }
+    }
+    // Mean zero over the fingerprints that have an offset (the map's average phone).
+    let with: Vec<f64> = (0..n).filter_map(|i| off.get(&group[i]).copied()).collect();
+    let mean = if with.is_empty() { 0.0 } else { with.iter().sum::<f64>() / with.len() as f64 };
+    (0..n).map(|i| off.get(&group[i]).map_or(0.0, |o| o - mean)).collect()
+}
+
+/// Scans a session needs before its phone's offset is learned (fewer say little).
+pub const OFFSET_MIN_SCANS: usize = 10;
 
 /// No WiFi fix is taken as better than this per axis, metres.
 const MIN_SD_M: f64 = 1.0;
@@ -320,6 +445,55 @@ mod tests {
             t: 0.0,
             readings: rs.iter().map(|(b, r)| WifiReading { bssid: b.to_string(), ssid: String::new(), rssi_dbm: *r, frequency_mhz: None, age_s: None }).collect(),
         }
+    }
+
+    #[test]
+    fn phones_reading_apart_are_brought_to_one_level() {
+        // Eight APs around a 30 m square; RSSI = −40 − 25·log10(d) + the phone's offset.
+        let aps = [(0.0, 0.0), (30.0, 0.0), (0.0, 30.0), (30.0, 30.0), (15.0, -5.0), (-5.0, 15.0), (35.0, 15.0), (15.0, 35.0)];
+        let rss = |x: f64, y: f64, dev: f64| -> Vec<(String, f64)> {
+            aps.iter().enumerate().map(|(i, (ax, ay))| (format!("ap{i}"), dev - 40.0 - 25.0 * ((x - ax).hypot(y - ay).max(1.0)).log10())).collect()
+        };
+        let scan_of = |v: Vec<(String, f64)>, t: f64| WifiScan {
+            t,
+            readings: v.into_iter().map(|(b, r)| WifiReading { bssid: b, ssid: String::new(), rssi_dbm: r, frequency_mhz: None, age_s: None }).collect(),
+        };
+        // Two surveys of the floor, phone B reading 6 dB above phone A, a metre apart.
+        let mut map = RadioMap::new(None);
+        for i in 0..=6 {
+            for j in 0..=6 {
+                let (x, y) = (5.0 * i as f64, 5.0 * j as f64);
+                map.add_survey_point(CheckpointPos::Local { east_m: x, north_m: y }, Some(0), &scan_of(rss(x, y, 0.0), 0.0), Some("a".into()));
+                map.add_survey_point(CheckpointPos::Local { east_m: x + 1.0, north_m: y }, Some(0), &scan_of(rss(x + 1.0, y, 6.0), 0.0), Some("b".into()));
+            }
+        }
+        let tr = Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) };
+        let frame = TrackFrame::of(&tr);
+        let loc = Locator::without_model(&map, &frame, WknnParams::default());
+        // Survey offsets against their average: A −3 dB, B +3 dB.
+        for (f, o) in map.fingerprints.iter().zip(&loc.fp_offset_db) {
+            let want = if f.source.as_deref() == Some("a") { -3.0 } else { 3.0 };
+            assert!((o - want).abs() < 0.3, "{:?}: {o}", f.source);
+        }
+        // A third phone reading 5 dB below A walks the floor: 8 dB below the map's average.
+        let walk: Vec<(f64, f64)> = (0..30).map(|k| (2.0 + 0.9 * k as f64, 3.0 + 0.8 * k as f64)).collect();
+        let scans: Vec<WifiScan> = walk.iter().enumerate().map(|(k, &(x, y))| scan_of(rss(x, y, -5.0), k as f64)).collect();
+        let refs: Vec<&WifiScan> = scans.iter().collect();
+        let mut learned = Locator::without_model(&map, &frame, WknnParams::default());
+        let off = learned.learn_device_offset(&refs, |_| None).expect("30 scans");
+        assert!((off + 8.0).abs() < 0.5, "learned {off} dB");
+        let plain = Locator::without_model(&map, &frame, WknnParams { learn_device_offset: false, ..WknnParams::default() });
+        let err = |l: &Locator<'_>| {
+            let e: Vec<f64> = scans.iter().zip(&walk).filter_map(|(s, (x, y))| l.locate(s, None).map(|f| (f.east_m - x).hypot(f.north_m - y))).collect();
+            e.iter().sum::<f64>() / e.len() as f64
+        };
+        let (with, without) = (err(&learned), err(&plain));
+        // Measured 0.79 m against 0.99 m.
+        assert!(with < 0.9 * without, "mean error {with:.2} m learned, {without:.2} m not");
+        // Too few scans: nothing learned, no offset applied.
+        let mut few = Locator::without_model(&map, &frame, WknnParams::default());
+        assert_eq!(few.learn_device_offset(&refs[..OFFSET_MIN_SCANS - 1], |_| None), None);
+        assert_eq!(few.device_offset_db, 0.0);
     }
 
     #[test]

@@ -214,10 +214,8 @@ pub fn gait_windows(z: &[f64], t0: f64, fs: f64, p: &PeriodSearch) -> Vec<GaitWi
         let (step_s, periodicity) = found.unwrap_or((f64::NAN, 0.0));
         out.push(GaitWindow { t: t0 + (i as f64 + n as f64 / 2.0) / fs, step_s, periodicity, rms });
         i += hop;
-        if i + n <= z.len() {
-            if let Some(acf) = &mut acf {
-                acf.advance(hop);
-            }
+        if let (true, Some(acf)) = (i + n <= z.len(), &mut acf) {
+            acf.advance(hop);
         }
     }
     out

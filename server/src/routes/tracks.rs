@@ -132,6 +132,11 @@ pub struct Report {
     /// otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub walls: Option<WallsUsed>,
+    /// WiFi strategies: how many dB the session's phone reads above the radio map's
+    /// average phone, learned from its scans and removed before matching them. Absent when
+    /// not learned (no map, too few scans located).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wifi_device_offset_db: Option<f64>,
 }
 
 /// What the floor plan's walls did to a map-matched track.
@@ -164,6 +169,7 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
         diagnostics: to_json(&out.diagnostics),
         gnss_fixes: to_json(&c.gnss),
         walls: c.walls.map(|w| WallsUsed { steps_constrained: w.steps_constrained, steps_through_walls: w.steps_through_walls }),
+        wifi_device_offset_db: c.wifi_device_offset_db,
     }))
 }
 
