@@ -22,6 +22,17 @@ pub struct ServeArgs {
     /// respecting its usage policy). Without it the dashboard needs no internet.
     #[arg(long, env = "KROK_TILE_URL")]
     pub tile_url: Option<String>,
+    /// Longest span of one session, hours: a live batch that would stretch a session further
+    /// is refused (422), an uploaded log's records outside it are skipped and counted.
+    #[arg(long, env = "KROK_MAX_SESSION_SPAN_HOURS", default_value_t = 168.0)]
+    pub max_session_span_hours: f64,
+    /// Failed authentications (unknown or expired keys, unknown push tokens) a client address
+    /// may make in a row before it is answered 429; 0 turns the limit off.
+    #[arg(long, env = "KROK_AUTH_FAIL_BURST", default_value_t = 20)]
+    pub auth_fail_burst: u32,
+    /// Failed authentications a second an address earns back after the burst.
+    #[arg(long, env = "KROK_AUTH_FAIL_PER_S", default_value_t = 1.0)]
+    pub auth_fail_per_s: f64,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -41,6 +52,10 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         spool_dir: None,
         demo: a.demo,
         tile_url: a.tile_url.clone().filter(|u| !u.is_empty()),
+        max_session_span_s: a.max_session_span_hours * 3600.0,
+        auth_fail_burst: a.auth_fail_burst,
+        auth_fail_per_s: a.auth_fail_per_s,
+        ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;
     rt.block_on(krok_server::serve(config))?;

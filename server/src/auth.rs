@@ -40,22 +40,54 @@ fn bearer(parts: &Parts) -> Result<&str, ApiError> {
     Ok(key.trim())
 }
 
+/// The client's address (from the connection), where the server knows it.
+pub fn client_ip(parts: &Parts) -> Option<std::net::IpAddr> {
+    parts.extensions.get::<axum::extract::ConnectInfo<std::net::SocketAddr>>().map(|c| c.0.ip())
+}
+
+/// The client's address as an extractor (never fails).
+#[derive(Debug, Clone, Copy)]
+pub struct ClientIp(pub Option<std::net::IpAddr>);
+
+impl<S: Send + Sync> FromRequestParts<S> for ClientIp {
+    type Rejection = std::convert::Infallible;
+
+    async fn from_request_parts(parts: &mut Parts, _: &S) -> Result<Self, Self::Rejection> {
+        Ok(ClientIp(client_ip(parts)))
+    }
+}
+
 impl FromRequestParts<AppState> for Auth {
     type Rejection = ApiError;
 
     async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
         let key = bearer(parts)?;
         let hash = hash_key(key);
+        let now = crate::model::now_ms();
+        let ip = client_ip(parts);
         if let Some(g) = state.key_cache.get(&hash) {
+            if g.expired(now) {
+                state.auth_limiter.failed(ip);
+                return Err(ApiError::Unauthorized("the API key has expired".into()));
+            }
             return Ok(Auth(g));
         }
+        // An address that keeps failing waits before its next guess costs a database read.
+        state.auth_limiter.check(ip).map_err(ApiError::too_many_failures)?;
         let found = state.store.key_by_hash(&hash).await.map_err(ApiError::from)?;
         match found {
             Some((grant, stored)) if bool::from(stored.ct_eq(&hash)) => {
+                if grant.expired(now) {
+                    state.auth_limiter.failed(ip);
+                    return Err(ApiError::Unauthorized("the API key has expired".into()));
+                }
                 state.key_cache.put(hash, grant.clone());
                 Ok(Auth(grant))
             }
-            _ => Err(ApiError::Unauthorized("unknown API key".into())),
+            _ => {
+                state.auth_limiter.failed(ip);
+                Err(ApiError::Unauthorized("unknown API key".into()))
+            }
         }
     }
 }

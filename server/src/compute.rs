@@ -28,6 +28,7 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
         Source::None => return Err(ApiError::Conflict("the session has no data yet: upload a log or post batches".into())),
         Source::Upload => {
             let log = state.store.get_log(&rec.id).await?.ok_or_else(|| ApiError::Internal(format!("session {} lost its log", rec.id)))?;
+            let max_span_s = state.max_span_s;
             blocking(move || -> Result<Session, ApiError> {
                 let mut raw = Vec::with_capacity(log.size.max(0) as usize);
                 flate2::read::GzDecoder::new(&log.gz[..])
@@ -36,8 +37,12 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
                 // The track needs no uncalibrated copies; WiFi is kept for the correction
                 // strategies.
                 let opts = IngestOptions { format: log.format.parse().ok(), strict: false, skip_uncalibrated: true, skip_radio: false, skip_orientation: false };
-                let ing = ingest::ingest(LogInput::single(log.name, raw), &opts)
+                let mut ing = ingest::ingest(LogInput::single(log.name.clone(), raw), &opts)
                     .map_err(|e| ApiError::Internal(format!("stored log no longer parses: {e}")))?;
+                // The same records as at upload are skipped (a log stored before this check
+                // existed is healed by it).
+                crate::times::drop_implausible(&mut ing.session, None, &log.name, false, crate::times::now_s(), max_span_s)
+                    .map_err(|e| ApiError::Internal(format!("stored log: {e}")))?;
                 Ok(ing.session)
             })
             .await??

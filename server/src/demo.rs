@@ -51,7 +51,10 @@ async fn seed_store(store: &dyn Store) -> Result<Demo, DemoError> {
         None => store.create_tenant(TENANT).await?,
     };
     let key = auth::generate_key("krok");
-    store.create_key(&tenant.id, false, Some("krok serve --demo"), &auth::hash_key(&key)).await?;
+    let hash = auth::hash_key(&key);
+    store
+        .create_key(crate::model::NewKeyRec { tenant_id: &tenant.id, admin: false, label: Some("krok serve --demo"), hash: &hash, expires_ms: None, bootstrap: false })
+        .await?;
     let filter = SessionFilter { device: Some(DEVICE.into()), from_ms: None, to_ms: None, after_seq: 0, limit: 1 };
     if let Some(s) = store.list_sessions(&tenant.id, &filter).await?.0.into_iter().next() {
         return Ok(Demo { key, session_id: s.id, tenant_id: tenant.id, created: false });

@@ -45,6 +45,9 @@ pub enum ApiError {
     PayloadTooLarge(String),
     #[error("{0}")]
     UnsupportedMediaType(String),
+    /// Too many failed authentications from this address; retry after the seconds given.
+    #[error("{detail}")]
+    TooManyRequests { detail: String, retry_after_s: u64 },
     #[error("{detail}")]
     Unprocessable { detail: String, field: Option<String>, file: Option<String>, line: Option<u64> },
     #[error("internal error: {0}")]
@@ -61,6 +64,12 @@ impl ApiError {
     pub fn invalid_field(field: impl Into<String>, detail: impl Into<String>) -> Self {
         ApiError::Unprocessable { detail: detail.into(), field: Some(field.into()), file: None, line: None }
     }
+    pub fn too_many_failures(retry_after_s: u64) -> Self {
+        ApiError::TooManyRequests {
+            detail: format!("too many failed authentications from this address; retry in {retry_after_s} s"),
+            retry_after_s,
+        }
+    }
     pub fn not_found(what: &str) -> Self {
         ApiError::NotFound(format!("no {what} with that id"))
     }
@@ -76,6 +85,7 @@ impl ApiError {
             ApiError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -120,7 +130,11 @@ impl IntoResponse for ApiError {
         if let ApiError::Internal(e) = &self {
             tracing::error!(error = %e, "request failed");
         }
-        self.problem().into_response()
+        let mut resp = self.problem().into_response();
+        if let ApiError::TooManyRequests { retry_after_s, .. } = &self {
+            resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
+        }
+        resp
     }
 }
 
@@ -132,6 +146,7 @@ impl From<crate::store::StoreError> for ApiError {
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Db(e) => ApiError::Internal(e.to_string()),
             StoreError::Migrate(e) => ApiError::Internal(e.to_string()),
+            e @ StoreError::SpanTooLong { .. } => ApiError::unprocessable(e.to_string()),
         }
     }
 }

@@ -14,9 +14,11 @@ pub mod jobs;
 pub mod metrics;
 pub mod model;
 pub mod push;
+pub mod ratelimit;
 pub mod routes;
 pub mod state;
 pub mod store;
+pub mod times;
 
 pub use routes::{app, openapi};
 pub use state::AppState;
@@ -46,6 +48,14 @@ pub struct Config {
     /// A slippy-map tile URL template (`https://…/{z}/{x}/{y}.png`) the dashboard draws under
     /// tracks that have a geodetic anchor; `None`: a metric grid only (works offline).
     pub tile_url: Option<String>,
+    /// Longest span of one session's times, seconds: a batch that would stretch a live
+    /// session further is refused, a log's records outside it are skipped (default a week).
+    pub max_session_span_s: f64,
+    /// Failed authentications (unknown or expired keys and push tokens) one client address
+    /// may make in a row before it gets 429; 0 turns the limit off.
+    pub auth_fail_burst: u32,
+    /// Failed authentications a second an address earns back.
+    pub auth_fail_per_s: f64,
 }
 
 impl Default for Config {
@@ -58,6 +68,9 @@ impl Default for Config {
             spool_dir: None,
             demo: false,
             tile_url: None,
+            max_session_span_s: times::DEFAULT_MAX_SPAN_S,
+            auth_fail_burst: 20,
+            auth_fail_per_s: 1.0,
         }
     }
 }
@@ -96,16 +109,31 @@ impl Running {
     }
 }
 
-/// Make sure an admin key exists: the configured one, or a generated one (returned).
+/// Make sure an admin key exists: the configured one, or a generated one (returned). A
+/// configured key retires every other bootstrap key (the previous `KROK_ADMIN_KEY` or the
+/// generated one); keys made through the API stay.
 async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Option<String>, StoreError> {
     let tenant = match store.tenant_by_name(ADMIN_TENANT).await? {
         Some(t) => t,
         None => store.create_tenant(ADMIN_TENANT).await?,
     };
+    let new_key = |hash: &[u8], label: &'static str| {
+        let hash = hash.to_vec();
+        let tenant_id = tenant.id.clone();
+        async move {
+            store
+                .create_key(model::NewKeyRec { tenant_id: &tenant_id, admin: true, label: Some(label), hash: &hash, expires_ms: None, bootstrap: true })
+                .await
+        }
+    };
     if let Some(k) = admin_key {
         let h = auth::hash_key(k);
         if store.key_by_hash(&h).await?.is_none() {
-            store.create_key(&tenant.id, true, Some("KROK_ADMIN_KEY"), &h).await?;
+            new_key(&h, "KROK_ADMIN_KEY").await?;
+        }
+        let retired = store.retire_bootstrap_keys(&h).await?;
+        if retired > 0 {
+            tracing::info!(retired, "KROK_ADMIN_KEY changed: the previous bootstrap admin key no longer works");
         }
         return Ok(None);
     }
@@ -113,12 +141,15 @@ async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Optio
         return Ok(None);
     }
     let k = auth::generate_key("krok");
-    store.create_key(&tenant.id, true, Some("generated at first start"), &auth::hash_key(&k)).await?;
+    new_key(&auth::hash_key(&k), "generated at first start").await?;
     Ok(Some(k))
 }
 
 /// Open the database, migrate, bind and serve in the background.
 pub async fn start(config: Config) -> Result<Running, ServerError> {
+    if !(config.max_session_span_s.is_finite() && config.max_session_span_s > 0.0) {
+        return Err(ServerError::Config("the maximum session span must be a positive number of seconds".into()));
+    }
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
     }
@@ -133,6 +164,8 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         metrics: Arc::default(),
         spool_dir: config.spool_dir.clone().unwrap_or_else(std::env::temp_dir),
         upload_limit: config.upload_limit,
+        max_span_s: config.max_session_span_s,
+        auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),
         tile_url: config.tile_url.as_deref().map(Arc::from),
         closing,
@@ -145,7 +178,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
     let task = tokio::spawn(async move {
-        axum::serve(listener, router)
+        axum::serve(listener, router.into_make_service_with_connect_info::<SocketAddr>())
             .with_graceful_shutdown(async move {
                 let _ = rx.await;
                 // End the open event streams, or graceful shutdown would wait for them.

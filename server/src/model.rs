@@ -18,6 +18,27 @@ pub struct NewKey {
     pub admin: bool,
     pub key: String,
     pub created_at: String,
+    /// When the key stops working (RFC 3339); absent: never.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expires_at: Option<String>,
+}
+
+/// An API key as listed (never the key itself: only its hash is stored).
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct KeyInfo {
+    pub id: String,
+    pub tenant_id: String,
+    pub admin: bool,
+    pub label: Option<String>,
+    pub created_at: String,
+    /// When the key stops working (RFC 3339); absent: never.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub expires_at: Option<String>,
+    /// Whether it has expired.
+    pub expired: bool,
+    /// Made at start (`KROK_ADMIN_KEY`, or generated at first start): a new `KROK_ADMIN_KEY`
+    /// retires it.
+    pub bootstrap: bool,
 }
 
 /// What a presented key grants.
@@ -26,6 +47,24 @@ pub struct KeyGrant {
     pub key_id: String,
     pub tenant_id: String,
     pub admin: bool,
+    /// Unix ms after which the key is refused; `None`: never.
+    pub expires_ms: Option<i64>,
+}
+
+impl KeyGrant {
+    pub fn expired(&self, now_ms: i64) -> bool {
+        self.expires_ms.is_some_and(|e| now_ms >= e)
+    }
+}
+
+/// A key to store (its hash).
+pub struct NewKeyRec<'a> {
+    pub tenant_id: &'a str,
+    pub admin: bool,
+    pub label: Option<&'a str>,
+    pub hash: &'a [u8],
+    pub expires_ms: Option<i64>,
+    pub bootstrap: bool,
 }
 
 /// A walker and their step-length profile: `L = (a + b·f) · height_m / 1.75 · calibration.scale`
@@ -190,6 +229,15 @@ pub struct StoredLog {
     pub format: String,
     pub size: i64,
     pub gz: Vec<u8>,
+}
+
+/// A live batch to store.
+pub struct NewBatch<'a> {
+    pub seq: i64,
+    pub body: &'a str,
+    pub steps: i64,
+    /// Earliest and latest record time, session clock; `None` without timed records.
+    pub range: Option<(f64, f64)>,
 }
 
 /// What storing a batch did.

@@ -2,7 +2,7 @@
 //! OsmAnd/Traccar protocol. The per-device token in the URL is the credential (stored as a
 //! hash); it can only push, into sessions of its own device.
 
-use crate::auth::{Auth, generate_key, hash_key};
+use crate::auth::{Auth, ClientIp, generate_key, hash_key};
 use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path, Query};
 use crate::model::{PushGrant, PushToken};
@@ -71,8 +71,16 @@ pub async fn revoke_token(State(st): State<AppState>, Auth(g): Auth, Path(id): P
     Ok(StatusCode::NO_CONTENT)
 }
 
-async fn grant(st: &AppState, token: &str) -> Result<PushGrant, ApiError> {
-    st.store.push_token_by_hash(&hash_key(token)).await?.ok_or_else(|| ApiError::NotFound("unknown or revoked push token".into()))
+/// The push token's grant; unknown tokens count as failed authentications of `ip`.
+async fn grant(st: &AppState, ip: ClientIp, token: &str) -> Result<PushGrant, ApiError> {
+    st.auth_limiter.check(ip.0).map_err(ApiError::too_many_failures)?;
+    match st.store.push_token_by_hash(&hash_key(token)).await? {
+        Some(g) => Ok(g),
+        None => {
+            st.auth_limiter.failed(ip.0);
+            Err(ApiError::NotFound("unknown or revoked push token".into()))
+        }
+    }
 }
 
 /// Sensor Logger's HTTP Push message.
@@ -112,11 +120,17 @@ fn num(v: &serde_json::Map<String, serde_json::Value>, k: &str) -> Option<f64> {
 
 /// Sensor Logger records → a live batch: compass → azimuth, barometer → pressure,
 /// location → GNSS. Raw IMU is not part of the live path and is counted as ignored.
-fn sensorlogger_batch(m: &SensorLoggerMessage) -> (Batch, BTreeMap<String, u64>) {
+/// Records at implausible times (Sensor Logger's are UTC) are refused, naming the record.
+fn sensorlogger_batch(m: &SensorLoggerMessage, now: f64) -> Result<(Batch, BTreeMap<String, u64>), ApiError> {
     let mut b = Batch { seq: m.message_id, ..Default::default() };
     let mut ignored = BTreeMap::new();
-    for r in &m.payload {
+    for (i, r) in m.payload.iter().enumerate() {
         let t = r.time as f64 / 1e9;
+        let used = matches!(r.name.to_ascii_lowercase().as_str(), "compass" | "barometer" | "location");
+        if let Some(why) = used.then(|| crate::times::unix_problem(t, now)).flatten() {
+            let field = format!("payload[{i}].time");
+            return Err(ApiError::invalid_field(field.clone(), format!("{field}: time {why} (UTC epoch nanoseconds expected)")));
+        }
         let v = &r.values;
         let used = match r.name.to_ascii_lowercase().as_str() {
             "compass" => num(v, "magneticBearing").map(|az| b.azimuth.push(LiveAzimuth { t, azimuth_deg: az, pitch_deg: None, roll_deg: None })),
@@ -139,7 +153,7 @@ fn sensorlogger_batch(m: &SensorLoggerMessage) -> (Batch, BTreeMap<String, u64>)
             *ignored.entry(r.name.clone()).or_default() += 1;
         }
     }
-    (b, ignored)
+    Ok((b, ignored))
 }
 
 #[utoipa::path(post, path = "/v1/push/sensorlogger/{token}", tag = "push",
@@ -154,12 +168,12 @@ fn sensorlogger_batch(m: &SensorLoggerMessage) -> (Batch, BTreeMap<String, u64>)
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn sensorlogger(State(st): State<AppState>, Path(token): Path<String>, Json(m): Json<SensorLoggerMessage>) -> Result<Json<PushAck>, ApiError> {
-    let g = grant(&st, &token).await?;
+pub async fn sensorlogger(State(st): State<AppState>, ip: ClientIp, Path(token): Path<String>, Json(m): Json<SensorLoggerMessage>) -> Result<Json<PushAck>, ApiError> {
+    let g = grant(&st, ip, &token).await?;
     if m.session_id.is_empty() || m.session_id.len() > 200 {
         return Err(ApiError::invalid_field("sessionId", "sessionId must be 1–200 characters"));
     }
-    let (batch, ignored) = sensorlogger_batch(&m);
+    let (batch, ignored) = sensorlogger_batch(&m, crate::times::now_s())?;
     let ses = st.store.push_session(&g, &format!("sensorlogger:{}", m.session_id)).await?;
     let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
     Ok(Json(PushAck { session_id: ses.id, batch: ack, ignored }))
@@ -239,6 +253,7 @@ impl OsmandFields {
     ))]
 pub async fn osmand(
     State(st): State<AppState>,
+    ip: ClientIp,
     Path(token): Path<String>,
     Query(q): Query<OsmandFields>,
     body: axum::body::Bytes,
@@ -248,7 +263,7 @@ pub async fn osmand(
     } else {
         serde_urlencoded::from_bytes(&body).map_err(|e| ApiError::bad_request(format!("form body: {e}")))?
     };
-    osmand_fix(&st, &token, form.or(q).required()?).await
+    osmand_fix(&st, ip, &token, form.or(q).required()?).await
 }
 
 /// The same as the POST: OsmAnd's and Traccar's clients may send either.
@@ -261,13 +276,13 @@ pub async fn osmand(
         (status = 409, description = "The session holds an uploaded log", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn osmand_get(State(st): State<AppState>, Path(token): Path<String>, Query(q): Query<OsmandQuery>) -> Result<Json<PushAck>, ApiError> {
-    osmand_fix(&st, &token, q).await
+pub async fn osmand_get(State(st): State<AppState>, ip: ClientIp, Path(token): Path<String>, Query(q): Query<OsmandQuery>) -> Result<Json<PushAck>, ApiError> {
+    osmand_fix(&st, ip, &token, q).await
 }
 
-async fn osmand_fix(st: &AppState, token: &str, q: OsmandQuery) -> Result<Json<PushAck>, ApiError> {
+async fn osmand_fix(st: &AppState, ip: ClientIp, token: &str, q: OsmandQuery) -> Result<Json<PushAck>, ApiError> {
     let st = st.clone();
-    let g = grant(&st, token).await?;
+    let g = grant(&st, ip, token).await?;
     if q.id.is_empty() || q.id.len() > 200 {
         return Err(ApiError::invalid_field("id", "id must be 1–200 characters"));
     }
@@ -276,8 +291,9 @@ async fn osmand_fix(st: &AppState, token: &str, q: OsmandQuery) -> Result<Json<P
         Some(ts) => ts,
         None => crate::model::now_ms() as f64 / 1000.0,
     };
-    if !(0.0..9.0e9).contains(&t) {
-        return Err(ApiError::invalid_field("timestamp", "timestamp must be Unix seconds"));
+    // OsmAnd and Traccar always send Unix time.
+    if let Some(why) = crate::times::unix_problem(t, crate::times::now_s()) {
+        return Err(ApiError::invalid_field("timestamp", format!("timestamp: {why}")));
     }
     let fix = LiveGnss {
         t,

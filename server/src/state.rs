@@ -22,6 +22,10 @@ pub struct AppState {
     /// Where uploads are spooled before parsing.
     pub spool_dir: PathBuf,
     pub upload_limit: u64,
+    /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
+    pub max_span_s: f64,
+    /// Failed authentications per client address.
+    pub auth_limiter: Arc<crate::ratelimit::AuthLimiter>,
     /// Map tiles for the dashboard (`krok serve --tile-url`).
     pub tile_url: Option<Arc<str>>,
     /// Becomes true when the server starts shutting down (long-lived responses end).

@@ -106,8 +106,12 @@ pub async fn upload_log(
     let size = data.len();
     // The report covers the whole log, so nothing is skipped here.
     let opts = IngestOptions { format, strict: q.strict.unwrap_or(false), skip_uncalibrated: false, skip_radio: false, skip_orientation: false };
+    let max_span_s = st.max_span_s;
     let (report, gz, name, place) = blocking(move || -> Result<(ParseReport, Vec<u8>, String, Place), ApiError> {
-        let ing = ingest::ingest(LogInput::single(name.clone(), &data[..]), &opts).map_err(ingest_error)?;
+        let mut ing = ingest::ingest(LogInput::single(name.clone(), &data[..]), &opts).map_err(ingest_error)?;
+        // Records at impossible times are skipped (and counted), as malformed lines are.
+        crate::times::drop_implausible(&mut ing.session, Some(&mut ing.report), &name, opts.strict, crate::times::now_s(), max_span_s)
+            .map_err(ingest_error)?;
         // Where the log says it was recorded (the MSFT header's SiteID and FloorName).
         let place = (ing.session.meta.site.clone(), ing.session.meta.floor_name.clone());
         let report = ing.report;

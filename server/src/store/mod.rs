@@ -16,6 +16,10 @@ pub enum StoreError {
     Db(#[from] sqlx::Error),
     #[error("migrations: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
+    /// A batch would stretch its session over the longest span allowed; the session's
+    /// current range (session clock, seconds) is given.
+    #[error("the batch would make the session span more than {max_span_s} s")]
+    SpanTooLong { lo: f64, hi: f64, max_span_s: f64 },
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
@@ -25,9 +29,15 @@ pub trait Store: Send + Sync + 'static {
     async fn create_tenant(&self, name: &str) -> Result<Tenant>;
     async fn tenant_by_name(&self, name: &str) -> Result<Option<Tenant>>;
     async fn tenant_exists(&self, id: &str) -> Result<bool>;
-    async fn create_key(&self, tenant_id: &str, admin: bool, label: Option<&str>, hash: &[u8]) -> Result<(String, i64)>;
+    async fn create_key(&self, k: NewKeyRec<'_>) -> Result<(String, i64)>;
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>>;
     async fn count_admin_keys(&self) -> Result<i64>;
+    /// Keys of one tenant, or of all (`None`), oldest first.
+    async fn list_keys(&self, tenant_id: Option<&str>) -> Result<Vec<KeyInfo>>;
+    /// Revoke (delete) a key; `tenant_id` limits it to that tenant's keys.
+    async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()>;
+    /// Delete the bootstrap keys other than the one with hash `keep`; how many went.
+    async fn retire_bootstrap_keys(&self, keep: &[u8]) -> Result<u64>;
 
     async fn create_walker(&self, tenant_id: &str, p: &WalkerProfile) -> Result<Walker>;
     async fn get_walker(&self, tenant_id: &str, id: &str) -> Result<Walker>;
@@ -55,8 +65,12 @@ pub trait Store: Send + Sync + 'static {
     /// Store a session's log and parse report; a session has one log and no batches.
     async fn put_log(&self, tenant_id: &str, session_id: &str, log: StoredLog, report_json: &str) -> Result<()>;
     async fn get_log(&self, session_id: &str) -> Result<Option<StoredLog>>;
-    /// Store a live batch; a replayed seq changes nothing.
-    async fn put_batch(&self, tenant_id: &str, session_id: &str, seq: i64, body: &str, steps: i64) -> Result<BatchOutcome>;
+    /// Store a live batch whose records span `range` (session clock); a replayed seq changes
+    /// nothing. A batch that would make the session span more than `max_span_s` is
+    /// [`StoreError::SpanTooLong`].
+    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, max_span_s: f64) -> Result<BatchOutcome>;
+    /// Remove one batch of a live session (a session left without batches has no data again).
+    async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()>;
     async fn batches(&self, session_id: &str) -> Result<Vec<String>>;
 
     async fn create_push_token(&self, tenant_id: &str, device: &str, walker_id: Option<&str>, hash: &[u8]) -> Result<PushToken>;

@@ -137,16 +137,18 @@ impl Store for SqliteStore {
         Ok(sqlx::query("SELECT 1 FROM tenants WHERE id = ?").bind(id).fetch_optional(&self.readers).await?.is_some())
     }
 
-    async fn create_key(&self, tenant_id: &str, admin: bool, label: Option<&str>, hash: &[u8]) -> Result<(String, i64)> {
+    async fn create_key(&self, k: NewKeyRec<'_>) -> Result<(String, i64)> {
         let id = new_id("key");
         let now = now_ms();
-        let res = sqlx::query("INSERT INTO api_keys (id, tenant_id, hash, admin, label, created_ms) VALUES (?, ?, ?, ?, ?, ?)")
+        let res = sqlx::query("INSERT INTO api_keys (id, tenant_id, hash, admin, label, created_ms, expires_ms, bootstrap) VALUES (?, ?, ?, ?, ?, ?, ?, ?)")
             .bind(&id)
-            .bind(tenant_id)
-            .bind(hash)
-            .bind(admin)
-            .bind(label)
+            .bind(k.tenant_id)
+            .bind(k.hash)
+            .bind(k.admin)
+            .bind(k.label)
             .bind(now)
+            .bind(k.expires_ms)
+            .bind(k.bootstrap)
             .execute(&self.writer)
             .await;
         match res {
@@ -157,13 +159,18 @@ impl Store for SqliteStore {
     }
 
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>> {
-        let row = sqlx::query("SELECT id, tenant_id, admin, hash FROM api_keys WHERE hash = ?")
+        let row = sqlx::query("SELECT id, tenant_id, admin, hash, expires_ms FROM api_keys WHERE hash = ?")
             .bind(hash)
             .fetch_optional(&self.readers)
             .await?;
         row.map(|r| {
             Ok((
-                KeyGrant { key_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, admin: r.try_get("admin")? },
+                KeyGrant {
+                    key_id: r.try_get("id")?,
+                    tenant_id: r.try_get("tenant_id")?,
+                    admin: r.try_get("admin")?,
+                    expires_ms: r.try_get("expires_ms")?,
+                },
                 r.try_get("hash")?,
             ))
         })
@@ -172,6 +179,49 @@ impl Store for SqliteStore {
 
     async fn count_admin_keys(&self) -> Result<i64> {
         Ok(sqlx::query("SELECT COUNT(*) FROM api_keys WHERE admin = 1").fetch_one(&self.writer).await?.try_get(0)?)
+    }
+
+    async fn list_keys(&self, tenant_id: Option<&str>) -> Result<Vec<KeyInfo>> {
+        let rows = sqlx::query(
+            "SELECT id, tenant_id, admin, label, created_ms, expires_ms, bootstrap FROM api_keys \
+             WHERE (?1 IS NULL OR tenant_id = ?1) ORDER BY created_ms, id",
+        )
+        .bind(tenant_id)
+        .fetch_all(&self.writer)
+        .await?;
+        let now = now_ms();
+        rows.iter()
+            .map(|r| {
+                let expires_ms: Option<i64> = r.try_get("expires_ms")?;
+                Ok(KeyInfo {
+                    id: r.try_get("id")?,
+                    tenant_id: r.try_get("tenant_id")?,
+                    admin: r.try_get("admin")?,
+                    label: r.try_get("label")?,
+                    created_at: rfc3339(r.try_get("created_ms")?),
+                    expires_at: expires_ms.map(rfc3339),
+                    expired: expires_ms.is_some_and(|e| now >= e),
+                    bootstrap: r.try_get("bootstrap")?,
+                })
+            })
+            .collect()
+    }
+
+    async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {
+        let r = sqlx::query("DELETE FROM api_keys WHERE id = ?1 AND (?2 IS NULL OR tenant_id = ?2)")
+            .bind(id)
+            .bind(tenant_id)
+            .execute(&self.writer)
+            .await?;
+        if r.rows_affected() == 0 {
+            return Err(StoreError::NotFound("key"));
+        }
+        Ok(())
+    }
+
+    async fn retire_bootstrap_keys(&self, keep: &[u8]) -> Result<u64> {
+        let r = sqlx::query("DELETE FROM api_keys WHERE bootstrap = 1 AND hash <> ?").bind(keep).execute(&self.writer).await?;
+        Ok(r.rows_affected())
     }
 
     async fn create_walker(&self, tenant_id: &str, p: &WalkerProfile) -> Result<Walker> {
@@ -410,9 +460,9 @@ impl Store for SqliteStore {
         .transpose()
     }
 
-    async fn put_batch(&self, tenant_id: &str, session_id: &str, seq: i64, body: &str, steps: i64) -> Result<BatchOutcome> {
+    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, max_span_s: f64) -> Result<BatchOutcome> {
         let mut tx = self.writer.begin().await?;
-        let src = sqlx::query("SELECT source, steps_total FROM sessions WHERE tenant_id = ? AND id = ?")
+        let src = sqlx::query("SELECT source, steps_total, t_min, t_max FROM sessions WHERE tenant_id = ? AND id = ?")
             .bind(tenant_id)
             .bind(session_id)
             .fetch_optional(&mut *tx)
@@ -421,27 +471,78 @@ impl Store for SqliteStore {
         if src.try_get::<String, _>("source")? == "upload" {
             return Err(StoreError::Conflict("the session holds an uploaded log; live batches go to a new session".into()));
         }
-        let ins = sqlx::query("INSERT INTO batches (session_id, seq, body, steps, received_ms) VALUES (?, ?, ?, ?, ?) ON CONFLICT DO NOTHING")
-            .bind(session_id)
-            .bind(seq)
-            .bind(body)
-            .bind(steps)
-            .bind(now_ms())
-            .execute(&mut *tx)
-            .await?;
-        if ins.rows_affected() == 0 {
+        let dup = sqlx::query("SELECT 1 FROM batches WHERE session_id = ? AND seq = ?").bind(session_id).bind(b.seq).fetch_optional(&mut *tx).await?;
+        if dup.is_some() {
             return Ok(BatchOutcome { duplicate: true, steps_total: src.try_get("steps_total")? });
         }
+        // Checked here, in the one writer's transaction, so two batches at once cannot both
+        // stretch the session.
+        let (cur_lo, cur_hi): (Option<f64>, Option<f64>) = (src.try_get("t_min")?, src.try_get("t_max")?);
+        if let (Some((lo, hi)), Some(cl), Some(ch)) = (b.range, cur_lo, cur_hi) {
+            if hi.max(ch) - lo.min(cl) > max_span_s {
+                return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
+            }
+        }
+        sqlx::query("INSERT INTO batches (session_id, seq, body, steps, received_ms, t_min, t_max) VALUES (?, ?, ?, ?, ?, ?, ?)")
+            .bind(session_id)
+            .bind(b.seq)
+            .bind(b.body)
+            .bind(b.steps)
+            .bind(now_ms())
+            .bind(b.range.map(|r| r.0))
+            .bind(b.range.map(|r| r.1))
+            .execute(&mut *tx)
+            .await?;
         let total: i64 = sqlx::query(
-            "UPDATE sessions SET source = 'live', rev = rev + 1, steps_total = steps_total + ? WHERE id = ? RETURNING steps_total",
+            "UPDATE sessions SET source = 'live', rev = rev + 1, steps_total = steps_total + ?, \
+             t_min = CASE WHEN ? IS NULL THEN t_min ELSE MIN(COALESCE(t_min, ?), ?) END, \
+             t_max = CASE WHEN ? IS NULL THEN t_max ELSE MAX(COALESCE(t_max, ?), ?) END \
+             WHERE id = ? RETURNING steps_total",
         )
-        .bind(steps)
+        .bind(b.steps)
+        .bind(b.range.map(|r| r.0))
+        .bind(b.range.map(|r| r.0))
+        .bind(b.range.map(|r| r.0))
+        .bind(b.range.map(|r| r.1))
+        .bind(b.range.map(|r| r.1))
+        .bind(b.range.map(|r| r.1))
         .bind(session_id)
         .fetch_one(&mut *tx)
         .await?
         .try_get(0)?;
         tx.commit().await?;
         Ok(BatchOutcome { duplicate: false, steps_total: total })
+    }
+
+    async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()> {
+        let mut tx = self.writer.begin().await?;
+        sqlx::query("SELECT 1 FROM sessions WHERE tenant_id = ? AND id = ?")
+            .bind(tenant_id)
+            .bind(session_id)
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or(StoreError::NotFound("session"))?;
+        let gone = sqlx::query("DELETE FROM batches WHERE session_id = ? AND seq = ? RETURNING steps")
+            .bind(session_id)
+            .bind(seq)
+            .fetch_optional(&mut *tx)
+            .await?
+            .ok_or(StoreError::NotFound("batch"))?;
+        let steps: i64 = gone.try_get(0)?;
+        // The range from the batches left; none left: the session has no data again.
+        sqlx::query(
+            "UPDATE sessions SET rev = rev + 1, steps_total = MAX(steps_total - ?1, 0), \
+             t_min = (SELECT MIN(t_min) FROM batches WHERE session_id = ?2), \
+             t_max = (SELECT MAX(t_max) FROM batches WHERE session_id = ?2), \
+             source = CASE WHEN EXISTS (SELECT 1 FROM batches WHERE session_id = ?2) THEN source ELSE 'none' END \
+             WHERE id = ?2",
+        )
+        .bind(steps)
+        .bind(session_id)
+        .execute(&mut *tx)
+        .await?;
+        tx.commit().await?;
+        Ok(())
     }
 
     async fn batches(&self, session_id: &str) -> Result<Vec<String>> {

@@ -24,6 +24,7 @@ pub fn config(dir: &Path) -> Config {
         spool_dir: Some(dir.to_path_buf()),
         demo: false,
         tile_url: None,
+        ..Config::default()
     }
 }
 
