@@ -42,7 +42,7 @@ fn bearer(parts: &Parts) -> Result<&str, ApiError> {
 
 /// The client's address (from the connection), where the server knows it.
 pub fn client_ip(parts: &Parts) -> Option<std::net::IpAddr> {
-    parts.extensions.get::<axum::extract::ConnectInfo<std::net::SocketAddr>>().map(|c| c.0.ip())
+    parts.extensions.get::<axum::extract::ConnectInfo<crate::conn::ClientAddr>>().map(|c| c.0.0.ip())
 }
 
 /// The client's address as an extractor (never fails).

@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod compute;
+pub mod conn;
 pub mod dashboard;
 pub mod demo;
 pub mod error;
@@ -87,6 +88,13 @@ pub enum ServerError {
     Config(String),
 }
 
+/// The name prefix of one database's upload spool files (the system temp dir may be
+/// shared by several servers: each removes only its own leftovers).
+pub fn spool_prefix(database_url: &str) -> String {
+    use sha2::Digest;
+    format!("krok-spool-{}-", &hex::encode(sha2::Sha256::digest(database_url.as_bytes()))[..12])
+}
+
 /// A running server.
 pub struct Running {
     pub addr: SocketAddr,
@@ -155,6 +163,13 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     }
     let store = Arc::new(SqliteStore::open(&config.database_url).await?);
     let generated_admin_key = bootstrap(&store, config.admin_key.as_deref()).await?;
+    // A kill -9 mid-upload leaves its spool file; nothing else can still be using it.
+    let spool_dir = config.spool_dir.clone().unwrap_or_else(std::env::temp_dir);
+    let spool_prefix = spool_prefix(&config.database_url);
+    let stale = routes::logs::remove_stale_spool(&spool_dir, &spool_prefix);
+    if stale > 0 {
+        tracing::info!(files = stale, dir = %spool_dir.display(), "removed upload spool files left by a crash");
+    }
     let (closing_tx, closing) = tokio::sync::watch::channel(false);
     let state = AppState {
         store: store.clone() as Arc<dyn Store>,
@@ -162,7 +177,8 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         sessions: Arc::new(Cache::new(64)),
         tracks: Arc::new(Cache::new(256)),
         metrics: Arc::default(),
-        spool_dir: config.spool_dir.clone().unwrap_or_else(std::env::temp_dir),
+        spool_dir: spool_dir.clone(),
+        spool_prefix: Arc::from(spool_prefix.as_str()),
         upload_limit: config.upload_limit,
         max_span_s: config.max_session_span_s,
         auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
@@ -171,14 +187,16 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         closing,
     };
     jobs::spawn_worker(state.clone());
-    let listener = tokio::net::TcpListener::bind(&config.addr)
-        .await
-        .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?;
-    let addr = listener.local_addr()?;
+    let listener = conn::Listener(
+        tokio::net::TcpListener::bind(&config.addr)
+            .await
+            .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?,
+    );
+    let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
     let task = tokio::spawn(async move {
-        axum::serve(listener, router.into_make_service_with_connect_info::<SocketAddr>())
+        axum::serve(listener, router.into_make_service_with_connect_info::<conn::ClientAddr>())
             .with_graceful_shutdown(async move {
                 let _ = rx.await;
                 // End the open event streams, or graceful shutdown would wait for them.

@@ -21,6 +21,8 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Where uploads are spooled before parsing.
     pub spool_dir: PathBuf,
+    /// Spool files' name prefix, one per database ([`crate::spool_prefix`]).
+    pub spool_prefix: Arc<str>,
     pub upload_limit: u64,
     /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
     pub max_span_s: f64,

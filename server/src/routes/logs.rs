@@ -97,7 +97,12 @@ pub async fn upload_log(
     if rec.source != crate::model::Source::None {
         return Err(ApiError::Conflict(format!("the session already has data ({}); create a new session for another log", rec.source.as_str())));
     }
-    let name = q.name.filter(|n| !n.trim().is_empty()).unwrap_or_else(|| default_name(&ctype).to_string());
+    // Control characters would end up in reports and headers: stored as `_`.
+    let name = q
+        .name
+        .filter(|n| !n.trim().is_empty())
+        .map(|n| n.chars().map(|c| if c.is_control() { '_' } else { c }).collect::<String>())
+        .unwrap_or_else(|| default_name(&ctype).to_string());
     if name.len() > 255 {
         return Err(ApiError::BadRequest { detail: "name must be at most 255 bytes".into(), field: Some("name".into()) });
     }
@@ -162,7 +167,11 @@ fn default_name(ctype: &str) -> &'static str {
 /// Stream the body to a temporary file (so a slow client holds no big buffer while it
 /// sends), refusing more than the upload limit, then read it back.
 async fn spool(st: &AppState, body: Body) -> Result<Vec<u8>, ApiError> {
-    let tmp = tempfile::NamedTempFile::new_in(&st.spool_dir).map_err(|e| ApiError::Internal(format!("spool file: {e}")))?;
+    // Named so the next start can tell (and remove) what a crash left behind.
+    let tmp = tempfile::Builder::new()
+        .prefix(&*st.spool_prefix)
+        .tempfile_in(&st.spool_dir)
+        .map_err(|e| ApiError::Internal(format!("spool file: {e}")))?;
     let mut file = tokio::fs::File::from_std(tmp.reopen().map_err(|e| ApiError::Internal(e.to_string()))?);
     let mut stream = body.into_data_stream();
     let mut n: u64 = 0;
@@ -214,7 +223,7 @@ pub async fn download_log(State(st): State<AppState>, Auth(g): Auth, Path(id): P
     use std::io::Read;
     let rec = st.store.get_session(&g.tenant_id, &id).await?;
     let log = st.store.get_log(&rec.id).await?.ok_or_else(|| ApiError::Conflict("the session has no uploaded log".into()))?;
-    let name = log.name.replace(['"', '\\', '\r', '\n'], "_");
+    let disposition = content_disposition(&log.name);
     let raw = blocking(move || {
         let mut raw = Vec::with_capacity(log.size.max(0) as usize);
         flate2::read::GzDecoder::new(&log.gz[..]).read_to_end(&mut raw).map(|_| raw)
@@ -224,9 +233,58 @@ pub async fn download_log(State(st): State<AppState>, Auth(g): Auth, Path(id): P
     Ok((
         [
             (CONTENT_TYPE, "application/octet-stream".to_string()),
-            (axum::http::header::CONTENT_DISPOSITION, format!("attachment; filename=\"{name}\"")),
+            (axum::http::header::CONTENT_DISPOSITION, disposition),
         ],
         raw,
     )
         .into_response())
+}
+
+/// `attachment` with the name as RFC 6266 says: an ASCII `filename` (other characters as
+/// `_`) for old clients, and the exact name as RFC 5987 `filename*` (UTF-8, percent-encoded)
+/// when it is not plain ASCII. Never a character a header value cannot hold.
+pub fn content_disposition(name: &str) -> String {
+    let ascii: String = name.chars().map(|c| if (c.is_ascii_graphic() || c == ' ') && c != '"' && c != '\\' { c } else { '_' }).collect();
+    let mut v = format!("attachment; filename=\"{ascii}\"");
+    if ascii != name {
+        v.push_str("; filename*=UTF-8''");
+        for b in name.bytes() {
+            // RFC 5987 attr-char; everything else percent-encoded.
+            if b.is_ascii_alphanumeric() || b"!#$&+-.^_`|~".contains(&b) {
+                v.push(b as char);
+            } else {
+                v.push_str(&format!("%{b:02X}"));
+            }
+        }
+    }
+    v
+}
+
+/// Remove the spool files a crash left (a killed upload's partial body) from `dir`; how
+/// many went. Only files with this database's `prefix` are touched.
+pub fn remove_stale_spool(dir: &std::path::Path, prefix: &str) -> usize {
+    let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
+    let mut n = 0;
+    for e in entries.flatten() {
+        let ours = e.file_name().to_str().is_some_and(|f| f.starts_with(prefix));
+        if ours && e.file_type().is_ok_and(|t| t.is_file()) && std::fs::remove_file(e.path()).is_ok() {
+            n += 1;
+        }
+    }
+    n
+}
+
+#[cfg(test)]
+mod tests {
+    use super::content_disposition;
+
+    #[test]
+    fn names_are_safe_header_values() {
+        assert_eq!(content_disposition("walk.txt.gz"), "attachment; filename=\"walk.txt.gz\"");
+        assert_eq!(content_disposition("Müller.txt.gz"), "attachment; filename=\"M_ller.txt.gz\"; filename*=UTF-8''M%C3%BCller.txt.gz");
+        assert_eq!(content_disposition("a \"b\".txt"), "attachment; filename=\"a _b_.txt\"; filename*=UTF-8''a%20%22b%22.txt");
+        for n in ["x\r\ny", "\u{7f}", "日本.zip"] {
+            assert!(axum::http::HeaderValue::from_str(&content_disposition(n)).is_ok(), "{n}");
+        }
+    }
 }

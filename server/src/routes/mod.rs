@@ -24,6 +24,9 @@ use utoipa::{Modify, OpenApi};
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
+/// Largest total of request header names and values (431 beyond).
+pub const MAX_HEADER_BYTES: usize = 64 << 10;
+
 /// JSON bodies are small; log uploads stream and have their own limit.
 pub const JSON_LIMIT: usize = 1 << 20;
 
@@ -132,7 +135,14 @@ pub fn app(state: AppState) -> Router {
 /// Count every response, and make sure every error is problem+json, including the ones
 /// axum makes itself (405, bodies it rejects before a handler runs).
 async fn problems_and_metrics(State(st): State<AppState>, req: Request, next: Next) -> Response {
-    let resp = next.run(req).await;
+    // Hyper allows about 400 kB of headers; no client of this API needs more than this.
+    let header_bytes: usize = req.headers().iter().map(|(k, v)| k.as_str().len() + v.len() + 4).sum();
+    let resp = if header_bytes > MAX_HEADER_BYTES {
+        let detail = format!("the request's headers are {header_bytes} bytes, more than {MAX_HEADER_BYTES}");
+        problem(StatusCode::REQUEST_HEADER_FIELDS_TOO_LARGE, detail, None, None, None).into_response()
+    } else {
+        next.run(req).await
+    };
     let status = resp.status();
     st.metrics.request(status.as_u16());
     if status.as_u16() < 400 {
