@@ -33,6 +33,9 @@ pub struct ServeArgs {
     /// Failed authentications a second an address earns back after the burst.
     #[arg(long, env = "KROK_AUTH_FAIL_PER_S", default_value_t = 1.0)]
     pub auth_fail_per_s: f64,
+    /// Event streams (live session updates) one tenant may hold open at once; past it 503.
+    #[arg(long, env = "KROK_MAX_EVENT_STREAMS_PER_TENANT", default_value_t = 32)]
+    pub max_event_streams_per_tenant: usize,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -55,6 +58,7 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         max_session_span_s: a.max_session_span_hours * 3600.0,
         auth_fail_burst: a.auth_fail_burst,
         auth_fail_per_s: a.auth_fail_per_s,
+        max_event_streams_per_tenant: a.max_event_streams_per_tenant,
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;

@@ -48,6 +48,9 @@ pub enum ApiError {
     /// Too many failed authentications from this address; retry after the seconds given.
     #[error("{detail}")]
     TooManyRequests { detail: String, retry_after_s: u64 },
+    /// A server limit is reached for now; retry after the seconds given.
+    #[error("{detail}")]
+    Unavailable { detail: String, retry_after_s: u64 },
     #[error("{detail}")]
     Unprocessable { detail: String, field: Option<String>, file: Option<String>, line: Option<u64> },
     #[error("internal error: {0}")]
@@ -86,6 +89,7 @@ impl ApiError {
             ApiError::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
             ApiError::Unprocessable { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             ApiError::TooManyRequests { .. } => StatusCode::TOO_MANY_REQUESTS,
+            ApiError::Unavailable { .. } => StatusCode::SERVICE_UNAVAILABLE,
             ApiError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
         }
     }
@@ -131,7 +135,7 @@ impl IntoResponse for ApiError {
             tracing::error!(error = %e, "request failed");
         }
         let mut resp = self.problem().into_response();
-        if let ApiError::TooManyRequests { retry_after_s, .. } = &self {
+        if let ApiError::TooManyRequests { retry_after_s, .. } | ApiError::Unavailable { retry_after_s, .. } = &self {
             resp.headers_mut().insert(header::RETRY_AFTER, HeaderValue::from(*retry_after_s));
         }
         resp

@@ -57,6 +57,8 @@ pub struct Config {
     pub auth_fail_burst: u32,
     /// Failed authentications a second an address earns back.
     pub auth_fail_per_s: f64,
+    /// Event streams (`GET /v1/sessions/{id}/events`) one tenant may hold open at once.
+    pub max_event_streams_per_tenant: usize,
 }
 
 impl Default for Config {
@@ -72,6 +74,7 @@ impl Default for Config {
             max_session_span_s: times::DEFAULT_MAX_SPAN_S,
             auth_fail_burst: 20,
             auth_fail_per_s: 1.0,
+            max_event_streams_per_tenant: 32,
         }
     }
 }
@@ -181,6 +184,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         spool_prefix: Arc::from(spool_prefix.as_str()),
         upload_limit: config.upload_limit,
         max_span_s: config.max_session_span_s,
+        event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant)),
         auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),
         tile_url: config.tile_url.as_deref().map(Arc::from),

@@ -26,6 +26,8 @@ pub struct AppState {
     pub upload_limit: u64,
     /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
     pub max_span_s: f64,
+    /// Open event streams per tenant.
+    pub event_streams: Arc<crate::routes::events::StreamSlots>,
     /// Failed authentications per client address.
     pub auth_limiter: Arc<crate::ratelimit::AuthLimiter>,
     /// Map tiles for the dashboard (`krok serve --tile-url`).

@@ -28,6 +28,53 @@ pub struct SessionEvent {
     pub data: String,
 }
 
+/// Open event streams per tenant: each holds a connection and polls the store, so one
+/// tenant's tabs (or a script) cannot take every connection the server has.
+pub struct StreamSlots {
+    cap: usize,
+    open: std::sync::Mutex<std::collections::HashMap<String, usize>>,
+}
+
+/// One open stream; dropping it (the stream ends or the client goes) frees the slot.
+pub struct Slot {
+    slots: std::sync::Arc<StreamSlots>,
+    tenant: String,
+}
+
+impl StreamSlots {
+    pub fn new(cap: usize) -> Self {
+        StreamSlots { cap, open: Default::default() }
+    }
+
+    /// A slot for `tenant`, or `None` when it has `cap` streams open.
+    pub fn take(self: &std::sync::Arc<Self>, tenant: &str) -> Option<Slot> {
+        let mut m = self.open.lock().ok()?;
+        let n = m.entry(tenant.to_string()).or_default();
+        if *n >= self.cap {
+            return None;
+        }
+        *n += 1;
+        Some(Slot { slots: self.clone(), tenant: tenant.to_string() })
+    }
+
+    pub fn open(&self, tenant: &str) -> usize {
+        self.open.lock().map_or(0, |m| m.get(tenant).copied().unwrap_or(0))
+    }
+}
+
+impl Drop for Slot {
+    fn drop(&mut self) {
+        if let Ok(mut m) = self.slots.open.lock() {
+            if let Some(n) = m.get_mut(&self.tenant) {
+                *n = n.saturating_sub(1);
+                if *n == 0 {
+                    m.remove(&self.tenant);
+                }
+            }
+        }
+    }
+}
+
 const POLL: Duration = Duration::from_secs(1);
 /// A stream ends after this long (the client reconnects), so a forgotten tab holds nothing forever.
 const MAX_AGE: Duration = Duration::from_secs(600);
@@ -43,6 +90,7 @@ fn rev_event(rev: i64, steps_total: i64) -> Event {
         (status = 400, description = "Bad path", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session in this tenant", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The tenant has the most event streams open that it may (`--max-event-streams-per-tenant`); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn session_events(
     State(st): State<AppState>,
@@ -50,6 +98,10 @@ pub async fn session_events(
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     let first = st.store.get_session(&g.tenant_id, &id).await?;
+    let slot = st.event_streams.take(&g.tenant_id).ok_or_else(|| ApiError::Unavailable {
+        detail: format!("this tenant has {} event streams open, the most allowed; close one or retry later", st.event_streams.open(&g.tenant_id)),
+        retry_after_s: 10,
+    })?;
     let started = Instant::now();
     // State: (last rev sent, whether the first event went out, done).
     let init = (first.rev, false, false);
@@ -85,6 +137,11 @@ pub async fn session_events(
                 }
             }
         }
+    });
+    // The slot lives as long as the stream.
+    let s = futures_util::StreamExt::map(s, move |e| {
+        let _held = &slot;
+        e
     });
     Ok(Sse::new(s).keep_alive(KeepAlive::new().interval(Duration::from_secs(15))))
 }
