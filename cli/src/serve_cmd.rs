@@ -36,6 +36,10 @@ pub struct ServeArgs {
     /// Event streams (live session updates) one tenant may hold open at once; past it 503.
     #[arg(long, env = "KROK_MAX_EVENT_STREAMS_PER_TENANT", default_value_t = 32)]
     pub max_event_streams_per_tenant: usize,
+    /// Seconds a connection may take to send a whole request head (a slow or stalled sender
+    /// is closed after it).
+    #[arg(long, env = "KROK_HEADER_READ_TIMEOUT_S", default_value_t = 10)]
+    pub header_read_timeout_s: u64,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -59,6 +63,7 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         auth_fail_burst: a.auth_fail_burst,
         auth_fail_per_s: a.auth_fail_per_s,
         max_event_streams_per_tenant: a.max_event_streams_per_tenant,
+        header_read_timeout: std::time::Duration::from_secs(a.header_read_timeout_s.max(1)),
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;

@@ -1,5 +1,6 @@
-//! The listener: TCP connections whose client address reaches the handlers
-//! ([`ClientAddr`]), and whose responses hyper makes itself (a request it cannot parse: 400,
+//! The accept loop ([`serve`]: axum::serve's, plus hyper's header-read timeout) and its
+//! connections: the client address reaches the handlers ([`ClientAddr`]), and the responses
+//! hyper makes itself (a request it cannot parse: 400,
 //! a URI over 64 KiB: 414, headers too large or too many: 431) are problem+json like every
 //! other error, not an empty body.
 //!
@@ -9,9 +10,11 @@
 //! problem+json), and is replaced by the same status with a problem body.
 
 use crate::error::problem;
-use axum::extract::connect_info::Connected;
-use axum::http::StatusCode;
-use axum::serve::IncomingStream;
+use axum::Router;
+use axum::extract::ConnectInfo;
+use axum::http::{Request, StatusCode};
+use hyper_util::rt::{TokioIo, TokioTimer};
+use hyper_util::service::TowerToHyperService;
 use std::io;
 use std::net::SocketAddr;
 use std::pin::Pin;
@@ -26,11 +29,8 @@ pub struct ClientAddr(pub SocketAddr);
 
 pub struct Listener(pub TcpListener);
 
-impl axum::serve::Listener for Listener {
-    type Io = ProblemIo<TcpStream>;
-    type Addr = SocketAddr;
-
-    async fn accept(&mut self) -> (Self::Io, Self::Addr) {
+impl Listener {
+    async fn accept(&mut self) -> (ProblemIo<TcpStream>, SocketAddr) {
         loop {
             match self.0.accept().await {
                 Ok((s, a)) => return (ProblemIo::new(s), a),
@@ -44,15 +44,57 @@ impl axum::serve::Listener for Listener {
         }
     }
 
-    fn local_addr(&self) -> io::Result<SocketAddr> {
-        self.0.local_addr()
-    }
 }
 
-impl Connected<IncomingStream<'_, Listener>> for ClientAddr {
-    fn connect_info(stream: IncomingStream<'_, Listener>) -> Self {
-        ClientAddr(*stream.remote_addr())
+/// Serve `router` on `listener` until `shutdown` resolves, then finish the requests in
+/// flight (as `axum::serve` does, plus hyper's header-read timeout, which it does not set).
+pub async fn serve(mut listener: Listener, router: Router, header_read_timeout: Duration, shutdown: impl std::future::Future<Output = ()> + Send) -> io::Result<()> {
+    // Connections watch `stop` for the shutdown and hold `alive` while they run.
+    let (stop_tx, stop_rx) = tokio::sync::watch::channel(());
+    let (alive_tx, alive_rx) = tokio::sync::watch::channel(());
+    let mut shutdown = std::pin::pin!(shutdown);
+    loop {
+        let (io, remote) = tokio::select! {
+            a = listener.accept() => a,
+            () = &mut shutdown => break,
+        };
+        let svc = tower::ServiceExt::map_request(router.clone(), move |mut req: Request<hyper::body::Incoming>| {
+            req.extensions_mut().insert(ConnectInfo(ClientAddr(remote)));
+            req
+        });
+        let (mut stop, alive) = (stop_rx.clone(), alive_rx.clone());
+        tokio::spawn(async move {
+            // HTTP/1.1 only, as axum::serve is without its http2 feature.
+            let conn = hyper::server::conn::http1::Builder::new()
+                .timer(TokioTimer::new())
+                .header_read_timeout(header_read_timeout)
+                .serve_connection(TokioIo::new(io), TowerToHyperService::new(svc))
+                .with_upgrades();
+            let mut conn = std::pin::pin!(conn);
+            let mut stopping = false;
+            loop {
+                tokio::select! {
+                    r = conn.as_mut() => {
+                        if let Err(e) = r {
+                            tracing::trace!("connection ended: {e}");
+                        }
+                        break;
+                    }
+                    _ = stop.changed(), if !stopping => {
+                        stopping = true;
+                        conn.as_mut().graceful_shutdown();
+                    }
+                }
+            }
+            drop(alive);
+        });
     }
+    drop(listener);
+    drop(alive_rx);
+    let _ = stop_tx.send(());
+    // Every connection has finished when the last `alive` is gone.
+    alive_tx.closed().await;
+    Ok(())
 }
 
 /// A connection whose hyper-made error responses are rewritten (see the module).

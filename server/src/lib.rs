@@ -59,6 +59,9 @@ pub struct Config {
     pub auth_fail_per_s: f64,
     /// Event streams (`GET /v1/sessions/{id}/events`) one tenant may hold open at once.
     pub max_event_streams_per_tenant: usize,
+    /// A connection that has not sent a whole request head within this long of starting it is
+    /// closed, so a slow or stalled sender holds no connection for good.
+    pub header_read_timeout: std::time::Duration,
 }
 
 impl Default for Config {
@@ -75,6 +78,7 @@ impl Default for Config {
             auth_fail_burst: 20,
             auth_fail_per_s: 1.0,
             max_event_streams_per_tenant: 32,
+            header_read_timeout: std::time::Duration::from_secs(10),
         }
     }
 }
@@ -161,6 +165,9 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     if !(config.max_session_span_s.is_finite() && config.max_session_span_s > 0.0) {
         return Err(ServerError::Config("the maximum session span must be a positive number of seconds".into()));
     }
+    if config.header_read_timeout.is_zero() {
+        return Err(ServerError::Config("the header read timeout must be above zero".into()));
+    }
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
     }
@@ -199,14 +206,14 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
+    let header_read_timeout = config.header_read_timeout;
     let task = tokio::spawn(async move {
-        axum::serve(listener, router.into_make_service_with_connect_info::<conn::ClientAddr>())
-            .with_graceful_shutdown(async move {
-                let _ = rx.await;
-                // End the open event streams, or graceful shutdown would wait for them.
-                let _ = closing_tx.send(true);
-            })
-            .await
+        conn::serve(listener, router, header_read_timeout, async move {
+            let _ = rx.await;
+            // End the open event streams, or graceful shutdown would wait for them.
+            let _ = closing_tx.send(true);
+        })
+        .await
     });
     tracing::info!(%addr, "krok server listening");
     Ok(Running { addr, generated_admin_key, store, state, shutdown: tx, task })

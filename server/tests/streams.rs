@@ -48,3 +48,31 @@ async fn event_streams_are_capped_per_tenant() {
     }
     drop((second, other));
 }
+
+#[tokio::test]
+async fn a_stalled_request_head_is_closed_after_the_header_read_timeout() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let running = krok_server::start(Config { header_read_timeout: Duration::from_secs(1), ..config(dir.path()) }).await.unwrap();
+    let base = format!("http://{}", running.addr);
+    let addr = running.addr;
+    // Half a header, then nothing: the server closes the connection.
+    let stalled = tokio::task::spawn_blocking(move || {
+        let mut s = std::net::TcpStream::connect(addr).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+        s.write_all(b"GET /healthz HTTP/1.1\r\nhost: x\r\nx-slow: ").unwrap();
+        let t0 = Instant::now();
+        let mut out = Vec::new();
+        let r = s.read_to_end(&mut out);
+        (t0.elapsed(), r.is_ok(), String::from_utf8_lossy(&out).to_string())
+    });
+    // Meanwhile other clients are served.
+    let h = reqwest::Client::new().get(format!("{base}/healthz")).send().await.unwrap();
+    assert_eq!(h.status().as_u16(), 200);
+    let (took, closed, text) = stalled.await.unwrap();
+    assert!(closed, "the server closed the connection (not the client's 10 s read timeout)");
+    assert!(took >= Duration::from_millis(800) && took < Duration::from_secs(5), "{took:?}");
+    // Whatever hyper answers on the way out is problem+json or nothing.
+    assert!(text.is_empty() || (text.starts_with("HTTP/1.1 408") && text.contains("application/problem+json")), "{text}");
+    running.stop().await.unwrap();
+}
