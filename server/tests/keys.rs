@@ -66,6 +66,10 @@ async fn keys_are_listed_and_revoked_within_their_tenant() {
     assert_eq!(status(&srv, Method::GET, "/v1/walkers", a1k).await, 200);
     // Creating keys stays an admin's.
     problem(srv.post_json("/v1/keys", a1k, json!({"tenant_id": ta})).await, 403).await;
+    // A non-admin key cannot revoke an admin key, even one of its own tenant.
+    let admin_of_a = new_key(&srv, json!({"tenant_id": ta, "admin": true})).await;
+    assert_eq!(status(&srv, Method::DELETE, &format!("/v1/keys/{}", admin_of_a["id"].as_str().unwrap()), a1k).await, 404);
+    assert_eq!(status(&srv, Method::GET, "/v1/keys", admin_of_a["key"].as_str().unwrap()).await, 200);
 }
 
 #[tokio::test]

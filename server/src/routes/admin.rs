@@ -123,7 +123,7 @@ pub async fn list_keys(State(st): State<AppState>, Auth(g): Auth, Query(q): Quer
         (status = 204, description = "Revoked: the key no longer works"),
         (status = 400, description = "Bad path", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No, unknown or expired key", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "No such key (for a tenant's key: in its own tenant)", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such key (for a tenant's key: no such non-admin key in its own tenant)", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn delete_key(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
     let scope = (!g.admin).then_some(g.tenant_id.as_str());

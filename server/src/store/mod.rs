@@ -34,7 +34,7 @@ pub trait Store: Send + Sync + 'static {
     async fn count_admin_keys(&self) -> Result<i64>;
     /// Keys of one tenant, or of all (`None`), oldest first.
     async fn list_keys(&self, tenant_id: Option<&str>) -> Result<Vec<KeyInfo>>;
-    /// Revoke (delete) a key; `tenant_id` limits it to that tenant's keys.
+    /// Revoke (delete) a key; `tenant_id` limits it to that tenant's non-admin keys.
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()>;
     /// Delete the bootstrap keys other than the one with hash `keep`; how many went.
     async fn retire_bootstrap_keys(&self, keep: &[u8]) -> Result<u64>;

@@ -208,7 +208,7 @@ impl Store for SqliteStore {
     }
 
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {
-        let r = sqlx::query("DELETE FROM api_keys WHERE id = ?1 AND (?2 IS NULL OR tenant_id = ?2)")
+        let r = sqlx::query("DELETE FROM api_keys WHERE id = ?1 AND (?2 IS NULL OR (tenant_id = ?2 AND admin = 0))")
             .bind(id)
             .bind(tenant_id)
             .execute(&self.writer)
