@@ -6,6 +6,7 @@
 
 pub mod auth;
 pub mod compute;
+pub mod conn;
 pub mod dashboard;
 pub mod demo;
 pub mod error;
@@ -14,9 +15,11 @@ pub mod jobs;
 pub mod metrics;
 pub mod model;
 pub mod push;
+pub mod ratelimit;
 pub mod routes;
 pub mod state;
 pub mod store;
+pub mod times;
 
 pub use routes::{app, openapi};
 pub use state::AppState;
@@ -46,6 +49,19 @@ pub struct Config {
     /// A slippy-map tile URL template (`https://…/{z}/{x}/{y}.png`) the dashboard draws under
     /// tracks that have a geodetic anchor; `None`: a metric grid only (works offline).
     pub tile_url: Option<String>,
+    /// Longest span of one session's times, seconds: a batch that would stretch a live
+    /// session further is refused, a log's records outside it are skipped (default a week).
+    pub max_session_span_s: f64,
+    /// Failed authentications (unknown or expired keys and push tokens) one client address
+    /// may make in a row before it gets 429; 0 turns the limit off.
+    pub auth_fail_burst: u32,
+    /// Failed authentications a second an address earns back.
+    pub auth_fail_per_s: f64,
+    /// Event streams (`GET /v1/sessions/{id}/events`) one tenant may hold open at once.
+    pub max_event_streams_per_tenant: usize,
+    /// A connection that has not sent a whole request head within this long of starting it is
+    /// closed, so a slow or stalled sender holds no connection for good.
+    pub header_read_timeout: std::time::Duration,
 }
 
 impl Default for Config {
@@ -58,6 +74,11 @@ impl Default for Config {
             spool_dir: None,
             demo: false,
             tile_url: None,
+            max_session_span_s: times::DEFAULT_MAX_SPAN_S,
+            auth_fail_burst: 20,
+            auth_fail_per_s: 1.0,
+            max_event_streams_per_tenant: 32,
+            header_read_timeout: std::time::Duration::from_secs(10),
         }
     }
 }
@@ -72,6 +93,13 @@ pub enum ServerError {
     Io(#[from] std::io::Error),
     #[error("configuration: {0}")]
     Config(String),
+}
+
+/// The name prefix of one database's upload spool files (the system temp dir may be
+/// shared by several servers: each removes only its own leftovers).
+pub fn spool_prefix(database_url: &str) -> String {
+    use sha2::Digest;
+    format!("krok-spool-{}-", &hex::encode(sha2::Sha256::digest(database_url.as_bytes()))[..12])
 }
 
 /// A running server.
@@ -96,16 +124,31 @@ impl Running {
     }
 }
 
-/// Make sure an admin key exists: the configured one, or a generated one (returned).
+/// Make sure an admin key exists: the configured one, or a generated one (returned). A
+/// configured key retires every other bootstrap key (the previous `KROK_ADMIN_KEY` or the
+/// generated one); keys made through the API stay.
 async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Option<String>, StoreError> {
     let tenant = match store.tenant_by_name(ADMIN_TENANT).await? {
         Some(t) => t,
         None => store.create_tenant(ADMIN_TENANT).await?,
     };
+    let new_key = |hash: &[u8], label: &'static str| {
+        let hash = hash.to_vec();
+        let tenant_id = tenant.id.clone();
+        async move {
+            store
+                .create_key(model::NewKeyRec { tenant_id: &tenant_id, admin: true, label: Some(label), hash: &hash, expires_ms: None, bootstrap: true })
+                .await
+        }
+    };
     if let Some(k) = admin_key {
         let h = auth::hash_key(k);
         if store.key_by_hash(&h).await?.is_none() {
-            store.create_key(&tenant.id, true, Some("KROK_ADMIN_KEY"), &h).await?;
+            new_key(&h, "KROK_ADMIN_KEY").await?;
+        }
+        let retired = store.retire_bootstrap_keys(&h).await?;
+        if retired > 0 {
+            tracing::info!(retired, "KROK_ADMIN_KEY changed: the previous bootstrap admin key no longer works");
         }
         return Ok(None);
     }
@@ -113,17 +156,30 @@ async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Optio
         return Ok(None);
     }
     let k = auth::generate_key("krok");
-    store.create_key(&tenant.id, true, Some("generated at first start"), &auth::hash_key(&k)).await?;
+    new_key(&auth::hash_key(&k), "generated at first start").await?;
     Ok(Some(k))
 }
 
 /// Open the database, migrate, bind and serve in the background.
 pub async fn start(config: Config) -> Result<Running, ServerError> {
+    if !(config.max_session_span_s.is_finite() && config.max_session_span_s > 0.0) {
+        return Err(ServerError::Config("the maximum session span must be a positive number of seconds".into()));
+    }
+    if config.header_read_timeout.is_zero() {
+        return Err(ServerError::Config("the header read timeout must be above zero".into()));
+    }
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
     }
     let store = Arc::new(SqliteStore::open(&config.database_url).await?);
     let generated_admin_key = bootstrap(&store, config.admin_key.as_deref()).await?;
+    // A kill -9 mid-upload leaves its spool file; nothing else can still be using it.
+    let spool_dir = config.spool_dir.clone().unwrap_or_else(std::env::temp_dir);
+    let spool_prefix = spool_prefix(&config.database_url);
+    let stale = routes::logs::remove_stale_spool(&spool_dir, &spool_prefix);
+    if stale > 0 {
+        tracing::info!(files = stale, dir = %spool_dir.display(), "removed upload spool files left by a crash");
+    }
     let (closing_tx, closing) = tokio::sync::watch::channel(false);
     let state = AppState {
         store: store.clone() as Arc<dyn Store>,
@@ -131,27 +187,33 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         sessions: Arc::new(Cache::new(64)),
         tracks: Arc::new(Cache::new(256)),
         metrics: Arc::default(),
-        spool_dir: config.spool_dir.clone().unwrap_or_else(std::env::temp_dir),
+        spool_dir: spool_dir.clone(),
+        spool_prefix: Arc::from(spool_prefix.as_str()),
         upload_limit: config.upload_limit,
+        max_span_s: config.max_session_span_s,
+        event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant)),
+        auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),
         tile_url: config.tile_url.as_deref().map(Arc::from),
         closing,
     };
     jobs::spawn_worker(state.clone());
-    let listener = tokio::net::TcpListener::bind(&config.addr)
-        .await
-        .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?;
-    let addr = listener.local_addr()?;
+    let listener = conn::Listener(
+        tokio::net::TcpListener::bind(&config.addr)
+            .await
+            .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?,
+    );
+    let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
+    let header_read_timeout = config.header_read_timeout;
     let task = tokio::spawn(async move {
-        axum::serve(listener, router)
-            .with_graceful_shutdown(async move {
-                let _ = rx.await;
-                // End the open event streams, or graceful shutdown would wait for them.
-                let _ = closing_tx.send(true);
-            })
-            .await
+        conn::serve(listener, router, header_read_timeout, async move {
+            let _ = rx.await;
+            // End the open event streams, or graceful shutdown would wait for them.
+            let _ = closing_tx.send(true);
+        })
+        .await
     });
     tracing::info!(%addr, "krok server listening");
     Ok(Running { addr, generated_admin_key, store, state, shutdown: tx, task })

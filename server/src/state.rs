@@ -21,7 +21,15 @@ pub struct AppState {
     pub metrics: Arc<Metrics>,
     /// Where uploads are spooled before parsing.
     pub spool_dir: PathBuf,
+    /// Spool files' name prefix, one per database ([`crate::spool_prefix`]).
+    pub spool_prefix: Arc<str>,
     pub upload_limit: u64,
+    /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
+    pub max_span_s: f64,
+    /// Open event streams per tenant.
+    pub event_streams: Arc<crate::routes::events::StreamSlots>,
+    /// Failed authentications per client address.
+    pub auth_limiter: Arc<crate::ratelimit::AuthLimiter>,
     /// Map tiles for the dashboard (`krok serve --tile-url`).
     pub tile_url: Option<Arc<str>>,
     /// Becomes true when the server starts shutting down (long-lived responses end).
