@@ -137,7 +137,7 @@ fn ipin_trials_scores_per_strategy() {
 
 /// Measured mean IPIN score over the 36 walks with another repetition, WiFi alone, each
 /// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
-const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.64, 2.79);
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.61, 2.79);
 
 /// The IPIN repetitions walk each route three times on two phones, which read the same
 /// APs 5–8 dB apart. With the phones' offsets learned (the map's surveys brought to one
@@ -175,7 +175,7 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
     println!("{} walks: mean IPIN score, wifi with offsets learned {a:.2} m, without {b:.2} m", on.len());
     assert_eq!(on.len(), 36, "trial 52 has one repetition");
     // The offset is the phone's, not the walk's: each SM-A520F walk reads above the map's
-    // average phone, each SM-G930F walk below (measured +2.5…+5.0 dB and −6.0…−1.8 dB).
+    // average phone, each SM-G930F walk below (measured +3.0…+5.2 dB and −6.0…−0.8 dB).
     let range = |p: &str| {
         let v = by_phone.iter().find(|(k, _)| k.contains(p)).map(|(_, v)| v.clone()).unwrap_or_default();
         assert!(v.len() >= 10, "{p}: {} offsets", v.len());
@@ -237,7 +237,7 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
 /// sets its fixes' σ (F4 and F8: 10 m and more) and refuses those it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.96), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.07)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.96), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.06)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -328,8 +328,8 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map). Measured (m), site1/F1, site2/F4, site2/F8, seed 1:
-/// plan 2.76 / 3.24 / 1.92, fused 2.42 / 3.26 / 1.95 (pdr 3.06 / 4.11 / 4.21, wifi 2.96 /
-/// 4.14 / 4.07; the phones' RSSI offsets learned: 2.35 / 3.26 / 1.96 and 2.93 / 4.14 / 4.09
+/// plan 2.76 / 3.24 / 1.92, fused 2.38 / 3.26 / 1.95 (pdr 3.06 / 4.11 / 4.21, wifi 2.96 /
+/// 4.14 / 4.06; the phones' RSSI offsets learned: 2.35 / 3.26 / 1.96 and 2.93 / 4.14 / 4.09
 /// before; with the thesis's step detector: plan 3.11 / 3.32 / 1.88, fused 2.50 / 3.33 /
 /// 1.87; before the `auto` attitude: plan 3.14 / 3.33 / 1.91, fused 2.56 / 3.34 / 1.94). The particle filter's seed matters on a few paths whose cloud splits
 /// between corridors: over seeds 1–5 (thesis detector) fused is 2.25–2.80 / 2.91–3.55 / 1.39–1.96 (before `auto`: 2.30–2.56 / 2.91–3.56 / 1.38–1.96)
@@ -337,7 +337,7 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// target is met by `fused` on F1 and F8 on every seed and MISSED on F4 on four of five
 /// (two short paths start 40° and 63° off in heading, beyond what the walls undo; a wider
 /// heading prior made other paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.42), ("site2/F4", 3.24, 3.26), ("site2/F8", 1.92, 1.95)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.38), ("site2/F4", 3.24, 3.26), ("site2/F8", 1.92, 1.95)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

@@ -235,7 +235,8 @@ impl<'a> Locator<'a> {
                     shared += 1;
                     r - dev - f - offset
                 }
-                None => r - dev - miss,
+                // Heard by the scan only: the fingerprint's phone heard nothing to level.
+                None => r - self.device_offset_db - miss,
             };
             sum += d * d;
             n += 1;
