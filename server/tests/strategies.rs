@@ -81,11 +81,15 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     let plan = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 200).await;
     let fused = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=fused"), &key).await, 200).await;
     println!("mean error pdr {:.2} m, plan {:.2} m, fused {:.2} m", mean(&pdr), mean(&plan), mean(&fused));
-    // Measured with `krok eval --floor-plan`: 7.42 → 1.90 m (no radio map: fused = plan).
+    // Measured: pdr 7.77 m, plan 1.56 m (no radio map: fused = plan).
     assert!(mean(&plan) < 2.1 && mean(&pdr) > 7.0, "pdr {} plan {}", mean(&pdr), mean(&plan));
     assert_eq!(mean(&fused), mean(&plan));
     // The report says what the walls did; a strategy without a plan has no such field.
     assert!(plan["walls"]["steps_constrained"].as_u64().unwrap() > 0, "{}", plan["walls"]);
     assert_eq!(plan["walls"]["steps_through_walls"], 0);
+    // The walls do not shorten the walk (within 5 %).
+    let (before, after) = (plan["walls"]["walked_before_m"].as_f64().unwrap(), plan["walls"]["walked_after_m"].as_f64().unwrap());
+    assert!(before > 0.0 && (after / before - 1.0).abs() < 0.05, "{}", plan["walls"]);
+    assert!(plan["walls"]["respreads"].is_u64(), "{}", plan["walls"]);
     assert!(pdr.get("walls").is_none());
 }

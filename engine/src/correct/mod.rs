@@ -339,7 +339,10 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
             let gate = ekf::Gate { chi2: opts.gates.innovation_chi2, reopen_after_s: opts.gates.reopen_after_s };
             let fusion = match &walls {
                 Some(w) => {
-                    let (f, stats) = particles::match_plan(&pdr.points, &meas, w, &opts.particles, gate, opts.smoothing);
+                    // The walker's step scale, calibrated from the fixes as the EKF does it
+                    // (the particles share it: walls must not choose it, see `particles`).
+                    let scale: Vec<f64> = if meas.is_empty() { Vec::new() } else { ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing).estimates.iter().map(|e| e.scale).collect() };
+                    let (f, stats) = particles::match_plan(&pdr.points, &meas, &scale, w, &opts.particles, gate, opts.smoothing);
                     wall_stats = Some(stats);
                     f
                 }

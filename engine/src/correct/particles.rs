@@ -1,12 +1,23 @@
 //! Map matching: a particle filter over the PDR steps that does not walk through walls.
 //!
-//! Each particle carries a position, a heading bias and a step-length scale, like the EKF's
-//! state (`ekf`), and is moved by every PDR step with its own bias, scale and noise. A
-//! particle whose step crosses a wall of the floor plan dies; fixes (GNSS, WiFi,
-//! checkpoints) reweight the rest. Where every particle would die (a door the plan does not
-//! show, a plan that is off) the step is taken through the wall. Uploaded sessions are
-//! smoothed by following the surviving particles' ancestry back to the start (the paths the
-//! plan allows), live ones take the filtered cloud at each step.
+//! Each particle carries a position and a heading bias, and is moved by every PDR step with
+//! its own bias and noise. A particle whose step crosses a wall of the floor plan dies;
+//! fixes (GNSS, WiFi, checkpoints) reweight the rest. Uploaded sessions are smoothed by
+//! following the surviving particles' ancestry back to the start (the paths the plan
+//! allows), live ones take the filtered cloud at each step.
+//!
+//! The step-length scale is the walker's, one value shared by every particle (the caller's
+//! calibration from the fixes, `scale`), not a state of each particle: walls select the
+//! particles that hit fewer of them, and those are the ones that walk less, so a free scale
+//! per particle drifted short (an MSFT path shrank from 57.5 m to 42.3 m, truth 58.9 m).
+//! Each step's length still varies per particle (white noise, which selection cannot
+//! accumulate into a shorter walk).
+//!
+//! When the cloud collapses it is re-spread around where it was: a step every particle
+//! would take through a wall (the cloud is in a corridor the walk leaves), or a fix none of
+//! the particles explains (beyond [`COLLAPSE_SIGMAS`] of every one). Where even the re-spread
+//! cloud cannot take the step (a door the plan does not show, a plan that is off) the step is
+//! taken through the wall.
 //!
 //! A Kalman filter cannot do this: walls make the position's distribution many-peaked (this
 //! corridor or the next), which is what a particle set represents and a Gaussian does not.
@@ -33,15 +44,20 @@ pub struct ParticleParams {
     pub init_heading_bias_sd_deg: f64,
     /// Heading-bias random walk per step, degrees.
     pub heading_rw_deg: f64,
-    /// Start step-length scale spread (1 = the PDR's model), and its random walk per step.
-    pub init_scale_sd: f64,
-    pub scale_rw: f64,
-    /// The scale is kept within this band.
-    pub scale_band: (f64, f64),
+    /// Spread of the particles' step-length factor around the walker's scale, drawn once
+    /// per particle and kept (no random walk, so the walls cannot walk it short).
+    pub scale_sd: f64,
+    /// Step-length noise per step and particle, a share of the step (white).
+    pub step_len_sd: f64,
     /// Position noise per step, metres per axis.
     pub step_pos_sd_m: f64,
     /// Share of a fix's likelihood that is flat (a fix may be an outlier the gate missed).
     pub outlier_share: f64,
+    /// Re-spread after a collapse: position spread around the cloud, metres per axis (at
+    /// least half the distance to the fix that showed the collapse), and heading spread,
+    /// degrees.
+    pub respread_pos_sd_m: f64,
+    pub respread_heading_sd_deg: f64,
     /// Seed of the random numbers: the same inputs give the same track.
     pub seed: u64,
 }
@@ -53,24 +69,34 @@ impl Default for ParticleParams {
             init_pos_sd_m: 0.2,
             init_heading_bias_sd_deg: 10.0,
             heading_rw_deg: 1.0,
-            init_scale_sd: 0.1,
-            scale_rw: 0.01,
-            scale_band: (0.6, 1.5),
+            scale_sd: 0.03,
+            step_len_sd: 0.05,
             step_pos_sd_m: 0.05,
             outlier_share: 0.02,
+            respread_pos_sd_m: 1.0,
+            respread_heading_sd_deg: 10.0,
             seed: 1,
         }
     }
 }
 
 /// What the walls did, for reports.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct WallStats {
     /// Steps where some particles were stopped by a wall.
     pub steps_constrained: usize,
-    /// Steps where every particle would have crossed a wall, so the step went through.
+    /// Steps where every particle would have crossed a wall, even after a re-spread, so the
+    /// step went through.
     pub steps_through_walls: usize,
+    /// Times the cloud collapsed and was re-spread.
+    pub respreads: usize,
+    /// Distance walked by the dead-reckoned track and by the matched one, metres.
+    pub walked_before_m: f64,
+    pub walked_after_m: f64,
 }
+
+/// A fix farther than this many of its σ from every particle shows the cloud is lost.
+pub const COLLAPSE_SIGMAS: f64 = 4.0;
 
 /// Particle × point entries the smoothing may keep (12 bytes each: 190 MB).
 const MAX_HISTORY: usize = 16_000_000;
@@ -81,13 +107,16 @@ struct Particle {
     e: f64,
     n: f64,
     bias: f64,
-    scale: f64,
+    /// Step-length factor on the walker's scale.
+    f: f64,
 }
 
-/// Run the particle filter over `points` (the PDR track) inside `walls`, with `meas`. The
-/// walls hold only for points on the plan's floor: the first point's (a plan is one floor's;
-/// after a floor change the walk is dead-reckoned and fixed as the EKF would).
-pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p: &ParticleParams, gate: Gate, smoothing: Smoothing) -> (Fusion, WallStats) {
+/// Run the particle filter over `points` (the PDR track) inside `walls`, with `meas`;
+/// `scale[k]` is the walker's step-length scale at point `k` (1 = the PDR's own; missing
+/// entries count as 1). The walls hold only for points on the plan's floor: the first
+/// point's (a plan is one floor's; after a floor change the walk is dead-reckoned and fixed
+/// as the EKF would).
+pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], walls: &Walls, p: &ParticleParams, gate: Gate, smoothing: Smoothing) -> (Fusion, WallStats) {
     let n_pts = points.len();
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
@@ -99,19 +128,21 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
     let Some(first) = points.first() else {
         return (Fusion { estimates: Vec::new(), accepted, gated }, stats);
     };
+    let scale_at = |k: usize| scale.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
     let buckets = super::ekf::buckets(points, meas);
     // Xoshiro: a fifth of the cost of the default ChaCha, and nothing here needs more.
     let mut rng = rand::rngs::SmallRng::seed_from_u64(p.seed);
     let normal = |sd: f64| Normal::new(0.0, sd.max(1e-9)).unwrap_or_else(|_| Normal::new(0.0, 1e-9).expect("positive sd"));
-    let (g_pos0, g_bias0, g_scale0) = (normal(p.init_pos_sd_m), normal(p.init_heading_bias_sd_deg.to_radians()), normal(p.init_scale_sd));
-    let (g_step, g_bias, g_scale) = (normal(p.step_pos_sd_m), normal(p.heading_rw_deg.to_radians()), normal(p.scale_rw));
-    let band = |s: f64| s.clamp(p.scale_band.0, p.scale_band.1);
+    let (g_pos0, g_bias0) = (normal(p.init_pos_sd_m), normal(p.init_heading_bias_sd_deg.to_radians()));
+    let (g_step, g_bias, g_len) = (normal(p.step_pos_sd_m), normal(p.heading_rw_deg.to_radians()), normal(p.step_len_sd));
+    let g_rbias = normal(p.respread_heading_sd_deg.to_radians());
+    let g_f = normal(p.scale_sd);
     let mut cloud: Vec<Particle> = (0..np)
         .map(|_| Particle {
             e: first.east_m + g_pos0.sample(&mut rng),
             n: first.north_m + g_pos0.sample(&mut rng),
             bias: g_bias0.sample(&mut rng),
-            scale: band(1.0 + g_scale0.sample(&mut rng)),
+            f: (1.0 + g_f.sample(&mut rng)).clamp(0.5, 1.5),
         })
         .collect();
     let mut w = vec![1.0 / np as f64; np];
@@ -120,24 +151,44 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
     let mut estimates = Vec::with_capacity(n_pts);
     let mut gates = GateState::default();
     let mut moved = cloud.clone();
+    let mut blocked = vec![false; np];
     for k in 0..n_pts {
         let mut parent: Vec<u32> = (0..np as u32).collect();
         if k > 0 {
             let (a, b) = (&points[k - 1], &points[k]);
+            stats.walked_before_m += (b.east_m - a.east_m).hypot(b.north_m - a.north_m);
             let (de, dn) = (b.east_m - a.east_m, b.north_m - a.north_m);
-            let (l, h) = (de.hypot(dn), de.atan2(dn));
+            let (l, h) = (de.hypot(dn) * scale_at(k), de.atan2(dn));
             if l > 1e-3 {
                 let on_plan = b.floor == first.floor;
-                let mut blocked = vec![false; np];
-                for (i, q) in cloud.iter().enumerate() {
-                    let bias = q.bias + g_bias.sample(&mut rng);
-                    let scale = band(q.scale + g_scale.sample(&mut rng));
-                    let (s, c) = (h + bias).sin_cos();
-                    let to = Particle { e: q.e + scale * l * s + g_step.sample(&mut rng), n: q.n + scale * l * c + g_step.sample(&mut rng), bias, scale };
-                    blocked[i] = on_plan && walls.crosses((q.e, q.n), (to.e, to.n));
-                    moved[i] = to;
+                let step = |from: &[Particle], moved: &mut [Particle], blocked: &mut [bool], rng: &mut rand::rngs::SmallRng| {
+                    for (i, q) in from.iter().enumerate() {
+                        let bias = q.bias + g_bias.sample(rng);
+                        let len = l * q.f * (1.0 + g_len.sample(rng)).max(0.0);
+                        let (s, c) = (h + bias).sin_cos();
+                        let to = Particle { e: q.e + len * s + g_step.sample(rng), n: q.n + len * c + g_step.sample(rng), bias, f: q.f };
+                        blocked[i] = on_plan && walls.crosses((q.e, q.n), (to.e, to.n));
+                        moved[i] = to;
+                    }
+                    blocked.iter().filter(|b| **b).count()
+                };
+                let mut n_blocked = step(&cloud, &mut moved, &mut blocked, &mut rng);
+                if n_blocked == np {
+                    // No particle can take the step: spread the cloud where it stood and try
+                    // again; a neighbouring corridor or a door may.
+                    let mut spread = cloud.clone();
+                    respread(&mut spread, &w, &mut parent, p.respread_pos_sd_m, Some(h), &g_rbias, on_plan.then_some(walls), &mut rng);
+                    let mut moved2 = moved.clone();
+                    let mut blocked2 = blocked.clone();
+                    let n2 = step(&spread, &mut moved2, &mut blocked2, &mut rng);
+                    stats.respreads += 1;
+                    if n2 < np {
+                        (moved, blocked, n_blocked) = (moved2, blocked2, n2);
+                        w.iter_mut().for_each(|x| *x = 1.0 / np as f64);
+                    } else {
+                        parent.iter_mut().enumerate().for_each(|(i, pa)| *pa = i as u32);
+                    }
                 }
-                let n_blocked = blocked.iter().filter(|b| **b).count();
                 if n_blocked == np {
                     stats.steps_through_walls += 1;
                 } else if n_blocked > 0 {
@@ -152,6 +203,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
         for &m in &buckets[k] {
             let z = &meas[m];
             let var = z.sd_m.max(0.05).powi(2);
+            normalize(&mut w);
             let (me, mn, cov) = moments(&cloud, &w);
             // Mahalanobis distance of the fix from the cloud (its spread plus the fix's).
             let (sxx, syy, sxy) = (cov.0 + var, cov.1 + var, cov.2);
@@ -162,25 +214,29 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
                 gated[m] = true;
                 continue;
             }
+            let lik = |q: &Particle| (-0.5 * ((q.e - z.east_m).powi(2) + (q.n - z.north_m).powi(2)) / var).exp();
+            let explained: f64 = cloud.iter().zip(&w).map(|(q, wi)| wi * lik(q)).sum();
+            if z.gate && explained < (-0.5 * COLLAPSE_SIGMAS * COLLAPSE_SIGMAS).exp() {
+                // A fix the gate let in (it had been refusing them for a while) that no
+                // particle explains: the cloud is lost; spread it towards the fix.
+                let sd = p.respread_pos_sd_m.max(0.5 * dx.hypot(dy));
+                respread(&mut cloud, &w, &mut parent, sd, None, &g_rbias, (points[k].floor == first.floor).then_some(walls), &mut rng);
+                w.iter_mut().for_each(|x| *x = 1.0 / np as f64);
+                stats.respreads += 1;
+            }
             for (q, wi) in cloud.iter().zip(w.iter_mut()) {
-                let r2 = (q.e - z.east_m).powi(2) + (q.n - z.north_m).powi(2);
-                *wi *= (1.0 - p.outlier_share) * (-0.5 * r2 / var).exp() + p.outlier_share;
+                *wi *= (1.0 - p.outlier_share) * lik(q) + p.outlier_share;
             }
             accepted[m] = true;
         }
-        let sum: f64 = w.iter().sum();
-        if sum > 0.0 && sum.is_finite() {
-            w.iter_mut().for_each(|x| *x /= sum);
-        } else {
-            w.iter_mut().for_each(|x| *x = 1.0 / np as f64);
-        }
+        normalize(&mut w);
         if 1.0 / w.iter().map(|x| x * x).sum::<f64>() < 0.5 * np as f64 {
             systematic_resample(&mut cloud, &mut w, &mut parent, rng.random::<f64>());
         }
         if smooth {
             history.push(cloud.iter().zip(&parent).map(|(q, &pa)| (q.e as f32, q.n as f32, pa)).collect());
         }
-        estimates.push(estimate(points[k].t, &cloud, &w));
+        estimates.push(estimate(points[k].t, scale_at(k), &cloud, &w));
     }
     if smooth {
         // Follow every final particle's ancestry back, weighted by its final weight.
@@ -206,7 +262,54 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], walls: &Walls, p:
             }
         }
     }
+    stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
     (Fusion { estimates, accepted, gated }, stats)
+}
+
+/// Weights summing to one (all equal when none is left).
+fn normalize(w: &mut [f64]) {
+    let sum: f64 = w.iter().sum();
+    if sum > 0.0 && sum.is_finite() {
+        w.iter_mut().for_each(|x| *x /= sum);
+    } else {
+        let u = 1.0 / w.len().max(1) as f64;
+        w.iter_mut().for_each(|x| *x = u);
+    }
+}
+
+/// Replace the cloud by particles drawn from it by weight, each moved by `pos_sd_m` per axis
+/// (only across `heading`, radians, when given: sideways to a step that could not be taken,
+/// as a move back would only delay it) and its heading bias by `g_bias`. With `walls`, a
+/// move that would cross one is drawn again (at most thrice, else the particle stays): on
+/// the MSFT plans, moves through walls put the cloud in shops and outside the building
+/// (F8 fused 1.94 -> 2.17 m). `parent` composes (a particle's parent stays the point before's
+/// index, for the smoothing's ancestry).
+#[allow(clippy::too_many_arguments)]
+fn respread(cloud: &mut Vec<Particle>, w: &[f64], parent: &mut [u32], pos_sd_m: f64, heading: Option<f64>, g_bias: &Normal<f64>, walls: Option<&Walls>, rng: &mut rand::rngs::SmallRng) {
+    let mut wn = w.to_vec();
+    normalize(&mut wn);
+    let mut idx: Vec<u32> = (0..cloud.len() as u32).collect();
+    systematic_resample(cloud, &mut wn, &mut idx, rng.random::<f64>());
+    let before = parent.to_vec();
+    for (pa, &j) in parent.iter_mut().zip(&idx) {
+        *pa = before[j as usize];
+    }
+    let g = Normal::new(0.0, pos_sd_m.max(1e-9)).unwrap_or_else(|_| Normal::new(0.0, 1e-9).expect("positive sd"));
+    for q in cloud.iter_mut() {
+        for _ in 0..3 {
+            let d = g.sample(rng);
+            let to = match heading {
+                // Along the unit vector across the heading (east cos h, north −sin h).
+                Some(h) => (q.e + d * h.cos(), q.n - d * h.sin()),
+                None => (q.e + d, q.n + g.sample(rng)),
+            };
+            if !walls.is_some_and(|w| w.crosses((q.e, q.n), to)) {
+                (q.e, q.n) = to;
+                break;
+            }
+        }
+        q.bias += g_bias.sample(rng);
+    }
 }
 
 /// Weighted mean and covariance (xx, yy, xy) of the positions.
@@ -225,11 +328,11 @@ fn moments(cloud: &[Particle], w: &[f64]) -> (f64, f64, (f64, f64, f64)) {
     (e, n, (xx, yy, xy))
 }
 
-fn estimate(t: f64, cloud: &[Particle], w: &[f64]) -> Estimate {
+fn estimate(t: f64, scale: f64, cloud: &[Particle], w: &[f64]) -> Estimate {
     let (e, n, (xx, yy, _)) = moments(cloud, w);
     let bias: f64 = cloud.iter().zip(w).map(|(q, wi)| wi * q.bias).sum();
-    let scale: f64 = cloud.iter().zip(w).map(|(q, wi)| wi * q.scale).sum();
-    Estimate { t, east_m: e, north_m: n, heading_bias_deg: bias.to_degrees(), scale, pos_sd_m: ((xx + yy) / 2.0).max(0.0).sqrt() }
+    let f: f64 = cloud.iter().zip(w).map(|(q, wi)| wi * q.f).sum();
+    Estimate { t, east_m: e, north_m: n, heading_bias_deg: bias.to_degrees(), scale: scale * f, pos_sd_m: ((xx + yy) / 2.0).max(0.0).sqrt() }
 }
 
 /// Systematic resampling: `parent[k]` becomes the index each new particle was copied from.
@@ -288,7 +391,7 @@ mod tests {
         let (walls, pdr, truth) = corridor();
         let pdr_err = pdr.iter().zip(&truth).map(|(p, t)| (p.east_m - t.0).hypot(p.north_m - t.1)).fold(0.0, f64::max);
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
-        let (f, stats) = match_plan(&pdr, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        let (f, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
         let err = max_err(&f.estimates, &truth);
         assert!(pdr_err > 6.0, "the PDR leaves the corridor: {pdr_err:.1} m");
         // The turn's position along the corridor is known only to the scale: within 3.5 m.
@@ -297,7 +400,7 @@ mod tests {
         // Every smoothed point is inside the corridor.
         assert!(f.estimates.iter().all(|e| (e.north_m <= 2.2 && e.east_m <= 30.2) || (e.east_m >= 27.8 && e.east_m <= 30.2)));
         // The same inputs give the same track.
-        assert_eq!(match_plan(&pdr, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, f);
+        assert_eq!(match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, f);
     }
 
     #[test]
@@ -311,14 +414,14 @@ mod tests {
             })
             .collect();
         meas[20].east_m += 40.0; // one wild fix
-        let (f, _) = match_plan(&pdr, &meas, &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        let (f, _) = match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
         assert!(f.gated[20] && !f.accepted[20]);
         assert!(f.accepted.iter().filter(|a| **a).count() >= 38);
         let err = max_err(&f.estimates, &truth);
         assert!(err < 1.5, "max error with fixes {err:.2} m");
         // Forward only: each estimate uses what came before it.
-        let (a, _) = match_plan(&pdr, &meas, &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
-        let (b, _) = match_plan(&pdr, &meas[..10], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
+        let (a, _) = match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
+        let (b, _) = match_plan(&pdr, &meas[..10], &[], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
         assert_eq!(a.estimates[..20], b.estimates[..20]);
     }
 
@@ -328,7 +431,7 @@ mod tests {
         let walls = Walls::new(vec![[5.0, -100.0, 5.0, 100.0]]);
         let pdr: Vec<_> = (0..=20).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
-        let (f, stats) = match_plan(&pdr, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        let (f, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
         assert!(stats.steps_through_walls >= 1, "{stats:?}");
         // Past the wall, though behind the PDR's 14 m: until the step that every particle
         // would block, the ones with short steps are the survivors.
@@ -341,8 +444,62 @@ mod tests {
         let walls = Walls::new(vec![[5.0, -100.0, 5.0, 100.0]]);
         let pdr: Vec<_> = (0..=20).map(|i| TrackPoint { floor: Some(if i < 3 { 0 } else { 1 }), ..pt(i as f64 * 0.5, 0.7 * i as f64, 0.0) }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
-        let (f, stats) = match_plan(&pdr, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
-        assert_eq!(stats, WallStats::default());
+        let (f, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        assert_eq!((stats.steps_constrained, stats.steps_through_walls, stats.respreads), (0, 0, 0), "{stats:?}");
         assert!(f.estimates.last().is_some_and(|e| (e.east_m - 14.0).abs() < 2.0), "{:?}", f.estimates.last());
+    }
+
+    #[test]
+    fn the_walls_do_not_walk_the_walk_short_and_the_walkers_scale_is_taken() {
+        let (walls, pdr, truth) = corridor();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let p = ParticleParams::default();
+        let (f, stats) = match_plan(&pdr, &[], &[], &walls, &p, gate, Smoothing::Rts);
+        // Not shorter (a free scale per particle lost 10 % and more of a walk to the walls);
+        // the matched path zigzags a little where the walls push the cloud (measured +5.4 %).
+        let change = stats.walked_after_m / stats.walked_before_m - 1.0;
+        assert!(change > -0.02 && change < 0.07, "walked {:.1} m, matched {:.1} m", stats.walked_before_m, stats.walked_after_m);
+        // The PDR's steps are 10 % short; with a walker's scale of 1/0.9 (say from fixes)
+        // the matched walk ends where the truth does.
+        let scale = vec![1.0 / 0.9; pdr.len()];
+        let (g, _) = match_plan(&pdr, &[], &scale, &walls, &p, gate, Smoothing::Rts);
+        let end_err = |f: &Fusion| f.estimates.last().zip(truth.last()).map_or(f64::INFINITY, |(e, t)| (e.east_m - t.0).hypot(e.north_m - t.1));
+        assert!(end_err(&g) < 1.0 && end_err(&f) > 1.5, "end errors {:.2} m scaled, {:.2} m not", end_err(&g), end_err(&f));
+        assert!(max_err(&g.estimates, &truth) < max_err(&f.estimates, &truth), "the right scale must help");
+        assert!(g.estimates.iter().all(|e| (e.scale - 1.0 / 0.9).abs() < 0.1), "estimates carry the scale");
+    }
+
+    #[test]
+    fn a_door_beside_a_tight_cloud_is_found_by_a_re_spread() {
+        // A corridor 2 m wide, closed at x = 10 but for a 0.4 m door at its north edge; the
+        // PDR walks its middle, and the cloud is too tight to find the door by itself.
+        let walls = Walls::new(vec![[0.0, 0.0, 30.0, 0.0], [0.0, 2.0, 30.0, 2.0], [0.0, 0.0, 0.0, 2.0], [10.0, 0.0, 10.0, 1.6]]);
+        let pdr: Vec<_> = (0..=28).map(|i| pt(i as f64 * 0.5, 1.0 + 0.7 * i as f64, 1.0)).collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let p = ParticleParams { init_pos_sd_m: 0.05, init_heading_bias_sd_deg: 1.0, heading_rw_deg: 0.1, step_pos_sd_m: 0.01, step_len_sd: 0.01, ..ParticleParams::default() };
+        let (f, stats) = match_plan(&pdr, &[], &[], &walls, &p, gate, Smoothing::Rts);
+        assert!(stats.respreads >= 1 && stats.steps_through_walls == 0, "{stats:?}");
+        let end = f.estimates.last().expect("estimates");
+        assert!(end.east_m > 15.0 && end.north_m > 0.0 && end.north_m < 2.0, "{end:?}");
+        // Without the re-spread the step goes through the wall.
+        let (_, stuck) = match_plan(&pdr, &[], &[], &walls, &ParticleParams { respread_pos_sd_m: 1e-6, ..p }, gate, Smoothing::Rts);
+        assert!(stuck.steps_through_walls >= 1, "{stuck:?}");
+    }
+
+    #[test]
+    fn fixes_no_particle_explains_re_spread_the_cloud_towards_them() {
+        // No walls in the way; the PDR walks along y = 0, fixes say y = 12 from t = 5 s on
+        // (the gate refuses them for 5 s, then lets them in: the cloud is lost).
+        let walls = Walls::new(vec![[-50.0, 50.0, 50.0, 50.0]]);
+        let pdr: Vec<_> = (0..=60).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
+        let meas: Vec<Measurement> =
+            (10..=60).step_by(2).map(|k| Measurement { t: pdr[k].t, east_m: pdr[k].east_m, north_m: 12.0, sd_m: 2.0, gate: true, source: 1 }).collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 5.0 };
+        // A compass the cloud trusts (2° spread): it stays tight, far from every fix.
+        let p = ParticleParams { init_heading_bias_sd_deg: 2.0, heading_rw_deg: 0.2, ..ParticleParams::default() };
+        let (f, stats) = match_plan(&pdr, &meas, &[], &walls, &p, gate, Smoothing::ForwardOnly);
+        assert!(stats.respreads >= 1, "{stats:?}");
+        let end = f.estimates.last().expect("estimates");
+        assert!((end.north_m - 12.0).abs() < 3.0, "{end:?}");
     }
 }

@@ -126,10 +126,9 @@ pub struct Report {
     /// Every raw GNSS fix with its verdict: used, or rejected and why.
     #[schema(value_type = Vec<Object>)]
     pub gnss_fixes: serde_json::Value,
-    /// Map-matched strategies (`plan`, `fused` on a floor with a plan): steps where the
-    /// floor plan's walls stopped some of the particles, and steps taken through a wall
-    /// because every particle would have crossed one (a door the plan lacks). Absent
-    /// otherwise.
+    /// Map-matched strategies (`plan`, `fused` on a floor with a plan): what the floor
+    /// plan's walls did (steps constrained, steps through a wall, re-spreads) and the
+    /// distance walked before and after matching. Absent otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub walls: Option<WallsUsed>,
     /// WiFi strategies: how many dB the session's phone reads above the radio map's
@@ -142,8 +141,18 @@ pub struct Report {
 /// What the floor plan's walls did to a map-matched track.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct WallsUsed {
+    /// Steps where the walls stopped some of the particles.
     pub steps_constrained: usize,
+    /// Steps taken through a wall because every particle would have crossed one, even after
+    /// a re-spread (a door the plan lacks, a plan that is off).
     pub steps_through_walls: usize,
+    /// Times the particle cloud was lost (no particle could take a step, or a fix no
+    /// particle explains) and was spread again around where it was.
+    pub respreads: usize,
+    /// Distance walked by the dead-reckoned track and by the matched one, metres (the
+    /// walker's step scale is shared by the particles, so the walls do not shorten a walk).
+    pub walked_before_m: f64,
+    pub walked_after_m: f64,
 }
 
 #[utoipa::path(get, path = "/v1/sessions/{id}/report", tag = "tracks", security(("bearer" = [])),
@@ -168,7 +177,13 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
         evaluation: to_json(&ev),
         diagnostics: to_json(&out.diagnostics),
         gnss_fixes: to_json(&c.gnss),
-        walls: c.walls.map(|w| WallsUsed { steps_constrained: w.steps_constrained, steps_through_walls: w.steps_through_walls }),
+        walls: c.walls.map(|w| WallsUsed {
+            steps_constrained: w.steps_constrained,
+            steps_through_walls: w.steps_through_walls,
+            respreads: w.respreads,
+            walked_before_m: w.walked_before_m,
+            walked_after_m: w.walked_after_m,
+        }),
         wifi_device_offset_db: c.wifi_device_offset_db,
     }))
 }
