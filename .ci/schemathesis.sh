@@ -18,7 +18,10 @@ fi
 
 cargo build -q -p krok
 TMP=$(mktemp -d)
-./target/debug/krok serve --addr "127.0.0.1:$PORT" --db "sqlite://$TMP/krok.db" >"$TMP/server.log" 2>&1 &
+# The fuzzer sends thousands of requests with bad keys from one address: with the failed-auth
+# limit on, most would be answered 429 and the 401 checks would see no 401 (the limit itself
+# is tested in server/tests/keys.rs).
+./target/debug/krok serve --addr "127.0.0.1:$PORT" --db "sqlite://$TMP/krok.db" --auth-fail-burst 0 >"$TMP/server.log" 2>&1 &
 PID=$!
 cleanup() { kill "$PID" 2>/dev/null || true; wait "$PID" 2>/dev/null || true; rm -rf "$TMP"; }
 trap cleanup EXIT
