@@ -137,7 +137,9 @@ fn ipin_trials_scores_per_strategy() {
 
 /// Measured mean IPIN score over the 36 walks with another repetition, WiFi alone, each
 /// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
-const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.61, 2.79);
+/// With the fixes' σ from the map's error model (`WknnParams::sd_from_model`, the default
+/// before 2026-12-22): 2.61 / 2.79 m.
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.26, 2.39);
 
 /// The IPIN repetitions walk each route three times on two phones, which read the same
 /// APs 5–8 dB apart. With the phones' offsets learned (the map's surveys brought to one
@@ -187,6 +189,101 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
     assert!(a <= 1.05 * IPIN_REPETITIONS_WIFI.0 && (b - IPIN_REPETITIONS_WIFI.1).abs() < 0.05, "{a:.2} / {b:.2} m, measured {:?}", IPIN_REPETITIONS_WIFI);
 }
 
+/// Crowdsourced radio maps: a trial's map seeded by one surveyed walk (checkpoints) and
+/// grown from its other walks placed by their own fused tracks (first checkpoint only, the
+/// seed map's WiFi, GNSS; scans kept where the track's σ ≤ 2 m), against the seed alone and
+/// against a map of every other walk surveyed. Each walk is scored on maps without it.
+/// `CROWD_SD=1.5` tries another σ gate (1 m: grown 1.88 / 2.28 m, 1.5 m: 1.84 / 2.31 m,
+/// 3 m: 2.08 / 2.47 m).
+#[test]
+fn ipin_radio_map_grows_from_walks_nobody_surveyed() {
+    let d = data_or_skip!();
+    let mut all = logs(&d, "ipin2023/logs");
+    all.extend(logs(&d, "ipin2023/more"));
+    all.sort_by(|a, b| a.name.cmp(&b.name));
+    let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
+    let opts = correct::BuildOptions { from_fused: true, max_pos_sd_m: envf("CROWD_SD", 2.0), ..Default::default() };
+    let score = |l: &Log, s: Strategy, map: &RadioMap| {
+        let mut o = CorrectOptions { strategy: s, ..Default::default() };
+        o.wknn.sd_from_model = envf("WIFI_SD_FROM_MODEL", 0.0) > 0.5;
+        let c = correct::correct(&l.session, &l.pdr, Some(map), &o).unwrap();
+        evaluate(&c.track, &l.session.checkpoints).unwrap().ipin_score_m.unwrap()
+    };
+    let (mut seed_s, mut grown_s, mut surveyed_s) = (vec![], vec![], vec![]);
+    let (mut kept, mut offered) = (0usize, 0usize);
+    let (mut placed_kept, mut placed_dropped) = (vec![], vec![]);
+    for h in &all {
+        let others: Vec<&Log> = all.iter().filter(|o| trial(o) == trial(h) && o.name != h.name).collect();
+        if others.len() < 2 {
+            continue;
+        }
+        let seed = loo_map(&others[..1], usize::MAX);
+        let mut grown = seed.clone();
+        for o in &others[1..] {
+            let unsurveyed = Session { checkpoints: o.session.checkpoints[..1].to_vec(), ..o.session.clone() };
+            // Where the fused track put each scan against where the walk's checkpoints say
+            // it was, split by the σ gate.
+            let fused = correct::correct(&unsurveyed, &o.pdr, Some(&grown), &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
+            let truth = correct::correct(&o.session, &o.pdr, None, &CorrectOptions { strategy: Strategy::Checkpoints, ..Default::default() }).unwrap().track;
+            let (t0, t1) = (o.session.checkpoints[0].t, o.session.checkpoints.last().unwrap().t);
+            for w in o.session.wifi.iter().filter(|w| w.t >= t0 && w.t <= t1) {
+                let i = fused.track.points.partition_point(|p| p.t <= w.t).min(fused.track.points.len() - 1);
+                let (Some(a), Some(b)) = (fused.track.position_at(w.t), truth.position_at(w.t)) else { continue };
+                let err = (a.0 - b.0).hypot(a.1 - b.1);
+                if fused.estimates[i].pos_sd_m <= opts.max_pos_sd_m { placed_kept.push(err) } else { placed_dropped.push(err) }
+            }
+            let (n, how) = grown.add_session_with(&unsurveyed, &o.pdr, None, &opts, Some(o.name.clone())).unwrap();
+            assert_eq!(how, correct::Placement::Fused);
+            kept += n;
+            offered += o.session.wifi.len();
+        }
+        grown.finish_build(&opts);
+        let surveyed = loo_map(&others, usize::MAX);
+        let row = |m: &RadioMap| (score(h, Strategy::Wifi, m), score(h, Strategy::Fused, m));
+        let (a, b, c) = (row(&seed), row(&grown), row(&surveyed));
+        println!(
+            "{:<44} {} seed {} wifi / fused IPIN score: seed {:.2} / {:.2}, grown {:.2} / {:.2}, surveyed {:.2} / {:.2} m ({} + {} fingerprints)",
+            h.name,
+            h.session.meta.device.clone().unwrap_or_default().chars().rev().take(8).collect::<String>(),
+            others.iter().map(|o| o.session.meta.device.clone().unwrap_or_default().chars().rev().take(8).collect::<String>()).collect::<Vec<_>>().join(","),
+            a.0,
+            a.1,
+            b.0,
+            b.1,
+            c.0,
+            c.1,
+            seed.fingerprints.len(),
+            grown.fingerprints.len() - seed.fingerprints.len()
+        );
+        seed_s.push(a);
+        grown_s.push(b);
+        surveyed_s.push(c);
+    }
+    let med = |v: &[(f64, f64)], i: usize| {
+        let mut x: Vec<f64> = v.iter().map(|p| if i == 0 { p.0 } else { p.1 }).collect();
+        x.sort_by(f64::total_cmp);
+        x[x.len() / 2]
+    };
+    let mean = |v: &[(f64, f64)], i: usize| v.iter().map(|p| if i == 0 { p.0 } else { p.1 }).sum::<f64>() / v.len() as f64;
+    for (name, v) in [("seed", &seed_s), ("grown", &grown_s), ("surveyed", &surveyed_s)] {
+        println!("{name:>9}: wifi median {:.2} mean {:.2} m, fused median {:.2} mean {:.2} m", med(v, 0), mean(v, 0), med(v, 1), mean(v, 1));
+    }
+    println!("{} walks; crowd scans kept {kept} of {offered} (position sigma <= {} m)", seed_s.len(), opts.max_pos_sd_m);
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let (pk, pd) = (median(placed_kept.clone()), median(placed_dropped.clone()));
+    println!("crowd scans placed {pk:.2} m from the truth (median, {} kept), {pd:.2} m ({} dropped)", placed_kept.len(), placed_dropped.len());
+    // Measured: the σ gate keeps the better placements (2.24 m against 2.49 m), but they are
+    // still metres off, and on a route the seed walk already covers they only dilute it:
+    // wifi median / mean seed 1.88 / 2.27 m, grown 2.08 / 2.47 m, surveyed 1.98 / 2.26 m.
+    assert!(pk < pd, "the σ gate must keep the better placements: {pk:.2} vs {pd:.2} m");
+    assert_eq!(seed_s.len(), 36);
+    let grown_mean = mean(&grown_s, 0);
+    assert!(grown_mean <= 1.05 * 2.47, "grown wifi mean {grown_mean:.2} m, measured 2.47 m");
+}
+
 /// The SM-A520F trials' cached-provider fixes (UTC ~19 s older) are refused as stale, and
 /// held positions (the same coordinates again at a newer time) as frozen.
 #[test]
@@ -229,15 +326,16 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 }
 
 /// MSFT mean error at the waypoints per floor, leave-one-out radio maps (no GNSS indoors,
-/// so fused = wifi). Measured (m): pdr 3.06 / 4.11 / 4.21, wifi and fused 2.93 / 4.14 /
-/// 4.09 for site1/F1, site2/F4, site2/F8 (with the thesis's step detector, the default until
+/// so fused = wifi). Measured (m): pdr 3.06 / 4.11 / 4.21, wifi and fused 2.94 / 4.15 /
+/// 4.04 for site1/F1, site2/F4, site2/F8 (2.96 / 4.14 / 4.06 with the fixes' σ from the
+/// map's error model) (with the thesis's step detector, the default until
 /// 2026-12-22: pdr 3.34 / 4.27 / 4.17, wifi 3.19 / 4.30 / 4.04). Issue target ≤ 3 m: MISSED, and out of reach of
 /// any fingerprinting on these maps: the other paths of a floor pass within 3 m of only a
 /// few paths, and even a perfect fix at every scan taken within 3 m of a fingerprint gives
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
-/// sets its fixes' σ (F4 and F8: 10 m and more) and refuses those it expects over 20 m off. Asserted: within 10 % of
+/// refuses the fixes it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.96), ("site2/F4", 4.11, 4.14), ("site2/F8", 4.21, 4.06)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.94), ("site2/F4", 4.11, 4.15), ("site2/F8", 4.21, 4.04)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -329,8 +427,9 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map), leave-one-path-out maps; the particle filter's
 /// defaults were chosen on these same paths (label: fitted). Measured (m), site1/F1,
-/// site2/F4, site2/F8, seed 1: plan 2.22 / 2.99 / 2.00, fused 2.15 / 3.00 / 1.94 (pdr 3.06 /
-/// 4.11 / 4.21). Over seeds 1–4 fused is 2.09–2.15 / 3.00–3.89 / 1.85–1.94
+/// site2/F4, site2/F8, seed 1: plan 2.22 / 2.99 / 2.00, fused 2.16 / 3.01 / 1.99 (pdr 3.06 /
+/// 4.11 / 4.21; 2.15 / 3.00 / 1.94 with the WiFi fixes' σ from the map's error model).
+/// Over seeds 1–4 (error-model σ) fused is 2.09–2.15 / 3.00–3.89 / 1.85–1.94
 /// (`KROK_PARTICLE_SEEDS=1,2,3,4` runs them). Before the walker's scale was shared (a free
 /// scale per particle, no re-spread): plan 2.76 / 3.24 / 1.92, fused 2.38 / 3.26 / 1.95, and
 /// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now −0.3 …
@@ -338,7 +437,7 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// of issue #11 is met on F1 and F8 on every seed and MISSED on F4 (two short paths start
 /// 40° and 63° off in heading, beyond what the walls undo; a wider heading prior made other
 /// paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.22, 2.15), ("site2/F4", 2.99, 3.00), ("site2/F8", 2.00, 1.94)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.22, 2.16), ("site2/F4", 2.99, 3.01), ("site2/F8", 2.00, 1.99)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

@@ -3,7 +3,7 @@
 use crate::logfile::{EngineArgs, read_log};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use krok_engine::correct::{self, Aids, CorrectOptions, FloorPlan, RadioMap};
+use krok_engine::correct::{self, Aids, BuildOptions, CorrectOptions, FloorPlan, Placement, RadioMap};
 use krok_engine::ingest::{self, Ingested};
 use krok_engine::{Session, Track};
 use std::path::{Path, PathBuf};
@@ -17,7 +17,8 @@ pub struct RadioMapArgs {
 #[derive(Subcommand, Debug)]
 pub enum RadioMapCommand {
     /// Build a WiFi radio map from logs with checkpoints (scans placed on each log's
-    /// checkpoint-corrected track).
+    /// checkpoint-corrected track), and with `--from-fused` from logs without (placed on
+    /// their fused track where it is sure). `--radio-map` grows an existing map.
     Build(BuildArgs),
 }
 
@@ -34,6 +35,46 @@ pub struct BuildArgs {
     /// Site name stored in the map.
     #[arg(long)]
     pub site: Option<String>,
+    /// Logs with fewer than two checkpoints are placed on their fused track (their GNSS,
+    /// the map built so far, `--floor-plan`) instead of refused: crowdsourcing.
+    #[arg(long)]
+    pub from_fused: bool,
+    /// With `--from-fused`: keep a scan only where the fused track's position σ is at most
+    /// this, metres.
+    #[arg(long, default_value_t = 2.0, value_parser = positive)]
+    pub max_pos_sd_m: f64,
+    /// Retire an access point that places where it was heard strongly no longer hear, in
+    /// fingerprints taken this many days after its last sighting; 0: never.
+    #[arg(long, default_value_t = 30.0, value_parser = non_negative)]
+    pub retire_after_days: f64,
+    /// "Where it was heard": within this many metres, same floor.
+    #[arg(long, default_value_t = 10.0, value_parser = positive)]
+    pub retire_radius_m: f64,
+}
+
+impl BuildArgs {
+    /// The engine's build options (the server's `POST /v1/sites/{site}/radiomap/build`
+    /// takes the same).
+    pub fn build_options(&self) -> BuildOptions {
+        BuildOptions {
+            from_fused: self.from_fused,
+            max_pos_sd_m: self.max_pos_sd_m,
+            retire_after_days: (self.retire_after_days > 0.0).then_some(self.retire_after_days),
+            retire_radius_m: self.retire_radius_m,
+        }
+    }
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    s.parse::<f64>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("`{s}` is not a number"))
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    number(s).and_then(|v| if v > 0.0 { Ok(v) } else { Err(format!("{v} must be above 0")) })
+}
+
+fn non_negative(s: &str) -> Result<f64, String> {
+    number(s).and_then(|v| if v >= 0.0 { Ok(v) } else { Err(format!("{v} must not be negative")) })
 }
 
 pub fn run(a: &RadioMapArgs) -> Result<()> {
@@ -50,20 +91,30 @@ pub fn load_with_radio(path: &Path, args: &EngineArgs) -> Result<Ingested> {
 
 fn build(b: &BuildArgs) -> Result<()> {
     let opts = b.engine.track_options()?;
-    let mut map = RadioMap::new(b.site.clone());
+    let build = b.build_options();
+    let mut map = map_of(&b.engine)?.unwrap_or_else(|| RadioMap::new(b.site.clone()));
+    if b.site.is_some() {
+        map.site = b.site.clone();
+    }
+    let plan = plan_of(&b.engine)?;
     for path in &b.logs {
         let ing = load_with_radio(path, &b.engine)?;
         let out = crate::logfile::make_track(&ing.session, &opts, path)?;
-        let n = map
-            .add_session(&ing.session, &out.track, Some(path.display().to_string()))
+        let (n, how) = map
+            .add_session_with(&ing.session, &out.track, plan.as_ref(), &build, Some(path.display().to_string()))
             .with_context(|| path.display().to_string())?;
-        eprintln!("{}: {n} fingerprints", path.display());
+        let how = match how {
+            Placement::Checkpoints => "placed by its checkpoints",
+            Placement::Fused => "placed by its fused track",
+        };
+        eprintln!("{}: {n} fingerprints ({how})", path.display());
     }
+    let retired = map.finish_build(&build);
     if map.fingerprints.is_empty() {
-        bail!("no fingerprints: the logs have no WiFi scans between their checkpoints");
+        bail!("no fingerprints: the logs have no WiFi scans between their checkpoints (or, with --from-fused, none where the fused track is sure)");
     }
     crate::atomic::write(&b.out, map.to_json()?)?;
-    eprintln!("{}: {} fingerprints, floors {:?}", b.out.display(), map.fingerprints.len(), map.floors());
+    eprintln!("{}: {} fingerprints, floors {:?}, {retired} access points retired", b.out.display(), map.fingerprints.len(), map.floors());
     Ok(())
 }
 

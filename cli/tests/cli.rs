@@ -201,6 +201,49 @@ fn radiomap_build_then_eval_with_a_strategy() {
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--radio-map"));
 }
 
+/// `krok radiomap build --from-fused` grows a map (`--radio-map`) from a log with no
+/// checkpoint but its start, placed on its fused track.
+#[test]
+fn radiomap_grows_from_a_log_nobody_surveyed() {
+    let d = krok_testdata::data_or_skip!();
+    let dir = tmp("crowd");
+    let (seed, grown) = (dir.join("seed.json"), dir.join("grown.json"));
+    let a = data(&d, "ipin2023/logs/IPIN2023_T3_TrainingTrial01_repetition01.txt.gz");
+    assert!(krok(&["radiomap", "build", &a, "--out", seed.to_str().unwrap()]).status.success());
+    // Repetition 02 with its first POSI (the start) only.
+    let text = String::from_utf8(krok_testdata::read_plain(&krok_testdata::find(&d, "ipin2023/more/IPIN2023_T3_TrainingTrial01_repetition02.txt.gz"))).unwrap();
+    let mut seen = false;
+    let kept: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            let posi = l.starts_with("POSI;");
+            let keep = !posi || !seen;
+            seen |= posi;
+            keep
+        })
+        .collect();
+    let crowd = dir.join("unsurveyed.txt");
+    std::fs::write(&crowd, kept.join("\n") + "\n").unwrap();
+    let c = crowd.to_str().unwrap();
+    // Without --from-fused it is refused, saying why.
+    let o = krok(&["radiomap", "build", c, "--out", grown.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("checkpoint"), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = krok(&["radiomap", "build", "--radio-map", seed.to_str().unwrap(), "--from-fused", c, "--out", grown.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success() && err.contains("placed by its fused track"), "{err}");
+    let count = |p: &Path| -> Vec<serde_json::Value> {
+        let m: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+        m["fingerprints"].as_array().unwrap().clone()
+    };
+    let (s, g) = (count(&seed), count(&grown));
+    assert!(g.len() > s.len() + 20, "{} -> {} fingerprints: {err}", s.len(), g.len());
+    // Every fingerprint has its UTC time (IPIN logs map to UTC): June 2023.
+    assert!(g.iter().all(|f| f["t_unix"].as_f64().is_some_and(|t| (1.685e9..1.688e9).contains(&t))));
+    // A bad option names itself.
+    let o = krok(&["radiomap", "build", "--from-fused", "--max-pos-sd-m", "0", c, "--out", grown.to_str().unwrap()]);
+    assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--max-pos-sd-m"), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 #[test]
 fn evaluate_leave_one_trial_out_fits_on_the_other_trials() {
     let d = krok_testdata::data_or_skip!();

@@ -20,8 +20,8 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
         sids.push(sid);
     }
     // Held out: the first path (sorted by name), the one whose scans the others' map covers
-    // (measured with `krok radiomap build` + `krok eval --strategy wifi`: 15 WiFi fixes, mean
-    // error 3.30 → 2.43 m; three of the six F8 paths get no WiFi fix from the other five).
+    // (measured here: mean error pdr 2.83 m, wifi 1.78 m; three of the six F8 paths get no
+    // WiFi fix from the other five).
     let (test, others) = sids.split_first().unwrap();
     // No map yet: wifi is refused, naming the field.
     let p = ok_json(srv.get(&format!("/v1/sessions/{test}/report?strategy=wifi"), &key).await, 422).await;
@@ -36,7 +36,7 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     assert_eq!(wifi["strategy"], "wifi");
     let (w, p) = (wifi["evaluation"]["errors"]["mean"].as_f64().unwrap(), pdr["evaluation"]["errors"]["mean"].as_f64().unwrap());
     println!("held-out path: mean error pdr {p:.2} m, wifi {w:.2} m");
-    assert!(w < 0.85 * p, "wifi {w:.2} m vs pdr {p:.2} m (measured 2.43 vs 3.30)");
+    assert!(w < 0.85 * p, "wifi {w:.2} m vs pdr {p:.2} m (measured 1.78 vs 2.83)");
     // The map reads back, and uploads as is to another site; junk is a 422.
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, info["fingerprints"].as_u64().unwrap());
@@ -52,4 +52,61 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [test], "strategies": ["wifi", "fused"], "systems": ["b"]})).await, 202).await;
     let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "done", "{v}");
+}
+
+/// A site's map grows from a session nobody surveyed: `extend` adds to the stored map,
+/// `from_fused` places a session without checkpoints on its fused track where it is sure.
+/// Options are checked, naming the field.
+#[tokio::test]
+async fn a_map_grows_from_a_session_without_checkpoints() {
+    krok_testdata::data_or_skip!();
+    let srv = TestServer::start().await;
+    let key = srv.tenant("lab").await;
+    let names = krok_testdata::logs_under(&common::data_dir(), "msft-indoor/site2/F8/path_data_files");
+    let upload = |body: Vec<u8>, ctype: &'static str| {
+        let (srv, key) = (&srv, &key);
+        async move {
+            let sid = srv.session(key, json!({"device": "oppo", "site": "f8"})).await;
+            let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", ctype).body(body).send().await.unwrap();
+            ok_json(r, 200).await;
+            sid
+        }
+    };
+    let seed = upload(krok_testdata::read_gzip(&names[1]), "application/gzip").await;
+    // The first path with its first waypoint only: a walk with a start and no truth.
+    let text = String::from_utf8(krok_testdata::read_plain(&names[0])).unwrap();
+    let mut first = true;
+    let stripped: String = text
+        .lines()
+        .filter(|l| {
+            let wp = l.contains("TYPE_WAYPOINT");
+            let keep = !wp || first;
+            first &= !wp;
+            keep
+        })
+        .map(|l| format!("{l}\n"))
+        .collect();
+    let crowd = upload(stripped.into_bytes(), "text/plain").await;
+    let built = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [seed]})).await, 200).await;
+    let n_seed = built["fingerprints"].as_u64().unwrap();
+    assert_eq!(built["sessions"][0]["placed_by"], "checkpoints", "{built}");
+    // Without from_fused the unsurveyed session is skipped, saying why.
+    let p = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd]})).await, 422).await;
+    assert!(p["detail"].as_str().unwrap().contains("checkpoint"), "{p}");
+    let grown = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await, 200).await;
+    let added = grown["sessions"][0]["fingerprints"].as_u64().unwrap();
+    println!("seed {n_seed} fingerprints, the unsurveyed session added {added}: {grown}");
+    assert_eq!(grown["sessions"][0]["placed_by"], "fused", "{grown}");
+    assert!(added > 0 && grown["fingerprints"].as_u64().unwrap() == n_seed + added, "{grown}");
+    assert_eq!(grown["retired_aps"], 0);
+    // The stored map is the grown one.
+    let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
+    assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, n_seed + added);
+    for (field, bad) in [("max_pos_sd_m", json!(-1)), ("retire_after_days", json!(-3)), ("retire_radius_m", json!(0))] {
+        let p = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [seed], field: bad})).await, 422).await;
+        assert_eq!(p["field"], field, "{p}");
+    }
+    // A failed build changed nothing.
+    let again: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
+    assert_eq!(again, map);
 }

@@ -26,7 +26,7 @@ pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
 pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
 pub use note::{CorrectionNote, FixNote, FixSource};
-pub use radiomap::{Fingerprint, RadioMap, RadioMapError, ScanFilter};
+pub use radiomap::{BuildOptions, Fingerprint, Placement, RadioMap, RadioMapError, ScanFilter};
 pub use wknn::{WifiFix, WknnParams};
 
 use crate::session::{Checkpoint, GnssFix, Session, WifiScan};

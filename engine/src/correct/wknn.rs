@@ -37,6 +37,13 @@ pub struct WknnParams {
     /// median difference to the nearest fingerprints over shared APs) and remove it before
     /// comparing: the IPIN 2023 phones differ by 5–8 dB on the same route.
     pub learn_device_offset: bool,
+    /// Take a fix's σ from the map's error model (its cross-validated RMS at the fix's
+    /// signal distance) instead of the neighbours' spread and `base_sd_m`. Off by default:
+    /// a map's own cross-validation (its fingerprints located with its other surveys) is
+    /// too sure for a new walk, whose phone, pace and body differ; with the σ from the
+    /// neighbours, IPIN walks on maps of their trial's other repetitions scored 2.26 m
+    /// (mean) instead of 2.61 m. The model still refuses fixes over `max_error_m`.
+    pub sd_from_model: bool,
 }
 
 impl Default for WknnParams {
@@ -50,6 +57,7 @@ impl Default for WknnParams {
             max_distance_db: 14.0,
             max_error_m: 20.0,
             learn_device_offset: true,
+            sd_from_model: false,
         }
     }
 }
@@ -293,6 +301,7 @@ impl<'a> Locator<'a> {
         if k.best_distance_db > self.params.max_distance_db {
             return None;
         }
+        let spread = (k.var + self.params.base_sd_m.powi(2)).sqrt();
         let sd_m = match &self.errors {
             Some(m) => {
                 let rms = m.rms_m(k.best_distance_db);
@@ -300,9 +309,9 @@ impl<'a> Locator<'a> {
                     return None;
                 }
                 // RMS 2-D error → per axis.
-                (rms / std::f64::consts::SQRT_2).max(MIN_SD_M)
+                if self.params.sd_from_model { (rms / std::f64::consts::SQRT_2).max(MIN_SD_M) } else { spread }
             }
-            None => (k.var + self.params.base_sd_m.powi(2)).sqrt(),
+            None => spread,
         };
         Some(WifiFix {
             t: scan.t,
@@ -549,17 +558,21 @@ mod tests {
         // Interleaved surveys: each one covers the whole square, so leaving one out still
         // finds neighbours a few metres away.
         let both = build(&|i, j| if (i + j) % 2 == 0 { "s1" } else { "s2" });
-        let loc = Locator::new(&both, &TrackFrame::of(&tr), WknnParams::default());
+        let model_sd = WknnParams { sd_from_model: true, ..WknnParams::default() };
+        let loc = Locator::new(&both, &TrackFrame::of(&tr), model_sd);
         let m = loc.error_model().expect("169 points give a model");
         assert!(m.bins.iter().all(|b| b.1 < 5.0), "{m:?}");
         let f = loc.locate(&scan(&rss(12.0, 21.0)), None).unwrap();
         assert!(f.sd_m < 4.0 && (f.east_m - 12.0).hypot(f.north_m - 21.0) < 3.0, "{f:?}");
+        // By default the σ is the neighbours' spread and the 6 m base, the model only gates.
+        let f = Locator::new(&both, &TrackFrame::of(&tr), WknnParams::default()).locate(&scan(&rss(12.0, 21.0)), None).unwrap();
+        assert!(f.sd_m >= 6.0, "{f:?}");
         // Each survey covers one half: left out, its far side's scans land on the other
         // half, 10+ m away, at a large signal distance. A scan from outside the map (40 m
         // east of it) is as far in signal from every point: refused by the model alone.
         let halves = build(&|i, _| if i < 6 { "west" } else { "east" });
         // (A 10 m limit for this 30 m world; the signal-distance cut is off.)
-        let p = WknnParams { max_distance_db: f64::INFINITY, max_error_m: 10.0, ..WknnParams::default() };
+        let p = WknnParams { max_distance_db: f64::INFINITY, max_error_m: 10.0, ..model_sd };
         let loc = Locator::new(&halves, &TrackFrame::of(&tr), p);
         let m = loc.error_model().unwrap();
         assert!(m.bins.iter().any(|b| b.1 > 10.0), "{m:?}");
