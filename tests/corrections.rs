@@ -643,6 +643,78 @@ mod simulated {
         // Measured max error over seeds 1–3: PDR 9.7–11.3 m, fused 3.4–6.1 m (the outage).
         assert!(worst_fused <= 7.0, "fused max error {worst_fused:.2} m (measured ≤ 6.14 m)");
     }
+
+    /// Indoor GNSS that lies: 60 m outdoors (good fixes), then 8 minutes inside a building
+    /// whose fixes keep coming 20–40 m off while claiming 8 m. Issue #11's target: the fused
+    /// track indoors within 1.05 × the PDR's error. MISSED, so ignored (`cargo test --release
+    /// -p krok-tests --test corrections fused_is_not_dragged -- --ignored --nocapture`):
+    /// measured seed 1, mean error indoors pdr 2.77 m, fused 24.0 m (the fixes are 29–38 m
+    /// off; 298 of 337 used). The fixes land just inside the innovation gate (30 m against
+    /// a claimed 8 m and the filter's own spread: χ² ≈ 13 against 13.8), and the EKF's
+    /// heading-bias random walk (0.4°/step) says an 8-minute dead-reckoned walk may be tens
+    /// of metres off, so the fixes win. Tried and not kept: a run of 5 fixes averaging a
+    /// normalised innovation over 6 setting the source's scatter at once (fused 22.6 m here;
+    /// IPIN 37 walks fused median 2.36 -> 2.48 m), and a reopened gate teaching the scatter
+    /// from the fixes it had refused (19.7 m).
+    #[test]
+    #[ignore]
+    fn fused_is_not_dragged_by_indoor_fixes_that_claim_8_m_and_are_20_to_40_m_off() {
+        use krok_engine::simulate::IndoorFixes;
+        for seed in 1..=3 {
+            let opts = SimOptions { seed, duration_s: Some(700.0), ..SimOptions::default() };
+            let mut sc = scenario("walk", &opts).unwrap();
+            let mut r = Route::new(90.0, 0, 3.0);
+            r.mark("start");
+            r.walk_to(60.0, 0.0, 3.0).unwrap();
+            r.set_indoor(true);
+            for _ in 0..3 {
+                r.walk_to(60.0, 40.0, 3.0).unwrap();
+                r.walk_to(20.0, 40.0, 3.0).unwrap();
+                r.walk_to(20.0, 5.0, 3.0).unwrap();
+                r.walk_to(60.0, 5.0, 3.0).unwrap();
+            }
+            r.mark("end");
+            r.stop(1.0);
+            sc.route = r;
+            sc.gnss = Some(GnssOptions { indoor_fixes: Some(IndoorFixes::default()), ..GnssOptions::default() });
+            let sim = run(&sc, &opts).unwrap();
+            let files = sim.files.iter().map(|(n, c)| LogFile { name: n.clone(), data: c.as_bytes().into() }).collect();
+            let s = ingest(LogInput { files }, &IngestOptions::default()).unwrap().session;
+            let pdr = track(&s, &TrackOptions::default()).unwrap().track;
+            let c = correct::correct(&s, &pdr, None, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
+            let frame = correct::TrackFrame::of(&pdr);
+            let t0 = sim.truth.start_unix_ns as f64 / 1e9;
+            let st = &sim.truth.steps;
+            let truth_at = |t: f64| -> (f64, f64) {
+                let i = st.partition_point(|x| x.t + t0 <= t).min(st.len() - 1);
+                let (lat, lon) = sim.truth.site.to_geodetic(st[i].east_m, st[i].north_m);
+                frame.from_geodetic(lat, lon).unwrap()
+            };
+            // Indoors: from the first indoor fix's time on (the building's door at x = 60).
+            let t_in = c.gnss.iter().find(|v| v.accuracy_m.is_some_and(|a| a > 6.0)).map(|v| v.t).expect("indoor fixes");
+            let mean_err = |tr: &Track| -> f64 {
+                let e: Vec<f64> = tr.points.iter().filter(|p| p.t >= t_in).map(|p| {
+                    let (e, n) = truth_at(p.t);
+                    (p.east_m - e).hypot(p.north_m - n)
+                }).collect();
+                e.iter().sum::<f64>() / e.len() as f64
+            };
+            let off: Vec<f64> = c.gnss.iter().filter(|v| v.t >= t_in).filter_map(|v| {
+                let (e, n) = truth_at(v.t);
+                Some((v.east_m? - e).hypot(v.north_m? - n))
+            }).collect();
+            let used = c.gnss.iter().filter(|v| v.t >= t_in && v.used).count();
+            let (e_pdr, e_fused) = (mean_err(&pdr), mean_err(&c.track));
+            println!(
+                "seed {seed}: indoors, mean error pdr {e_pdr:.2} m, fused {e_fused:.2} m; {} indoor fixes {:.0}–{:.0} m off, {used} used",
+                off.len(),
+                off.iter().copied().fold(f64::INFINITY, f64::min),
+                off.iter().copied().fold(0.0, f64::max)
+            );
+            assert!(off.len() > 300, "the scenario must have indoor fixes");
+            assert!(e_fused <= 1.05 * e_pdr, "seed {seed}: fused {e_fused:.2} m against pdr {e_pdr:.2} m");
+        }
+    }
 }
 
 /// Step-length calibration from a simulated outdoor walk's GNSS: the scale must bring the

@@ -102,6 +102,10 @@ async fn a_map_grows_from_a_session_without_checkpoints() {
     // The stored map is the grown one.
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, n_seed + added);
+    // Built again, the session replaces its fingerprints (placed without them): same map.
+    let again = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await, 200).await;
+    assert_eq!(again["fingerprints"], grown["fingerprints"], "{again}");
+    let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     for (field, bad) in [("max_pos_sd_m", json!(-1)), ("retire_after_days", json!(-3)), ("retire_radius_m", json!(0))] {
         let p = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [seed], field: bad})).await, 422).await;
         assert_eq!(p["field"], field, "{p}");

@@ -191,15 +191,36 @@ impl RadioMap {
     /// Add a session as `opts` say: with two or more checkpoints on its checkpoint-corrected
     /// track ([`Self::add_session`]), else (with `from_fused`) on its fused track, corrected
     /// with this map as it is so far and `plan` ([`Self::add_corrected`]). Returns the
-    /// fingerprints added and how they were placed.
+    /// fingerprints added and how they were placed. A session already in the map (the same
+    /// `source`) is replaced, not added twice.
     pub fn add_session_with(&mut self, session: &Session, pdr: &Track, plan: Option<&super::FloorPlan>, opts: &BuildOptions, source: Option<String>) -> Result<(usize, Placement), RadioMapError> {
         if session.checkpoints.len() >= 2 || !opts.from_fused {
-            return Ok((self.add_session(session, pdr, source)?, Placement::Checkpoints));
+            let mut one = RadioMap { filter: self.filter, ..RadioMap::new(None) };
+            let n = one.add_session(session, pdr, source.clone())?;
+            self.replace_source(source.as_deref(), one.fingerprints);
+            return Ok((n, Placement::Checkpoints));
         }
-        let aids = super::Aids { radio_map: (!self.fingerprints.is_empty()).then_some(&*self), floor_plan: plan };
+        // Placed by the map without its own earlier fingerprints (a rebuilt session must not
+        // place itself).
+        let mine = |f: &Fingerprint| source.is_some() && f.source == source;
+        let others = self.fingerprints.iter().any(mine).then(|| RadioMap { fingerprints: self.fingerprints.iter().filter(|f| !mine(f)).cloned().collect(), filter: self.filter, ..RadioMap::new(self.site.clone()) });
+        let map = others.as_ref().unwrap_or(self);
+        let aids = super::Aids { radio_map: (!map.fingerprints.is_empty()).then_some(map), floor_plan: plan };
         let copts = super::CorrectOptions { strategy: super::Strategy::Fused, ..Default::default() };
         let c = super::correct_with(session, pdr, aids, &copts)?;
-        Ok((self.add_corrected(session, &c, opts.max_pos_sd_m, source), Placement::Fused))
+        let mut one = RadioMap { filter: self.filter, ..RadioMap::new(None) };
+        let n = one.add_corrected(session, &c, opts.max_pos_sd_m, source.clone());
+        self.replace_source(source.as_deref(), one.fingerprints);
+        Ok((n, Placement::Fused))
+    }
+
+    /// Drop the fingerprints of `source` (when named) and add `new`.
+    fn replace_source(&mut self, source: Option<&str>, new: Vec<Fingerprint>) {
+        if let Some(src) = source {
+            self.fingerprints.retain(|f| f.source.as_deref() != Some(src));
+        }
+        self.fingerprints.extend(new);
+        self.errors = ErrorCache::default();
     }
 
     /// After a build: retire the APs that vanished (`opts.retire_after_days`); returns how

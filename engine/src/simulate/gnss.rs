@@ -1,4 +1,5 @@
-//! GNSS fixes at 1 Hz with correlated errors, indoor outages and optional multipath jumps.
+//! GNSS fixes at 1 Hz with correlated errors, indoor outages (or indoor fixes far off while
+//! claiming a few metres) and optional multipath jumps.
 
 use super::csv::{push_fixed, push_i64, push_u64};
 use super::noise::{gauss, stream};
@@ -23,6 +24,27 @@ pub struct GnssOptions {
     pub reacquire_s: [f64; 2],
     /// Multipath jumps the reported accuracy does not show.
     pub multipath: Option<Multipath>,
+    /// Fixes indoors instead of an outage: far off while claiming a few metres.
+    pub indoor_fixes: Option<IndoorFixes>,
+}
+
+/// What a phone's GNSS does inside a building with a view of some sky through windows:
+/// fixes keep coming, tens of metres off (an offset that wanders slowly), with the accuracy
+/// of an open sky.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IndoorFixes {
+    /// Size of the offset (uniform range, metres), drawn on entering, and how fast its
+    /// direction wanders (random walk, degrees per √second).
+    pub offset_m: [f64; 2],
+    pub wander_deg_per_s: f64,
+    /// The accuracy the fixes claim, metres.
+    pub claimed_accuracy_m: f64,
+}
+
+impl Default for IndoorFixes {
+    fn default() -> Self {
+        IndoorFixes { offset_m: [20.0, 40.0], wander_deg_per_s: 2.0, claimed_accuracy_m: 8.0 }
+    }
 }
 
 /// Occasional jumps of the fix (reflections in street canyons).
@@ -46,6 +68,7 @@ impl Default for GnssOptions {
             indoor_outages: true,
             reacquire_s: [5.0, 20.0],
             multipath: None,
+            indoor_fixes: None,
         }
     }
 }
@@ -72,6 +95,8 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
     let mut blocked_until = f64::NEG_INFINITY;
     let mut was_indoor = false;
     let mut jump: Option<(f64, [f64; 2])> = None;
+    // Indoors with `indoor_fixes`: the offset's size and direction.
+    let mut indoor_off: Option<(f64, f64)> = None;
     let mut in_view: i32 = rng.random_range(18..=26);
     let mut t = rng.random_range(0.0..interval);
     while t <= w.plan.t_end {
@@ -79,7 +104,19 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
         for b in bias.iter_mut() {
             *b = phi * *b + innov * gauss(&mut rng);
         }
-        if o.indoor_outages {
+        let indoor_fix = match (&o.indoor_fixes, pose.indoor) {
+            (Some(f), true) => {
+                let (size, dir) = *indoor_off.get_or_insert_with(|| (rng.random_range(f.offset_m[0]..=f.offset_m[1].max(f.offset_m[0])), rng.random_range(0.0..std::f64::consts::TAU)));
+                let dir = dir + f.wander_deg_per_s.to_radians() * interval.sqrt() * gauss(&mut rng);
+                indoor_off = Some((size, dir));
+                Some(([size * dir.sin(), size * dir.cos()], f.claimed_accuracy_m))
+            }
+            _ => {
+                indoor_off = None;
+                None
+            }
+        };
+        if o.indoor_outages && indoor_fix.is_none() {
             if pose.indoor {
                 was_indoor = true;
                 t += interval;
@@ -95,6 +132,10 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
             }
         }
         let mut err = [bias[0] + o.white_sd_m * gauss(&mut rng), bias[1] + o.white_sd_m * gauss(&mut rng)];
+        if let Some((off, _)) = indoor_fix {
+            err[0] += off[0];
+            err[1] += off[1];
+        }
         if let Some(mp) = &o.multipath {
             match jump {
                 Some((until, _)) if t > until => jump = None,
@@ -127,7 +168,8 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
         out.push_str(",gps,");
         push_fixed(&mut out, w.site.alt_m + pose.pos[2] + 4.0 * gauss(&mut rng), 1);
         out.push(',');
-        push_fixed(&mut out, (r68 * (1.0 + 0.1 * gauss(&mut rng))).max(1.0), 1);
+        let claimed = indoor_fix.map_or(r68, |(_, acc)| acc);
+        push_fixed(&mut out, (claimed * (1.0 + 0.1 * gauss(&mut rng))).max(1.0), 1);
         out.push(',');
         push_fixed(&mut out, speed_meas, 2);
         out.push(',');

@@ -30,7 +30,7 @@ mod world;
 mod tests;
 
 pub use environment::{Atmosphere, EarthField, MagPatch, Site};
-pub use gnss::{GnssOptions, Multipath};
+pub use gnss::{GnssOptions, IndoorFixes, Multipath};
 pub use gnsslogger::{ACCEL_BIAS, GnssLoggerLayout, MAG_BIAS, to_gnsslogger_uncal};
 pub use phone::PhoneModel;
 pub use route::{Item, Route, Segment, Shape, Staircase, Terrain};

@@ -359,6 +359,26 @@ fn gnss_is_metres_off_outdoors_and_silent_indoors() {
 }
 
 #[test]
+fn indoor_fixes_are_tens_of_metres_off_and_claim_a_few() {
+    let g = GnssOptions { indoor_fixes: Some(super::IndoorFixes::default()), ..GnssOptions::default() };
+    let s = simulate("fel", &SimOptions { gnss: Some(Some(g)), ..Default::default() }).unwrap();
+    let f = csv(&s, "gnss");
+    let t = f.t(s.truth.start_unix_ns);
+    assert!(f.len() as f64 > 0.9 * s.truth.duration_s, "{} fixes in {} s", f.len(), s.truth.duration_s);
+    let p = csv(&s, "truthpose");
+    let site = s.truth.site;
+    for i in 0..f.len() {
+        let j = ((t[i] * 10.0).round() as usize).min(p.len() - 1);
+        let (lat, lon) = site.to_geodetic(p.col("east_m")[j], p.col("north_m")[j]);
+        let dn = (f.col("latitude")[i] - lat).to_radians() * 6.371e6;
+        let de = (f.col("longitude")[i] - lon).to_radians() * 6.371e6 * site.lat_deg.to_radians().cos();
+        // 20–40 m of offset, and the receiver's own few metres.
+        assert!((12.0..50.0).contains(&de.hypot(dn)), "fix {i} is {} m off", de.hypot(dn));
+        assert!((5.0..=11.0).contains(&f.col("accuracy_m")[i]), "claims {}", f.col("accuracy_m")[i]);
+    }
+}
+
+#[test]
 fn duration_stretches_or_is_refused() {
     let w = simulate("walk", &SimOptions { duration_s: Some(300.0), ..Default::default() }).unwrap();
     assert!((w.truth.duration_s - 300.0).abs() < 15.0, "walk lasted {}", w.truth.duration_s);
