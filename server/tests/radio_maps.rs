@@ -37,6 +37,13 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     let (w, p) = (wifi["evaluation"]["errors"]["mean"].as_f64().unwrap(), pdr["evaluation"]["errors"]["mean"].as_f64().unwrap());
     println!("held-out path: mean error pdr {p:.2} m, wifi {w:.2} m");
     assert!(w < 0.85 * p, "wifi {w:.2} m vs pdr {p:.2} m (measured 1.78 vs 2.83)");
+    // The report says what WiFi gave: fixes located and used, and the σ they got (at least
+    // the 6 m base).
+    let aid = &wifi["aids"][0];
+    assert_eq!(aid["aid"], "wifi", "{}", wifi["aids"]);
+    assert!(aid["used"].as_u64().unwrap() > 0 && aid["used"].as_u64() <= aid["offered"].as_u64(), "{aid}");
+    assert!(aid["median_sd_m"].as_f64().unwrap() >= 6.0, "{aid}");
+    assert_eq!(pdr["aids"], json!([]), "pdr uses no aid");
     // The map reads back, and uploads as is to another site; junk is a 422.
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, info["fingerprints"].as_u64().unwrap());

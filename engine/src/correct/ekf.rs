@@ -116,6 +116,8 @@ pub struct Fusion {
     pub accepted: Vec<bool>,
     /// Per measurement: refused by the innovation gate.
     pub gated: Vec<bool>,
+    /// Per measurement used: the standard deviation per axis the filter gave it, metres.
+    pub effective_sd_m: Vec<Option<f64>>,
 }
 
 /// Gate settings the filter applies.
@@ -225,8 +227,9 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
     let n = points.len();
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
+    let mut effective_sd_m = vec![None; meas.len()];
     if n == 0 {
-        return Fusion { estimates: Vec::new(), accepted, gated };
+        return Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m };
     }
     let buckets = buckets(points, meas);
 
@@ -338,6 +341,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             pm = ikh * pm * ikh.transpose() + kg * r * kg.transpose();
             x[3] = x[3].clamp(p.scale_band.0, p.scale_band.1);
             accepted[m] = true;
+            effective_sd_m[m] = Some(r[(0, 0)].sqrt());
         }
         if smooth {
             xf.push(x);
@@ -361,7 +365,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             estimates[k] = estimate(points[k].t, &xs, &ps);
         }
     }
-    Fusion { estimates, accepted, gated }
+    Fusion { estimates, accepted, gated, effective_sd_m }
 }
 
 fn estimate(t: f64, x: &Vec6, p: &Mat6) -> Estimate {
@@ -442,6 +446,9 @@ mod tests {
         let mean_off = f.estimates[50..].iter().map(|e| e.north_m.abs()).sum::<f64>() / 150.0;
         // Measured: 3.43 m (without the adaptation the same filter averages 5.47 m off).
         assert!(mean_off < 4.5, "mean |north| {mean_off:.2} m");
+        // Each used fix says the σ it got: the first its claim, the late ones far more.
+        assert_eq!(f.effective_sd_m[0], Some(2.0));
+        assert!(f.effective_sd_m[150..].iter().all(|s| s.is_some_and(|s| s > 5.0)), "{:?}", &f.effective_sd_m[150..155]);
         let mut s = Scatter::default();
         let (y, hph) = (Vector2::new(12.0, 0.0), Matrix2::identity());
         for _ in 0..40 {

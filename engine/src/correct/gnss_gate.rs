@@ -95,6 +95,10 @@ pub struct FixVerdict {
     pub north_m: Option<f64>,
     pub used: bool,
     pub reason: Option<RejectReason>,
+    /// Used fixes: the standard deviation per axis the filter gave it, metres (its claim,
+    /// or more where the source's fixes scattered more than they claimed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_sd_m: Option<f64>,
 }
 
 impl FixVerdict {
@@ -131,6 +135,7 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
             north_m: placed.map(|p| p.1),
             used: true,
             reason: None,
+            effective_sd_m: None,
         };
         let valid = f.lat.is_finite()
             && f.lon.is_finite()

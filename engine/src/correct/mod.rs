@@ -192,6 +192,8 @@ pub struct Corrected {
     /// The session phone's RSSI offset against the radio map that was removed from its
     /// scans, dB (`WknnParams::learn_device_offset`; `None`: not learned).
     pub wifi_device_offset_db: Option<f64>,
+    /// Filter strategies: what each aid gave (fixes offered, used, the σ they got).
+    pub aids: Vec<AidUse>,
 }
 
 /// What a correction may use besides the session: a site's radio map, the floor's plan.
@@ -306,6 +308,8 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
 
     let mut alternative = None;
     let mut estimates = Vec::new();
+    // Later checkpoints fused as fixes (`fused+checkpoints`): (used, offered).
+    let mut checkpoint_use = (0usize, 0usize);
     let mut points: Vec<TrackPoint> = match s {
         Strategy::Pdr => pdr.points.clone(),
         Strategy::Checkpoints | Strategy::CheckpointsReset => {
@@ -351,8 +355,15 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
             for (j, &(src_kind, i)) in back.iter().enumerate() {
                 match src_kind {
                     0 if !fusion.accepted[j] => gnss[i].reject(RejectReason::Innovation),
-                    1 => wifi[i].used = fusion.accepted[j],
-                    _ => {}
+                    0 => gnss[i].effective_sd_m = fusion.effective_sd_m[j],
+                    1 => {
+                        wifi[i].used = fusion.accepted[j];
+                        wifi[i].effective_sd_m = fusion.effective_sd_m[j];
+                    }
+                    _ => {
+                        checkpoint_use.1 += 1;
+                        checkpoint_use.0 += usize::from(fusion.accepted[j]);
+                    }
                 }
             }
             let mut pts = pdr.points.clone();
@@ -371,6 +382,16 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     let votes: Vec<(f64, i32, f64)> = wifi.iter().filter_map(|w| w.floor.map(|f| (w.t, f, w.floor_confidence))).collect();
     let floor_stretches_changed = if s.uses_wifi() && !s.reads_checkpoints() { floors::apply_wifi_votes(&mut points, &votes, &opts.floors) } else { 0 };
     tracing::debug!(strategy = %s, gnss_used = gnss.iter().filter(|v| v.used).count(), wifi_fixes = wifi.len(), wifi_device_offset_db = ?device_offset_db, "corrected");
+    let mut aids = Vec::new();
+    if s.uses_gnss() {
+        aids.push(AidUse::of("gnss", gnss.len(), gnss.iter().filter(|v| v.used).filter_map(|v| v.effective_sd_m)));
+    }
+    if s.uses_wifi() {
+        aids.push(AidUse::of("wifi", wifi.len(), wifi.iter().filter(|w| w.used).filter_map(|w| w.effective_sd_m)));
+    }
+    if checkpoint_use.1 > 0 {
+        aids.push(AidUse { aid: "checkpoints", offered: checkpoint_use.1, used: checkpoint_use.0, median_sd_m: opts.checkpoint_sd_m.or(Some(0.3)) });
+    }
     Ok(Corrected {
         strategy: s,
         track: Track { points, ..pdr.clone() },
@@ -381,7 +402,30 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
         floor_stretches_changed,
         walls: wall_stats,
         wifi_device_offset_db: device_offset_db,
+        aids,
     })
+}
+
+/// What one aid gave a filter strategy's track.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AidUse {
+    /// `gnss`, `wifi` or `checkpoints`.
+    pub aid: &'static str,
+    /// Fixes it offered (GNSS: every raw fix; WiFi: every scan the map located).
+    pub offered: usize,
+    /// Fixes the filter used.
+    pub used: usize,
+    /// Median standard deviation per axis the filter gave the used ones, metres: their
+    /// claim, or more where the source's fixes scattered more than they claimed.
+    pub median_sd_m: Option<f64>,
+}
+
+impl AidUse {
+    fn of(aid: &'static str, offered: usize, used_sd: impl Iterator<Item = f64>) -> Self {
+        let mut sd: Vec<f64> = used_sd.collect();
+        sd.sort_by(f64::total_cmp);
+        AidUse { aid, offered, used: sd.len(), median_sd_m: sd.get(sd.len() / 2).copied() }
+    }
 }
 
 /// Step-length calibration from a session's checkpoints (for the walker profile): runs of

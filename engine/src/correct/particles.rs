@@ -120,13 +120,14 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     let n_pts = points.len();
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
+    let mut effective_sd_m = vec![None; meas.len()];
     let mut stats = WallStats::default();
     let smooth = smoothing == Smoothing::Rts;
     // Smoothing keeps every particle of every point: a long session gets fewer particles
     // rather than unbounded memory (a 1-hour walk keeps all 1000).
     let np = if smooth { p.count.min(MAX_HISTORY / n_pts.max(1)) } else { p.count }.max(MIN_PARTICLES);
     let Some(first) = points.first() else {
-        return (Fusion { estimates: Vec::new(), accepted, gated }, stats);
+        return (Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m }, stats);
     };
     let scale_at = |k: usize| scale.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
     let buckets = super::ekf::buckets(points, meas);
@@ -228,6 +229,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
                 *wi *= (1.0 - p.outlier_share) * lik(q) + p.outlier_share;
             }
             accepted[m] = true;
+            effective_sd_m[m] = Some(var.sqrt());
         }
         normalize(&mut w);
         if 1.0 / w.iter().map(|x| x * x).sum::<f64>() < 0.5 * np as f64 {
@@ -263,7 +265,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
         }
     }
     stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
-    (Fusion { estimates, accepted, gated }, stats)
+    (Fusion { estimates, accepted, gated, effective_sd_m }, stats)
 }
 
 /// Weights summing to one (all equal when none is left).

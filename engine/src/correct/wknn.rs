@@ -77,6 +77,9 @@ pub struct WifiFix {
     pub best_distance_db: f64,
     /// Used by the filter (false: gated out, or the strategy ignores WiFi positions).
     pub used: bool,
+    /// Used fixes: the standard deviation per axis the filter gave it, metres.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub effective_sd_m: Option<f64>,
 }
 
 /// A map placed in one track's frame, ready for lookups.
@@ -322,6 +325,7 @@ impl<'a> Locator<'a> {
             floor_confidence: k.floor_confidence,
             best_distance_db: k.best_distance_db,
             used: false,
+            effective_sd_m: None,
         })
     }
 

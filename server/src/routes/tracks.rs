@@ -136,6 +136,22 @@ pub struct Report {
     /// not learned (no map, too few scans located).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wifi_device_offset_db: Option<f64>,
+    /// Filter strategies (`gnss`, `wifi`, `fused`, `fused+checkpoints`): what each aid gave
+    /// the track: fixes offered, used, and the median σ they were given (their claim, or more
+    /// where the source's fixes scattered more than they claimed). Each GNSS fix in
+    /// `gnss_fixes` carries its own `effective_sd_m`.
+    pub aids: Vec<AidUsed>,
+}
+
+/// What one aid gave a corrected track.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct AidUsed {
+    /// `gnss`, `wifi` or `checkpoints`.
+    pub aid: String,
+    pub offered: usize,
+    pub used: usize,
+    /// Median standard deviation per axis given to the used fixes, metres.
+    pub median_sd_m: Option<f64>,
 }
 
 /// What the floor plan's walls did to a map-matched track.
@@ -185,6 +201,7 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
             walked_after_m: w.walked_after_m,
         }),
         wifi_device_offset_db: c.wifi_device_offset_db,
+        aids: c.aids.iter().map(|a| AidUsed { aid: a.aid.to_string(), offered: a.offered, used: a.used, median_sd_m: a.median_sd_m }).collect(),
     }))
 }
 
