@@ -429,11 +429,11 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// defaults were chosen on these same paths (label: fitted). Measured (m), site1/F1,
 /// site2/F4, site2/F8, seed 1: plan 2.22 / 2.99 / 2.00, fused 2.16 / 3.01 / 1.99 (pdr 3.06 /
 /// 4.11 / 4.21; 2.15 / 3.00 / 1.94 with the WiFi fixes' σ from the map's error model).
-/// Over seeds 1–4 (error-model σ) fused is 2.09–2.15 / 3.00–3.89 / 1.85–1.94
+/// Over seeds 1–4 fused is 2.08–2.19 / 3.01–3.90 / 1.86–1.99
 /// (`KROK_PARTICLE_SEEDS=1,2,3,4` runs them). Before the walker's scale was shared (a free
 /// scale per particle, no re-spread): plan 2.76 / 3.24 / 1.92, fused 2.38 / 3.26 / 1.95, and
-/// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now −0.3 …
-/// −2.3 % (plan, per floor, seeds 1–2), asserted within 5 %. The ≤ 2.5 m per-floor target
+/// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now 0 …
+/// −3.3 % (plan, per floor, seeds 1–4), asserted within 5 %. The ≤ 2.5 m per-floor target
 /// of issue #11 is met on F1 and F8 on every seed and MISSED on F4 (two short paths start
 /// 40° and 63° off in heading, beyond what the walls undo; a wider heading prior made other
 /// paths take wrong corridors).
@@ -576,6 +576,44 @@ mod simulated {
     use krok_engine::ingest::{IngestOptions, LogFile, LogInput, ingest};
     use krok_engine::simulate::{GnssOptions, Multipath, Route, SimOptions, run, scenario};
 
+    /// A simulated walk run through ingest, the PDR and `fused`, with its per-step truth in
+    /// the track's frame.
+    struct Fused {
+        pdr: Track,
+        c: correct::Corrected,
+        /// (Unix time, east, north) per true step.
+        truth: Vec<(f64, f64, f64)>,
+    }
+
+    impl Fused {
+        fn of(sc: &krok_engine::simulate::Scenario, opts: &SimOptions) -> Self {
+            let sim = run(sc, opts).unwrap();
+            let files = sim.files.iter().map(|(n, c)| LogFile { name: n.clone(), data: c.as_bytes().into() }).collect();
+            let s = ingest(LogInput { files }, &IngestOptions::default()).unwrap().session;
+            let pdr = track(&s, &TrackOptions::default()).unwrap().track;
+            let c = correct::correct(&s, &pdr, None, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
+            let frame = correct::TrackFrame::of(&pdr);
+            let t0 = sim.truth.start_unix_ns as f64 / 1e9;
+            let truth = sim
+                .truth
+                .steps
+                .iter()
+                .map(|x| {
+                    let (lat, lon) = sim.truth.site.to_geodetic(x.east_m, x.north_m);
+                    let (e, n) = frame.from_geodetic(lat, lon).unwrap();
+                    (x.t + t0, e, n)
+                })
+                .collect();
+            Fused { pdr, c, truth }
+        }
+
+        /// Where the walker truly was at `t` (the last step at or before it).
+        fn truth_at(&self, t: f64) -> (f64, f64) {
+            let i = self.truth.partition_point(|x| x.0 <= t).min(self.truth.len() - 1);
+            (self.truth[i].1, self.truth[i].2)
+        }
+    }
+
     /// Outdoors 120 m, indoors (no GNSS) 90 m, outdoors 120 m, with multipath jumps; the
     /// fused error along the walk (against the simulator's per-step truth) and the verdicts.
     #[test]
@@ -600,23 +638,13 @@ mod simulated {
                 multipath: Some(Multipath { mean_interval_s: 40.0, ..Multipath::default() }),
                 ..GnssOptions::default()
             });
-            let sim = run(&sc, &opts).unwrap();
-            let files = sim.files.iter().map(|(n, c)| LogFile { name: n.clone(), data: c.as_bytes().into() }).collect();
-            let s = ingest(LogInput { files }, &IngestOptions::default()).unwrap().session;
-            let pdr = track(&s, &TrackOptions::default()).unwrap().track;
-            let c = correct::correct(&s, &pdr, None, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
-            let frame = correct::TrackFrame::of(&pdr);
-            let t0 = sim.truth.start_unix_ns as f64 / 1e9;
-            let truth_at = |t: f64| -> (f64, f64) {
-                let st = &sim.truth.steps;
-                let i = st.partition_point(|x| x.t + t0 <= t).min(st.len() - 1);
-                let (lat, lon) = sim.truth.site.to_geodetic(st[i].east_m, st[i].north_m);
-                frame.from_geodetic(lat, lon).unwrap()
-            };
+            let run = Fused::of(&sc, &opts);
+            let (pdr, c) = (&run.pdr, &run.c);
+            let truth_at = |t: f64| run.truth_at(t);
             let err = |tr: &Track| -> f64 {
                 tr.points.iter().skip(1).map(|p| { let (e, n) = truth_at(p.t); (p.east_m - e).hypot(p.north_m - n) }).fold(0.0, f64::max)
             };
-            let (e_pdr, e_fused) = (err(&pdr), err(&c.track));
+            let (e_pdr, e_fused) = (err(pdr), err(&c.track));
             // Verdicts: a jumped fix is one more than 12 m from the truth (the receiver's own
             // error is 2.7 m per axis, so 12 m is 4.5σ); good ones are within 6 m.
             let (mut jumps, mut jumps_rejected, mut good, mut good_used) = (0, 0, 0, 0);
@@ -677,19 +705,9 @@ mod simulated {
             r.stop(1.0);
             sc.route = r;
             sc.gnss = Some(GnssOptions { indoor_fixes: Some(IndoorFixes::default()), ..GnssOptions::default() });
-            let sim = run(&sc, &opts).unwrap();
-            let files = sim.files.iter().map(|(n, c)| LogFile { name: n.clone(), data: c.as_bytes().into() }).collect();
-            let s = ingest(LogInput { files }, &IngestOptions::default()).unwrap().session;
-            let pdr = track(&s, &TrackOptions::default()).unwrap().track;
-            let c = correct::correct(&s, &pdr, None, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
-            let frame = correct::TrackFrame::of(&pdr);
-            let t0 = sim.truth.start_unix_ns as f64 / 1e9;
-            let st = &sim.truth.steps;
-            let truth_at = |t: f64| -> (f64, f64) {
-                let i = st.partition_point(|x| x.t + t0 <= t).min(st.len() - 1);
-                let (lat, lon) = sim.truth.site.to_geodetic(st[i].east_m, st[i].north_m);
-                frame.from_geodetic(lat, lon).unwrap()
-            };
+            let run = Fused::of(&sc, &opts);
+            let (pdr, c) = (&run.pdr, &run.c);
+            let truth_at = |t: f64| run.truth_at(t);
             // Indoors: from the first indoor fix's time on (the building's door at x = 60).
             let t_in = c.gnss.iter().find(|v| v.accuracy_m.is_some_and(|a| a > 6.0)).map(|v| v.t).expect("indoor fixes");
             let mean_err = |tr: &Track| -> f64 {
@@ -704,7 +722,7 @@ mod simulated {
                 Some((v.east_m? - e).hypot(v.north_m? - n))
             }).collect();
             let used = c.gnss.iter().filter(|v| v.t >= t_in && v.used).count();
-            let (e_pdr, e_fused) = (mean_err(&pdr), mean_err(&c.track));
+            let (e_pdr, e_fused) = (mean_err(pdr), mean_err(&c.track));
             println!(
                 "seed {seed}: indoors, mean error pdr {e_pdr:.2} m, fused {e_fused:.2} m; {} indoor fixes {:.0}–{:.0} m off, {used} used",
                 off.len(),
