@@ -78,7 +78,7 @@ impl EngineArgs {
         // track and eval use the calibrated IMU streams only, and radio only for WiFi.
         // System B heads by the magnetometer; only A needs the phone's orientation sensor.
         let skip_orientation = self.system == System::B && self.attitude != AttitudeMode::LowPass;
-        Ok(IngestOptions { format, strict: self.strict, skip_uncalibrated: true, skip_radio: !self.strategy.uses_wifi(), skip_orientation })
+        Ok(IngestOptions { format, strict: self.strict, skip_uncalibrated: true, skip_radio: !self.strategy.uses_wifi(), skip_orientation, max_expanded: None })
     }
 
     pub fn track_options(&self) -> Result<TrackOptions> {

@@ -40,6 +40,33 @@ pub struct ServeArgs {
     /// is closed after it).
     #[arg(long, env = "KROK_HEADER_READ_TIMEOUT_S", default_value_t = 10)]
     pub header_read_timeout_s: u64,
+    /// Seconds a request body may go without sending anything (a stalled upload is answered
+    /// 408 and its spool file removed).
+    #[arg(long, env = "KROK_BODY_READ_TIMEOUT_S", default_value_t = 30)]
+    pub body_read_timeout_s: u64,
+    /// Most MiB an uploaded log may expand to (gzip, zip); checked before any of it is held,
+    /// past it 413.
+    #[arg(long, env = "KROK_MAX_EXPANDED_MIB", default_value_t = 512)]
+    pub max_expanded_mib: u64,
+    /// MiB that parsing logs (uploads, stored logs read back) may hold at once over all
+    /// requests; a request that does not fit waits --memory-wait-s, then gets 503.
+    #[arg(long, env = "KROK_MEMORY_BUDGET_MIB", default_value_t = 1024)]
+    pub memory_budget_mib: u64,
+    #[arg(long, env = "KROK_MEMORY_WAIT_S", default_value_t = 10)]
+    pub memory_wait_s: u64,
+    /// MiB of parsed sessions kept in memory.
+    #[arg(long, env = "KROK_SESSION_CACHE_MIB", default_value_t = 256)]
+    pub session_cache_mib: usize,
+    /// MiB of computed tracks kept in memory.
+    #[arg(long, env = "KROK_TRACK_CACHE_MIB", default_value_t = 64)]
+    pub track_cache_mib: usize,
+    /// Connections served at once (default: the open-file limit less 224); 32 more are let
+    /// in for /healthz and /metrics only.
+    #[arg(long, env = "KROK_MAX_CONNECTIONS")]
+    pub max_connections: Option<usize>,
+    /// Event streams open at once over all tenants; past it 503.
+    #[arg(long, env = "KROK_MAX_EVENT_STREAMS", default_value_t = 512)]
+    pub max_event_streams: usize,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -64,6 +91,14 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         auth_fail_per_s: a.auth_fail_per_s,
         max_event_streams_per_tenant: a.max_event_streams_per_tenant,
         header_read_timeout: std::time::Duration::from_secs(a.header_read_timeout_s.max(1)),
+        body_read_timeout: std::time::Duration::from_secs(a.body_read_timeout_s.max(1)),
+        max_expanded: a.max_expanded_mib << 20,
+        memory_budget: a.memory_budget_mib.max(1) << 20,
+        memory_wait: std::time::Duration::from_secs(a.memory_wait_s),
+        session_cache_bytes: a.session_cache_mib << 20,
+        track_cache_bytes: a.track_cache_mib << 20,
+        max_connections: a.max_connections,
+        max_event_streams: a.max_event_streams,
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;

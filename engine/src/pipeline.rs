@@ -149,6 +149,16 @@ pub struct TrackOutput {
     pub diagnostics: Diagnostics,
 }
 
+impl TrackOutput {
+    /// Roughly how much memory the track and its diagnostics hold (for byte-bounded caches).
+    pub fn approx_bytes(&self) -> usize {
+        std::mem::size_of::<Self>()
+            + std::mem::size_of_val(&self.track.points[..])
+            + std::mem::size_of_val(&self.diagnostics.step_times[..])
+            + self.diagnostics.warnings.iter().map(String::len).sum::<usize>()
+    }
+}
+
 struct Origin {
     t: f64,
     east: f64,

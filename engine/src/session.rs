@@ -279,6 +279,34 @@ fn sort_dedup<T: Timed + PartialEq>(v: &mut Vec<T>, counts: &mut CleanupCounts) 
 }
 
 impl Session {
+    /// Roughly how much memory the session holds (its records and strings), for caches that
+    /// are bounded by bytes.
+    pub fn approx_bytes(&self) -> usize {
+        fn v<T>(x: &[T]) -> usize {
+            std::mem::size_of_val(x)
+        }
+        let wifi: usize = self
+            .wifi
+            .iter()
+            .map(|s| std::mem::size_of::<WifiScan>() + s.readings.iter().map(|r| std::mem::size_of::<WifiReading>() + r.bssid.len() + r.ssid.len()).sum::<usize>())
+            .sum();
+        std::mem::size_of::<Session>()
+            + v(&self.accel)
+            + v(&self.accel_uncal)
+            + v(&self.gyro)
+            + v(&self.gyro_uncal)
+            + v(&self.mag)
+            + v(&self.mag_uncal)
+            + v(&self.pressure)
+            + v(&self.orientation)
+            + v(&self.step_events)
+            + v(&self.gnss)
+            + wifi
+            + self.ble.iter().map(|b| std::mem::size_of_val(b) + b.mac.len() + b.uuid.as_ref().map_or(0, String::len)).sum::<usize>()
+            + v(&self.checkpoints)
+            + v(&self.true_steps)
+    }
+
     /// Append every stream of `part` (parsed from another file of the same log) to this
     /// one; `meta` stays this session's. Call [`Session::finish`] after the last part.
     pub fn absorb(&mut self, part: Session) {

@@ -28,27 +28,48 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
         Source::None => return Err(ApiError::Conflict("the session has no data yet: upload a log or post batches".into())),
         Source::Upload => {
             let log = state.store.get_log(&rec.id).await?.ok_or_else(|| ApiError::Internal(format!("session {} lost its log", rec.id)))?;
-            let max_span_s = state.max_span_s;
-            blocking(move || -> Result<Session, ApiError> {
-                let mut raw = Vec::with_capacity(log.size.max(0) as usize);
-                flate2::read::GzDecoder::new(&log.gz[..])
+            // Read back under the same memory budget as an upload: the stored blob and the
+            // log's bytes first, then what parsing them takes.
+            let raw_held = state.memory.hold(log.gz.len() as u64 + log.size.max(0) as u64, "reading the session").await?;
+            let (gz, size, name) = (log.gz, log.size, log.name.clone());
+            let raw = blocking(move || -> Result<Vec<u8>, ApiError> {
+                let mut raw = Vec::with_capacity(size.max(0) as usize);
+                flate2::read::GzDecoder::new(&gz[..])
                     .read_to_end(&mut raw)
                     .map_err(|e| ApiError::Internal(format!("stored log is corrupt: {e}")))?;
+                Ok(raw)
+            })
+            .await??;
+            let (name, raw, parse_held) = crate::routes::logs::hold_for_parse(state, name, raw, "reading the session").await?;
+            let max_span_s = state.max_span_s;
+            let max_expanded = state.max_expanded;
+            let s = blocking(move || -> Result<Session, ApiError> {
                 // The track needs no uncalibrated copies; WiFi is kept for the correction
                 // strategies.
-                let opts = IngestOptions { format: log.format.parse().ok(), strict: false, skip_uncalibrated: true, skip_radio: false, skip_orientation: false };
-                let mut ing = ingest::ingest(LogInput::single(log.name.clone(), raw), &opts)
+                let opts = IngestOptions {
+                    format: log.format.parse().ok(),
+                    strict: false,
+                    skip_uncalibrated: true,
+                    skip_radio: false,
+                    skip_orientation: false,
+                    max_expanded: Some(max_expanded),
+                };
+                let mut ing = ingest::ingest(LogInput::single(name.clone(), raw), &opts)
                     .map_err(|e| ApiError::Internal(format!("stored log no longer parses: {e}")))?;
                 // The same records as at upload are skipped (a log stored before this check
                 // existed is healed by it).
-                crate::times::drop_implausible(&mut ing.session, None, &log.name, false, crate::times::now_s(), max_span_s)
+                crate::times::drop_implausible(&mut ing.session, None, &name, false, crate::times::now_s(), max_span_s)
                     .map_err(|e| ApiError::Internal(format!("stored log: {e}")))?;
                 Ok(ing.session)
             })
-            .await??
+            .await??;
+            drop((raw_held, parse_held));
+            s
         }
         Source::Live => {
             let bodies = state.store.batches(&rec.id).await?;
+            let bytes: u64 = bodies.iter().map(|b| b.len() as u64).sum();
+            let _held = state.memory.hold(crate::budget::parse_estimate(bytes, bytes), "reading the session").await?;
             blocking(move || -> Result<Session, ApiError> {
                 let batches = bodies
                     .iter()
@@ -61,7 +82,7 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
         }
     };
     let s = Arc::new(s);
-    state.sessions.put(key, s.clone());
+    state.sessions.put_weighted(key, s.clone(), s.approx_bytes());
     Ok(s)
 }
 
@@ -199,7 +220,7 @@ pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -
     let out = blocking(move || pipeline::track(&s2, &opts)).await?.map_err(track_error)?;
     state.metrics.tracks_computed.fetch_add(1, Relaxed);
     let out = Arc::new(out);
-    state.tracks.put(key, out.clone());
+    state.tracks.put_weighted(key, out.clone(), out.approx_bytes());
     // The default track is what the listing summarises; stored now, so listing stays cheap.
     if system == default_system(&ses) {
         let summary = summarize(state, rec, &ses, &out.track).await;

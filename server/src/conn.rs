@@ -19,6 +19,8 @@ use std::io;
 use std::net::SocketAddr;
 use std::pin::Pin;
 use std::task::{Context, Poll, ready};
+use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::{TcpListener, TcpStream};
@@ -46,31 +48,134 @@ impl Listener {
 
 }
 
+/// How many connections are served, and how long a request head may take.
+#[derive(Debug, Clone, Copy)]
+pub struct Limits {
+    pub header_read_timeout: Duration,
+    /// A request body that sends nothing for this long ends with an error (408 for uploads).
+    pub body_read_timeout: Duration,
+    /// Connections served as usual.
+    pub max: usize,
+    /// Past `max`, this many more are let in for `/healthz` and `/metrics` only (anything
+    /// else: 503), with a short head timeout and no keep-alive; when they are all taken the
+    /// oldest goes, so a stalled sender cannot keep a health probe out. Past both, a
+    /// connection is closed as soon as it is accepted.
+    pub reserve: usize,
+}
+
+/// What stays free of the open-file limit for the database, spool files and the like.
+const FDS_KEPT: u64 = 192;
+const RESERVE: usize = 32;
+const OVERFLOW_HEAD_TIMEOUT: Duration = Duration::from_secs(2);
+
+impl Limits {
+    /// `max` connections, or as many as the open-file limit leaves room for.
+    pub fn new(header_read_timeout: Duration, body_read_timeout: Duration, max: Option<usize>) -> Self {
+        let max = max.unwrap_or_else(|| {
+            let fds = raise_fd_limit();
+            (fds.saturating_sub(FDS_KEPT) as usize).saturating_sub(RESERVE).max(16)
+        });
+        Limits { header_read_timeout, body_read_timeout, max, reserve: RESERVE }
+    }
+}
+
+/// Raise the soft open-file limit to the hard one (at most 65,536), as servers do, and say
+/// what it is now.
+fn raise_fd_limit() -> u64 {
+    let mut lim = libc::rlimit { rlim_cur: 0, rlim_max: 0 };
+    // SAFETY: getrlimit/setrlimit only read and write the struct passed.
+    unsafe {
+        if libc::getrlimit(libc::RLIMIT_NOFILE, &mut lim) != 0 {
+            return 1024;
+        }
+        let want = lim.rlim_max.min(65_536);
+        if lim.rlim_cur < want {
+            let raised = libc::rlimit { rlim_cur: want, rlim_max: lim.rlim_max };
+            if libc::setrlimit(libc::RLIMIT_NOFILE, &raised) == 0 {
+                lim.rlim_cur = want;
+            }
+        }
+    }
+    lim.rlim_cur as u64
+}
+
+/// Paths an overflow connection is answered on.
+fn always_answered(path: &str) -> bool {
+    path == "/healthz" || path == "/metrics"
+}
+
+/// Connections past the usual limit, oldest first: their ids and what closes them.
+#[derive(Default)]
+struct Overflow {
+    next: u64,
+    open: std::collections::VecDeque<(u64, tokio::sync::oneshot::Sender<()>)>,
+}
+
 /// Serve `router` on `listener` until `shutdown` resolves, then finish the requests in
-/// flight (as `axum::serve` does, plus hyper's header-read timeout, which it does not set).
-pub async fn serve(mut listener: Listener, router: Router, header_read_timeout: Duration, shutdown: impl std::future::Future<Output = ()> + Send) -> io::Result<()> {
+/// flight (as `axum::serve` does, plus hyper's header-read timeout, which it does not set,
+/// and the connection limits).
+pub async fn serve(mut listener: Listener, router: Router, limits: Limits, shutdown: impl std::future::Future<Output = ()> + Send) -> io::Result<()> {
     // Connections watch `stop` for the shutdown and hold `alive` while they run.
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(());
     let (alive_tx, alive_rx) = tokio::sync::watch::channel(());
+    let live = Arc::new(AtomicUsize::new(0));
+    let overflow = Arc::new(Mutex::new(Overflow::default()));
     let mut shutdown = std::pin::pin!(shutdown);
     loop {
         let (io, remote) = tokio::select! {
             a = listener.accept() => a,
             () = &mut shutdown => break,
         };
-        let svc = tower::ServiceExt::map_request(router.clone(), move |mut req: Request<hyper::body::Incoming>| {
+        let n = live.fetch_add(1, SeqCst);
+        let counted = Counted(live.clone());
+        // The usual connection, or one let in for the health endpoints (which may push the
+        // oldest such out), or none.
+        let mut kill = None;
+        if n >= limits.max {
+            let Ok(mut o) = overflow.lock() else { continue };
+            if o.open.len() >= limits.reserve {
+                match o.open.pop_front() {
+                    Some((_, k)) => drop(k.send(())),
+                    None => continue,
+                }
+            }
+            let (tx, rx) = tokio::sync::oneshot::channel();
+            o.next += 1;
+            let id = o.next;
+            o.open.push_back((id, tx));
+            kill = Some((id, rx));
+        }
+        let limited = kill.is_some();
+        let router = router.clone();
+        let svc = tower::service_fn(move |mut req: Request<hyper::body::Incoming>| {
             req.extensions_mut().insert(ConnectInfo(ClientAddr(remote)));
-            req
+            let router = router.clone();
+            async move {
+                if limited && !always_answered(req.uri().path()) {
+                    return Ok::<_, std::convert::Infallible>(at_capacity());
+                }
+                let body_timeout = limits.body_read_timeout;
+                tower::ServiceExt::oneshot(router, req.map(|b| axum::body::Body::new(tower_http::timeout::TimeoutBody::new(body_timeout, b)))).await
+            }
         });
         let (mut stop, alive) = (stop_rx.clone(), alive_rx.clone());
+        let overflow = overflow.clone();
         tokio::spawn(async move {
+            let _counted = counted;
             // HTTP/1.1 only, as axum::serve is without its http2 feature.
-            let conn = hyper::server::conn::http1::Builder::new()
-                .timer(TokioTimer::new())
-                .header_read_timeout(header_read_timeout)
-                .serve_connection(TokioIo::new(io), TowerToHyperService::new(svc))
-                .with_upgrades();
+            let mut builder = hyper::server::conn::http1::Builder::new();
+            builder.timer(TokioTimer::new());
+            if limited {
+                builder.header_read_timeout(OVERFLOW_HEAD_TIMEOUT).keep_alive(false);
+            } else {
+                builder.header_read_timeout(limits.header_read_timeout);
+            }
+            let conn = builder.serve_connection(TokioIo::new(io), TowerToHyperService::new(svc)).with_upgrades();
             let mut conn = std::pin::pin!(conn);
+            let (id, mut kill) = match kill {
+                Some((id, rx)) => (Some(id), Some(rx)),
+                None => (None, None),
+            };
             let mut stopping = false;
             loop {
                 tokio::select! {
@@ -84,7 +189,12 @@ pub async fn serve(mut listener: Listener, router: Router, header_read_timeout: 
                         stopping = true;
                         conn.as_mut().graceful_shutdown();
                     }
+                    // Pushed out by a newer health probe.
+                    _ = async { if let Some(k) = kill.as_mut() { let _ = k.await; } }, if kill.is_some() => break,
                 }
+            }
+            if let (Some(id), Ok(mut o)) = (id, overflow.lock()) {
+                o.open.retain(|(i, _)| *i != id);
             }
             drop(alive);
         });
@@ -95,6 +205,27 @@ pub async fn serve(mut listener: Listener, router: Router, header_read_timeout: 
     // Every connection has finished when the last `alive` is gone.
     alive_tx.closed().await;
     Ok(())
+}
+
+/// Decrements the live-connection count when the connection ends (or is never served).
+struct Counted(Arc<AtomicUsize>);
+
+impl Drop for Counted {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, SeqCst);
+    }
+}
+
+/// What an overflow connection gets for anything but the health endpoints.
+fn at_capacity() -> axum::response::Response {
+    use axum::response::IntoResponse;
+    let mut r = crate::error::ApiError::Unavailable {
+        detail: "the server has as many connections as it serves; retry shortly".into(),
+        retry_after_s: 1,
+    }
+    .into_response();
+    r.headers_mut().insert(axum::http::header::CONNECTION, axum::http::HeaderValue::from_static("close"));
+    r
 }
 
 /// A connection whose hyper-made error responses are rewritten (see the module).

@@ -5,6 +5,7 @@
 //! [`serve`] runs until SIGINT/SIGTERM.
 
 pub mod auth;
+pub mod budget;
 pub mod compute;
 pub mod conn;
 pub mod dashboard;
@@ -62,6 +63,24 @@ pub struct Config {
     /// A connection that has not sent a whole request head within this long of starting it is
     /// closed, so a slow or stalled sender holds no connection for good.
     pub header_read_timeout: std::time::Duration,
+    /// A request body that sends nothing for this long is cut off (a slow sender holds no
+    /// connection or spool file for good).
+    pub body_read_timeout: std::time::Duration,
+    /// Most bytes an uploaded log may expand to (its `.gz`/`.zip` contents), checked before
+    /// any of it is held.
+    pub max_expanded: u64,
+    /// Memory that log parsing may hold at once across all requests (uploads and stored
+    /// logs read back); a request that does not fit waits `memory_wait`, then gets 503.
+    pub memory_budget: u64,
+    pub memory_wait: std::time::Duration,
+    /// Bytes of parsed sessions and of tracks kept in the caches.
+    pub session_cache_bytes: usize,
+    pub track_cache_bytes: usize,
+    /// Connections served at once; `None`: from the open-file limit (see [`conn::Limits`]).
+    /// Past it a few more are let in for `/healthz` and `/metrics` only.
+    pub max_connections: Option<usize>,
+    /// Event streams open at once over all tenants.
+    pub max_event_streams: usize,
 }
 
 impl Default for Config {
@@ -79,6 +98,14 @@ impl Default for Config {
             auth_fail_per_s: 1.0,
             max_event_streams_per_tenant: 32,
             header_read_timeout: std::time::Duration::from_secs(10),
+            body_read_timeout: std::time::Duration::from_secs(30),
+            max_expanded: 512 << 20,
+            memory_budget: 1 << 30,
+            memory_wait: std::time::Duration::from_secs(10),
+            session_cache_bytes: 256 << 20,
+            track_cache_bytes: 64 << 20,
+            max_connections: None,
+            max_event_streams: 512,
         }
     }
 }
@@ -165,8 +192,8 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     if !(config.max_session_span_s.is_finite() && config.max_session_span_s > 0.0) {
         return Err(ServerError::Config("the maximum session span must be a positive number of seconds".into()));
     }
-    if config.header_read_timeout.is_zero() {
-        return Err(ServerError::Config("the header read timeout must be above zero".into()));
+    if config.header_read_timeout.is_zero() || config.body_read_timeout.is_zero() {
+        return Err(ServerError::Config("the header and body read timeouts must be above zero".into()));
     }
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
@@ -184,14 +211,16 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let state = AppState {
         store: store.clone() as Arc<dyn Store>,
         key_cache: Arc::new(Cache::new(10_000)),
-        sessions: Arc::new(Cache::new(64)),
-        tracks: Arc::new(Cache::new(256)),
+        sessions: Arc::new(Cache::new(config.session_cache_bytes)),
+        tracks: Arc::new(Cache::new(config.track_cache_bytes)),
         metrics: Arc::default(),
         spool_dir: spool_dir.clone(),
         spool_prefix: Arc::from(spool_prefix.as_str()),
         upload_limit: config.upload_limit,
+        max_expanded: config.max_expanded,
+        memory: Arc::new(budget::MemoryBudget::new(config.memory_budget, config.memory_wait)),
         max_span_s: config.max_session_span_s,
-        event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant)),
+        event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant, config.max_event_streams)),
         auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),
         tile_url: config.tile_url.as_deref().map(Arc::from),
@@ -206,9 +235,10 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
-    let header_read_timeout = config.header_read_timeout;
+    let limits = conn::Limits::new(config.header_read_timeout, config.body_read_timeout, config.max_connections);
+    tracing::info!(max_connections = limits.max, "connection limit");
     let task = tokio::spawn(async move {
-        conn::serve(listener, router, header_read_timeout, async move {
+        conn::serve(listener, router, limits, async move {
             let _ = rx.await;
             // End the open event streams, or graceful shutdown would wait for them.
             let _ = closing_tx.send(true);

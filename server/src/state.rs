@@ -5,7 +5,7 @@ use crate::model::KeyGrant;
 use crate::store::Store;
 use krok_engine::Session;
 use krok_engine::pipeline::TrackOutput;
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::hash::Hash;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -15,8 +15,9 @@ pub struct AppState {
     pub store: Arc<dyn Store>,
     pub key_cache: Arc<Cache<Vec<u8>, KeyGrant>>,
     /// Parsed sessions by (session id, rev): a new rev is new data, so entries never go stale.
+    /// Bounded by bytes (`Config::session_cache_mib`).
     pub sessions: Arc<Cache<(String, i64), Arc<Session>>>,
-    /// Tracks by (session id, rev, system, options hash).
+    /// Tracks by (session id, rev, system, options hash), bounded by bytes.
     pub tracks: Arc<Cache<(String, i64, String), Arc<TrackOutput>>>,
     pub metrics: Arc<Metrics>,
     /// Where uploads are spooled before parsing.
@@ -24,6 +25,10 @@ pub struct AppState {
     /// Spool files' name prefix, one per database ([`crate::spool_prefix`]).
     pub spool_prefix: Arc<str>,
     pub upload_limit: u64,
+    /// Most bytes an upload may expand to (`Config::max_expanded`).
+    pub max_expanded: u64,
+    /// Memory that parsing logs may hold at once, across all requests.
+    pub memory: Arc<crate::budget::MemoryBudget>,
     /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
     pub max_span_s: f64,
     /// Open event streams per tenant.
@@ -38,30 +43,83 @@ pub struct AppState {
     pub jobs: Arc<tokio::sync::Notify>,
 }
 
-/// A small bounded map; when full it is emptied (entries are cheap to recompute).
+/// A bounded map: each entry has a weight (1, or its size in bytes) and the total stays
+/// under the cap, the oldest entries going first (entries are cheap to recompute). An entry
+/// heavier than the whole cap is not kept.
 pub struct Cache<K, V> {
     cap: usize,
-    map: Mutex<HashMap<K, V>>,
+    inner: Mutex<CacheInner<K, V>>,
 }
 
-impl<K: Eq + Hash, V: Clone> Cache<K, V> {
+struct CacheInner<K, V> {
+    map: HashMap<K, (V, usize)>,
+    /// Keys oldest first (a key put again is moved to the back).
+    order: VecDeque<K>,
+    weight: usize,
+}
+
+impl<K: Eq + Hash + Clone, V: Clone> Cache<K, V> {
     pub fn new(cap: usize) -> Self {
-        Cache { cap, map: Mutex::new(HashMap::new()) }
+        Cache { cap, inner: Mutex::new(CacheInner { map: HashMap::new(), order: VecDeque::new(), weight: 0 }) }
     }
     pub fn get(&self, k: &K) -> Option<V> {
-        self.map.lock().ok()?.get(k).cloned()
+        self.inner.lock().ok()?.map.get(k).map(|(v, _)| v.clone())
     }
+    /// Put with weight 1 (a cache bounded by entry count).
     pub fn put(&self, k: K, v: V) {
-        if let Ok(mut m) = self.map.lock() {
-            if m.len() >= self.cap {
-                m.clear();
-            }
-            m.insert(k, v);
+        self.put_weighted(k, v, 1);
+    }
+    pub fn put_weighted(&self, k: K, v: V, weight: usize) {
+        let Ok(mut c) = self.inner.lock() else { return };
+        if let Some((_, w)) = c.map.remove(&k) {
+            c.weight -= w;
+            c.order.retain(|o| o != &k);
         }
+        if weight > self.cap {
+            return;
+        }
+        while c.weight + weight > self.cap {
+            let Some(old) = c.order.pop_front() else { break };
+            if let Some((_, w)) = c.map.remove(&old) {
+                c.weight -= w;
+            }
+        }
+        c.weight += weight;
+        c.order.push_back(k.clone());
+        c.map.insert(k, (v, weight));
+    }
+    /// Total weight held (bytes, for the byte-bounded caches).
+    pub fn weight(&self) -> usize {
+        self.inner.lock().map_or(0, |c| c.weight)
     }
     pub fn clear(&self) {
-        if let Ok(mut m) = self.map.lock() {
-            m.clear();
+        if let Ok(mut c) = self.inner.lock() {
+            c.map.clear();
+            c.order.clear();
+            c.weight = 0;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cache;
+
+    #[test]
+    fn the_oldest_entries_go_when_the_weight_is_over_the_cap() {
+        let c = Cache::new(100);
+        c.put_weighted(1, "a", 40);
+        c.put_weighted(2, "b", 40);
+        c.put_weighted(3, "c", 40);
+        assert_eq!((c.get(&1), c.get(&2), c.get(&3), c.weight()), (None, Some("b"), Some("c"), 80));
+        // Put again: moved to the back, its weight replaced.
+        c.put_weighted(2, "b2", 10);
+        c.put_weighted(4, "d", 60);
+        assert_eq!((c.get(&2), c.get(&3), c.get(&4), c.weight()), (Some("b2"), None, Some("d"), 70));
+        // Heavier than the cap: not kept, nothing evicted for it.
+        c.put_weighted(5, "e", 101);
+        assert_eq!((c.get(&5), c.weight()), (None, 70));
+        c.clear();
+        assert_eq!((c.get(&4), c.weight()), (None, 0));
     }
 }

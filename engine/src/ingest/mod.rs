@@ -17,6 +17,7 @@ mod rotation;
 mod sensorlogger;
 mod table;
 
+pub use archive::{MAX_EXPANDED, expanded_size};
 pub use report::{IngestError, LineIssue, ParseReport};
 pub(crate) use rotation::wrap360;
 
@@ -63,6 +64,9 @@ pub struct IngestOptions {
     /// log (System B computes heading from the magnetometer; MSFT only). Read anyway if the
     /// magnetometer turns out to be missing.
     pub skip_orientation: bool,
+    /// Most bytes the log may expand to (its `.gz` and `.zip` contents); `None`:
+    /// [`MAX_EXPANDED`].
+    pub max_expanded: Option<u64>,
 }
 
 /// A parsed log.
@@ -78,7 +82,7 @@ pub struct Ingested {
 /// `.gz` files and `.zip` archives are expanded first. With `opts.format = None` the format
 /// is detected from content; a forced format parses every file of the input as that format.
 pub fn ingest(input: LogInput<'_>, opts: &IngestOptions) -> Result<Ingested, IngestError> {
-    let files = archive::expand(input.files)?;
+    let files = archive::expand(input.files, opts.max_expanded.unwrap_or(MAX_EXPANDED))?;
     if files.is_empty() {
         return Err(IngestError::UnknownFormat(format!("the input has no files; {}", detect::LOOKED_FOR)));
     }

@@ -97,6 +97,9 @@ pub enum IngestError {
     UnknownFormat(String),
     #[error("{file}: {reason}")]
     Archive { file: String, reason: String },
+    /// The log expands (gzip, zip) past the cap it was read with.
+    #[error("{file}: expands past {cap_mib} MiB (the limit on a log's expanded size); refused")]
+    TooLarge { file: String, cap_mib: u64 },
     #[error("no usable motion data: {0}")]
     NoMotion(String),
     /// The input breaks a rule of its format as a whole (not one line), e.g. a native

@@ -28,10 +28,12 @@ pub struct SessionEvent {
     pub data: String,
 }
 
-/// Open event streams per tenant: each holds a connection and polls the store, so one
-/// tenant's tabs (or a script) cannot take every connection the server has.
+/// Open event streams per tenant and in all: each holds a connection and polls the store,
+/// so one tenant's tabs (or a script) cannot take every connection the server has, nor can
+/// all tenants together.
 pub struct StreamSlots {
     cap: usize,
+    total_cap: usize,
     open: std::sync::Mutex<std::collections::HashMap<String, usize>>,
 }
 
@@ -42,19 +44,24 @@ pub struct Slot {
 }
 
 impl StreamSlots {
-    pub fn new(cap: usize) -> Self {
-        StreamSlots { cap, open: Default::default() }
+    pub fn new(cap: usize, total_cap: usize) -> Self {
+        StreamSlots { cap, total_cap, open: Default::default() }
     }
 
-    /// A slot for `tenant`, or `None` when it has `cap` streams open.
-    pub fn take(self: &std::sync::Arc<Self>, tenant: &str) -> Option<Slot> {
-        let mut m = self.open.lock().ok()?;
+    /// A slot for `tenant`, or why not: the tenant's `cap` or everyone's `total_cap` is
+    /// reached.
+    pub fn take(self: &std::sync::Arc<Self>, tenant: &str) -> Result<Slot, String> {
+        let mut m = self.open.lock().map_err(|_| "event stream slots unavailable".to_string())?;
+        let total: usize = m.values().sum();
+        if total >= self.total_cap {
+            return Err(format!("the server has {total} event streams open, the most it allows; retry later"));
+        }
         let n = m.entry(tenant.to_string()).or_default();
         if *n >= self.cap {
-            return None;
+            return Err(format!("this tenant has {n} event streams open, the most allowed; close one or retry later"));
         }
         *n += 1;
-        Some(Slot { slots: self.clone(), tenant: tenant.to_string() })
+        Ok(Slot { slots: self.clone(), tenant: tenant.to_string() })
     }
 
     pub fn open(&self, tenant: &str) -> usize {
@@ -90,7 +97,7 @@ fn rev_event(rev: i64, steps_total: i64) -> Event {
         (status = 400, description = "Bad path", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session in this tenant", body = Problem, content_type = "application/problem+json"),
-        (status = 503, description = "The tenant has the most event streams open that it may (`--max-event-streams-per-tenant`); retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The tenant (`--max-event-streams-per-tenant`) or the server (`--max-event-streams`) has the most event streams open that it may; retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn session_events(
     State(st): State<AppState>,
@@ -98,10 +105,7 @@ pub async fn session_events(
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     let first = st.store.get_session(&g.tenant_id, &id).await?;
-    let slot = st.event_streams.take(&g.tenant_id).ok_or_else(|| ApiError::Unavailable {
-        detail: format!("this tenant has {} event streams open, the most allowed; close one or retry later", st.event_streams.open(&g.tenant_id)),
-        retry_after_s: 10,
-    })?;
+    let slot = st.event_streams.take(&g.tenant_id).map_err(|detail| ApiError::Unavailable { detail, retry_after_s: 10 })?;
     let started = Instant::now();
     // State: (last rev sent, whether the first event went out, done).
     let init = (first.rev, false, false);

@@ -60,10 +60,12 @@ pub struct UploadQuery {
         (status = 400, description = "Bad query or path", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session in this tenant", body = Problem, content_type = "application/problem+json"),
+        (status = 408, description = "The body stopped arriving for longer than the body read timeout", body = Problem, content_type = "application/problem+json"),
         (status = 409, description = "The session already has a log or live batches", body = Problem, content_type = "application/problem+json"),
-        (status = 413, description = "Larger than the upload limit", body = Problem, content_type = "application/problem+json"),
+        (status = 413, description = "Larger than the upload limit, or expands (gzip, zip) past the expanded-size limit", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Content type is not a log type", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "The log cannot be read (with file and line)", body = Problem, content_type = "application/problem+json"),
+        (status = 503, description = "The server's memory budget for parsing is spent; retry after `Retry-After` seconds", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn upload_log(
     State(st): State<AppState>,
@@ -107,10 +109,23 @@ pub async fn upload_log(
         return Err(ApiError::BadRequest { detail: "name must be at most 255 bytes".into(), field: Some("name".into()) });
     }
 
-    let data = spool(&st, body).await?;
-    let size = data.len();
+    let spooled = spool(&st, body).await?;
+    let size = spooled.1 as usize;
+    // Memory is held before the log is read back: first its bytes, then, once their
+    // expanded size is counted (decompressing into nothing), what parsing them takes.
+    let raw_held = st.memory.hold(size as u64, "the upload").await?;
+    let data = read_spool(spooled).await?;
+    let (name, data, parse_held) = hold_for_parse(&st, name, data, "the upload").await?;
+    let max_expanded = st.max_expanded;
     // The report covers the whole log, so nothing is skipped here.
-    let opts = IngestOptions { format, strict: q.strict.unwrap_or(false), skip_uncalibrated: false, skip_radio: false, skip_orientation: false };
+    let opts = IngestOptions {
+        format,
+        strict: q.strict.unwrap_or(false),
+        skip_uncalibrated: false,
+        skip_radio: false,
+        skip_orientation: false,
+        max_expanded: Some(max_expanded),
+    };
     let max_span_s = st.max_span_s;
     let (report, gz, name, place) = blocking(move || -> Result<(ParseReport, Vec<u8>, String, Place), ApiError> {
         let mut ing = ingest::ingest(LogInput::single(name.clone(), &data[..]), &opts).map_err(ingest_error)?;
@@ -120,6 +135,7 @@ pub async fn upload_log(
         // Where the log says it was recorded (the MSFT header's SiteID and FloorName).
         let place = (ing.session.meta.site.clone(), ing.session.meta.floor_name.clone());
         let report = ing.report;
+        drop(ing.session);
         // Fast compression: the point is keeping the bytes, not the smallest blob.
         let mut enc = flate2::write::GzEncoder::new(Vec::with_capacity(data.len() / 4), flate2::Compression::fast());
         enc.write_all(&data).map_err(|e| ApiError::Internal(e.to_string()))?;
@@ -127,6 +143,7 @@ pub async fn upload_log(
         Ok((report, gz, name, place))
     })
     .await??;
+    drop((raw_held, parse_held));
     let report_json = serde_json::to_string(&report).map_err(|e| ApiError::Internal(e.to_string()))?;
     let format = report.format.map_or("", krok_engine::Format::name).to_string();
     let log = StoredLog { name, content_type: ctype, format, size: size as i64, gz };
@@ -164,9 +181,48 @@ fn default_name(ctype: &str) -> &'static str {
     }
 }
 
+/// Count what `data` expands to and hold the memory parsing it takes (beyond its own bytes,
+/// which the caller holds), or refuse it: past the expanded-size limit 413, no memory 503.
+pub async fn hold_for_parse(st: &AppState, name: String, data: Vec<u8>, what: &str) -> Result<(String, Vec<u8>, crate::budget::Held), ApiError> {
+    let max_expanded = st.max_expanded;
+    let size = data.len() as u64;
+    let (f, n) = blocking(move || {
+        let input = LogInput::single(name, data);
+        let n = ingest::expanded_size(&input.files, max_expanded);
+        (input.files.into_iter().next().map(|f| (f.name, f.data.into_owned())), n)
+    })
+    .await?;
+    let (name, data) = f.ok_or_else(|| ApiError::Internal("the log lost its file".into()))?;
+    let expanded = n.map_err(ingest_error)?;
+    let held = st.memory.hold(crate::budget::parse_estimate(size, expanded).saturating_sub(size), what).await?;
+    Ok((name, data, held))
+}
+
+/// A body that failed while it was read: stalled (408) or broken (400).
+fn body_error(e: axum::Error) -> ApiError {
+    let inner = e.into_inner();
+    let mut src: Option<&(dyn std::error::Error + 'static)> = Some(&*inner);
+    while let Some(s) = src {
+        if s.is::<tower_http::timeout::TimeoutError>() {
+            return ApiError::RequestTimeout("the body stopped arriving (nothing for longer than the body read timeout); send it again".into());
+        }
+        src = s.source();
+    }
+    ApiError::bad_request(format!("reading the body: {inner}"))
+}
+
+/// A spooled body: its file (deleted when dropped) and length.
+struct Spooled(tempfile::NamedTempFile, u64);
+
+async fn read_spool(s: Spooled) -> Result<Vec<u8>, ApiError> {
+    let data = tokio::fs::read(s.0.path()).await.map_err(|e| ApiError::Internal(format!("spool read: {e}")))?;
+    drop(s); // deletes the spool file
+    Ok(data)
+}
+
 /// Stream the body to a temporary file (so a slow client holds no big buffer while it
-/// sends), refusing more than the upload limit, then read it back.
-async fn spool(st: &AppState, body: Body) -> Result<Vec<u8>, ApiError> {
+/// sends), refusing more than the upload limit.
+async fn spool(st: &AppState, body: Body) -> Result<Spooled, ApiError> {
     // Named so the next start can tell (and remove) what a crash left behind.
     let tmp = tempfile::Builder::new()
         .prefix(&*st.spool_prefix)
@@ -176,7 +232,7 @@ async fn spool(st: &AppState, body: Body) -> Result<Vec<u8>, ApiError> {
     let mut stream = body.into_data_stream();
     let mut n: u64 = 0;
     while let Some(chunk) = stream.next().await {
-        let chunk = chunk.map_err(|e| ApiError::bad_request(format!("reading the body: {e}")))?;
+        let chunk = chunk.map_err(body_error)?;
         n += chunk.len() as u64;
         if n > st.upload_limit {
             return Err(ApiError::PayloadTooLarge(format!("a log may be at most {} MiB", st.upload_limit >> 20)));
@@ -188,10 +244,7 @@ async fn spool(st: &AppState, body: Body) -> Result<Vec<u8>, ApiError> {
     if n == 0 {
         return Err(ApiError::unprocessable("the body is empty; send the log's bytes"));
     }
-    let path = tmp.path().to_path_buf();
-    let data = tokio::fs::read(&path).await.map_err(|e| ApiError::Internal(format!("spool read: {e}")))?;
-    drop(tmp); // deletes the spool file
-    Ok(data)
+    Ok(Spooled(tmp, n))
 }
 
 pub fn ingest_error(e: IngestError) -> ApiError {
@@ -202,6 +255,7 @@ pub fn ingest_error(e: IngestError) -> ApiError {
             file: Some(issue.file.clone()),
             line: Some(issue.line),
         },
+        IngestError::TooLarge { .. } => ApiError::PayloadTooLarge(e.to_string()),
         IngestError::Archive { file, .. } | IngestError::Invalid { file, .. } => {
             ApiError::Unprocessable { detail: e.to_string(), field: None, file: Some(file.clone()), line: None }
         }
@@ -224,18 +278,39 @@ pub async fn download_log(State(st): State<AppState>, Auth(g): Auth, Path(id): P
     let rec = st.store.get_session(&g.tenant_id, &id).await?;
     let log = st.store.get_log(&rec.id).await?.ok_or_else(|| ApiError::Conflict("the session has no uploaded log".into()))?;
     let disposition = content_disposition(&log.name);
-    let raw = blocking(move || {
-        let mut raw = Vec::with_capacity(log.size.max(0) as usize);
-        flate2::read::GzDecoder::new(&log.gz[..]).read_to_end(&mut raw).map(|_| raw)
-    })
-    .await?
-    .map_err(|e| ApiError::Internal(format!("stored log is corrupt: {e}")))?;
+    // Decompressed as it is sent, a chunk at a time: a big log holds no second copy.
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(4);
+    let length = log.size;
+    tokio::task::spawn_blocking(move || {
+        let mut dec = flate2::read::GzDecoder::new(&log.gz[..]);
+        loop {
+            let mut buf = vec![0u8; 64 << 10];
+            let r = match dec.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => {
+                    buf.truncate(n);
+                    Ok(buf)
+                }
+                Err(e) => {
+                    tracing::error!(error = %e, "stored log is corrupt");
+                    Err(e)
+                }
+            };
+            let failed = r.is_err();
+            // The client went away, or the log is corrupt: stop.
+            if tx.blocking_send(r).is_err() || failed {
+                break;
+            }
+        }
+    });
+    let body = Body::from_stream(futures_util::stream::unfold(rx, |mut rx| async move { rx.recv().await.map(|c| (c, rx)) }));
     Ok((
         [
             (CONTENT_TYPE, "application/octet-stream".to_string()),
             (axum::http::header::CONTENT_DISPOSITION, disposition),
+            (axum::http::header::CONTENT_LENGTH, length.max(0).to_string()),
         ],
-        raw,
+        body,
     )
         .into_response())
 }
