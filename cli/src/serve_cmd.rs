@@ -40,6 +40,17 @@ pub struct ServeArgs {
     /// is closed after it).
     #[arg(long, env = "KROK_HEADER_READ_TIMEOUT_S", default_value_t = 10)]
     pub header_read_timeout_s: u64,
+    /// Evaluation jobs run at once; tenants take turns, and a tenant gets a second worker
+    /// only when no other tenant is waiting.
+    #[arg(long, env = "KROK_EVALUATION_WORKERS", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub evaluation_workers: u32,
+    /// Runs (sessions × systems × strategies) one tenant may have queued or running; an
+    /// evaluation past it is answered 429.
+    #[arg(long, env = "KROK_MAX_QUEUED_RUNS", default_value_t = 20_000, value_parser = clap::value_parser!(i64).range(1..))]
+    pub max_queued_runs: i64,
+    /// When set, `/metrics` needs `Authorization: Bearer <this key>` (else 401).
+    #[arg(long, env = "KROK_METRICS_KEY", hide_env_values = true)]
+    pub metrics_key: Option<String>,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -64,6 +75,9 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         auth_fail_per_s: a.auth_fail_per_s,
         max_event_streams_per_tenant: a.max_event_streams_per_tenant,
         header_read_timeout: std::time::Duration::from_secs(a.header_read_timeout_s.max(1)),
+        evaluation_workers: a.evaluation_workers as usize,
+        max_queued_runs_per_tenant: a.max_queued_runs,
+        metrics_key: a.metrics_key.clone().filter(|k| !k.is_empty()),
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;

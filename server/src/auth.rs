@@ -103,3 +103,27 @@ impl FromRequestParts<AppState> for Admin {
         Ok(Admin(g))
     }
 }
+
+/// A caller allowed to read `/metrics`: anyone when no metrics key is set, else a caller
+/// presenting it (failures count against the address like unknown API keys).
+#[derive(Debug, Clone, Copy)]
+pub struct MetricsReader;
+
+impl FromRequestParts<AppState> for MetricsReader {
+    type Rejection = ApiError;
+
+    async fn from_request_parts(parts: &mut Parts, state: &AppState) -> Result<Self, Self::Rejection> {
+        let Some(want) = &state.metrics_key else {
+            return Ok(MetricsReader);
+        };
+        let ip = client_ip(parts);
+        state.auth_limiter.check(ip).map_err(ApiError::too_many_failures)?;
+        // Digests are compared, in constant time, so the key's length does not leak either.
+        let ok = bearer(parts).is_ok_and(|k| bool::from(hash_key(k).ct_eq(want)));
+        if !ok {
+            state.auth_limiter.failed(ip);
+            return Err(ApiError::Unauthorized("`/metrics` needs `Authorization: Bearer <metrics key>`".into()));
+        }
+        Ok(MetricsReader)
+    }
+}

@@ -45,7 +45,8 @@ pub enum ApiError {
     PayloadTooLarge(String),
     #[error("{0}")]
     UnsupportedMediaType(String),
-    /// Too many failed authentications from this address; retry after the seconds given.
+    /// Too many failed authentications from this address, or a tenant's queue is full;
+    /// retry after the seconds given.
     #[error("{detail}")]
     TooManyRequests { detail: String, retry_after_s: u64 },
     /// A server limit is reached for now; retry after the seconds given.

@@ -1,5 +1,6 @@
 //! The background worker that runs batch evaluations. Jobs live in the database, so a
-//! restart loses nothing: a job a crash left `running` is queued again and rerun.
+//! restart loses nothing: a job a crash left `running` is queued again and rerun. A job
+//! cancelled while running stops at the next session boundary.
 
 use crate::compute;
 use crate::error::ApiError;
@@ -38,43 +39,56 @@ pub struct Skipped {
     pub reason: String,
 }
 
-/// Start the worker: requeue what a crash interrupted, then run jobs one at a time.
-pub fn spawn_worker(state: AppState) {
+/// Start the workers: requeue what a crash interrupted, then run up to `workers` jobs at once
+/// (the store's claim order keeps tenants fair).
+pub fn spawn_worker(state: AppState, workers: usize) {
     tokio::spawn(async move {
         match state.store.requeue_running_evaluations().await {
             Ok(n) if n > 0 => tracing::info!(n, "evaluations interrupted by a restart queued again"),
             Ok(_) => {}
             Err(e) => tracing::warn!("requeueing evaluations: {e}"),
         }
-        loop {
-            match state.store.claim_evaluation().await {
-                Ok(Some(job)) => {
-                    let id = job.id.clone();
-                    let outcome = run(&state, &job).await;
-                    let stored = match &outcome {
-                        Ok(json) => state.store.finish_evaluation(&id, Ok(json)).await,
-                        Err(reason) => state.store.finish_evaluation(&id, Err(reason)).await,
-                    };
-                    if let Err(e) = stored {
-                        tracing::warn!(%id, "storing the evaluation's outcome: {e}");
-                    }
-                }
-                Ok(None) => {
-                    tokio::select! {
-                        _ = state.jobs.notified() => {}
-                        _ = tokio::time::sleep(Duration::from_secs(2)) => {}
-                    }
-                }
-                Err(e) => {
-                    tracing::warn!("claiming an evaluation: {e}");
-                    tokio::time::sleep(Duration::from_secs(2)).await;
-                }
-            }
+        for _ in 0..workers.max(1) {
+            tokio::spawn(worker(state.clone()));
         }
     });
 }
 
-async fn run(state: &AppState, job: &EvaluationRec) -> Result<String, String> {
+async fn worker(state: AppState) {
+    loop {
+        match state.store.claim_evaluation().await {
+            Ok(Some(job)) => {
+                // More may be queued: let an idle worker look too (one wake-up per post).
+                state.jobs.notify_one();
+                let id = job.id.clone();
+                let stored = match run(&state, &job).await {
+                    Ok(Some(json)) => state.store.finish_evaluation(&id, Ok(&json)).await,
+                    Ok(None) => {
+                        tracing::info!(%id, "evaluation cancelled while running");
+                        Ok(())
+                    }
+                    Err(reason) => state.store.finish_evaluation(&id, Err(&reason)).await,
+                };
+                if let Err(e) = stored {
+                    tracing::warn!(%id, "storing the evaluation's outcome: {e}");
+                }
+            }
+            Ok(None) => {
+                tokio::select! {
+                    _ = state.jobs.notified() => {}
+                    _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+                }
+            }
+            Err(e) => {
+                tracing::warn!("claiming an evaluation: {e}");
+                tokio::time::sleep(Duration::from_secs(2)).await;
+            }
+        }
+    }
+}
+
+/// The job's result JSON, `Ok(None)` when it was cancelled (checked between sessions).
+async fn run(state: &AppState, job: &EvaluationRec) -> Result<Option<String>, String> {
     let req: EvaluationRequest = serde_json::from_str(&job.request_json).map_err(|e| format!("stored request is corrupt: {e}"))?;
     let mut runs = Vec::new();
     let mut skipped = Vec::new();
@@ -84,8 +98,10 @@ async fn run(state: &AppState, job: &EvaluationRec) -> Result<String, String> {
             Err(e) => skipped.push(Skipped { session_id: sid.clone(), reason: e.to_string() }),
         }
         let done = ((i + 1) * req.systems.len() * req.strategies.len()) as i64;
-        if let Err(e) = state.store.evaluation_progress(&job.id, done).await {
-            tracing::warn!("evaluation progress: {e}");
+        match state.store.evaluation_progress(&job.id, done).await {
+            Ok(true) => {}
+            Ok(false) => return Ok(None),
+            Err(e) => tracing::warn!("evaluation progress: {e}"),
         }
     }
     if runs.is_empty() {
@@ -115,6 +131,7 @@ async fn run(state: &AppState, job: &EvaluationRec) -> Result<String, String> {
     })
     .await
     .map_err(|e| e.to_string())?
+    .map(Some)
 }
 
 async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &EvaluationRequest) -> Result<Vec<Run>, ApiError> {

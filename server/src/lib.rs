@@ -62,6 +62,13 @@ pub struct Config {
     /// A connection that has not sent a whole request head within this long of starting it is
     /// closed, so a slow or stalled sender holds no connection for good.
     pub header_read_timeout: std::time::Duration,
+    /// Evaluation jobs run at once (at least 1).
+    pub evaluation_workers: usize,
+    /// Runs (sessions × systems × strategies) one tenant may have queued or running; a job
+    /// past it is refused with 429.
+    pub max_queued_runs_per_tenant: i64,
+    /// When set, `/metrics` needs `Authorization: Bearer <this>`.
+    pub metrics_key: Option<String>,
 }
 
 impl Default for Config {
@@ -79,6 +86,9 @@ impl Default for Config {
             auth_fail_per_s: 1.0,
             max_event_streams_per_tenant: 32,
             header_read_timeout: std::time::Duration::from_secs(10),
+            evaluation_workers: 2,
+            max_queued_runs_per_tenant: 20_000,
+            metrics_key: None,
         }
     }
 }
@@ -168,6 +178,15 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     if config.header_read_timeout.is_zero() {
         return Err(ServerError::Config("the header read timeout must be above zero".into()));
     }
+    if config.evaluation_workers == 0 {
+        return Err(ServerError::Config("at least one evaluation worker is needed".into()));
+    }
+    if config.max_queued_runs_per_tenant < 1 {
+        return Err(ServerError::Config("the queued-runs limit must be at least 1".into()));
+    }
+    if config.metrics_key.as_deref().is_some_and(|k| k.trim().is_empty()) {
+        return Err(ServerError::Config("the metrics key is empty".into()));
+    }
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
     }
@@ -194,10 +213,12 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant)),
         auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),
+        max_queued_runs: config.max_queued_runs_per_tenant,
+        metrics_key: config.metrics_key.as_deref().map(|k| Arc::from(auth::hash_key(k))),
         tile_url: config.tile_url.as_deref().map(Arc::from),
         closing,
     };
-    jobs::spawn_worker(state.clone());
+    jobs::spawn_worker(state.clone(), config.evaluation_workers);
     let listener = conn::Listener(
         tokio::net::TcpListener::bind(&config.addr)
             .await

@@ -36,6 +36,10 @@ pub struct AppState {
     pub closing: tokio::sync::watch::Receiver<bool>,
     /// Wakes the evaluation worker when a job is queued.
     pub jobs: Arc<tokio::sync::Notify>,
+    /// Runs one tenant may have queued (`Config::max_queued_runs_per_tenant`).
+    pub max_queued_runs: i64,
+    /// SHA-256 of the key `/metrics` needs, if it needs one.
+    pub metrics_key: Option<Arc<[u8]>>,
 }
 
 /// A small bounded map; when full it is emptied (entries are cheap to recompute).

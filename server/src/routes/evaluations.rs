@@ -19,6 +19,9 @@ use utoipa::ToSchema;
 /// Most sessions one evaluation may cover.
 const MAX_SESSIONS: usize = 500;
 
+/// What a tenant at its queued-runs limit is told to wait: long enough for some runs to end.
+const QUEUE_RETRY_AFTER_S: u64 = 30;
+
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewEvaluation {
@@ -35,7 +38,7 @@ pub struct NewEvaluation {
 #[derive(Debug, Serialize, ToSchema)]
 pub struct EvaluationView {
     pub id: String,
-    /// queued, running, done or failed.
+    /// queued, running, done, failed or cancelled.
     pub status: String,
     /// Runs finished (session × system × strategy) and their total.
     pub done: i64,
@@ -105,7 +108,9 @@ fn view(rec: EvaluationRec, full: bool) -> Result<EvaluationView, ApiError> {
         (status = 404, description = "A session is not in this tenant", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unknown strategy or system, or no sessions", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Unknown strategy or system, no sessions, or more runs than a tenant may queue (`--max-queued-runs`)", body = Problem, content_type = "application/problem+json"),
+        (status = 429, description = "The tenant's queued and running evaluations plus this one would be more runs than it may queue (`--max-queued-runs`; the detail gives both), or too many failed authentications from this address; retry after `Retry-After` seconds",
+            body = Problem, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds to wait"))),
     ))]
 pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(body): Json<NewEvaluation>) -> Result<Response, ApiError> {
     if body.sessions.is_empty() || body.sessions.len() > MAX_SESSIONS {
@@ -135,6 +140,18 @@ pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(b
         st.store.get_session(&g.tenant_id, sid).await?;
     }
     let total = (body.sessions.len() * strategies.len() * systems.len()) as i64;
+    let cap = st.max_queued_runs;
+    if total > cap {
+        return Err(ApiError::invalid_field("sessions", format!("{total} runs (sessions × systems × strategies) is more than the {cap} a tenant may queue")));
+    }
+    // Checked before the insert: two posts at once may pass it together, by one job at most each.
+    let queued = st.store.queued_runs(&g.tenant_id).await?;
+    if queued + total > cap {
+        return Err(ApiError::TooManyRequests {
+            detail: format!("this tenant has {queued} evaluation runs queued or running; {total} more would pass its limit of {cap} runs"),
+            retry_after_s: QUEUE_RETRY_AFTER_S,
+        });
+    }
     let req = EvaluationRequest { sessions: body.sessions, strategies, systems };
     let json = serde_json::to_string(&req).map_err(|e| ApiError::Internal(e.to_string()))?;
     let rec = st.store.create_evaluation(&g.tenant_id, &json, total).await?;
@@ -162,6 +179,20 @@ pub async fn list_evaluations(State(st): State<AppState>, Auth(g): Auth) -> Resu
     ))]
 pub async fn get_evaluation(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>) -> Result<Json<EvaluationView>, ApiError> {
     Ok(Json(view(st.store.get_evaluation(&g.tenant_id, &id).await?, true)?))
+}
+
+#[utoipa::path(delete, path = "/v1/evaluations/{id}", tag = "evaluations", security(("bearer" = [])),
+    description = "Cancel a queued or running evaluation. A queued one never runs; a running one stops at its next session boundary and keeps its progress.",
+    params(("id" = String, Path, description = "Evaluation id")),
+    responses(
+        (status = 200, description = "Cancelled: the evaluation, with status `cancelled`", body = EvaluationView),
+        (status = 400, description = "Bad path", body = Problem, content_type = "application/problem+json"),
+        (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "No such evaluation in this tenant", body = Problem, content_type = "application/problem+json"),
+        (status = 409, description = "The evaluation already ended (done, failed or cancelled)", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn cancel_evaluation(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>) -> Result<Json<EvaluationView>, ApiError> {
+    Ok(Json(view(st.store.cancel_evaluation(&g.tenant_id, &id).await?, false)?))
 }
 
 #[utoipa::path(get, path = "/v1/evaluations/{id}/plots/{name}", tag = "evaluations", security(("bearer" = [])),

@@ -76,7 +76,7 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(events::session_events))
         .routes(routes!(floor_plans::list_floors))
         .routes(routes!(evaluations::create_evaluation, evaluations::list_evaluations))
-        .routes(routes!(evaluations::get_evaluation))
+        .routes(routes!(evaluations::get_evaluation, evaluations::cancel_evaluation))
         .routes(routes!(evaluations::get_plot))
         .routes(routes!(radio_maps::build_map))
         .merge(crate::push::router())
@@ -101,8 +101,9 @@ fn with_rate_limit_responses(mut api: utoipa::openapi::OpenApi) -> utoipa::opena
         let push = path.starts_with("/v1/push/");
         let ops = [&mut item.get, &mut item.put, &mut item.post, &mut item.delete, &mut item.patch];
         for op in ops.into_iter().flatten() {
+            // An operation with its own 429 (a limit of its own) says both causes itself.
             if push || op.security.is_some() {
-                op.responses.responses.insert("429".into(), resp.clone().into());
+                op.responses.responses.entry("429".into()).or_insert_with(|| resp.clone().into());
             }
         }
     }

@@ -1,5 +1,7 @@
-//! Health and metrics (no key needed).
+//! Health (public) and metrics (public unless `krok serve --metrics-key` is set).
 
+use crate::auth::MetricsReader;
+use crate::error::Problem;
 use crate::state::AppState;
 use axum::extract::State;
 use axum::http::header::CONTENT_TYPE;
@@ -12,7 +14,12 @@ pub async fn healthz() -> &'static str {
 }
 
 #[utoipa::path(get, path = "/metrics", tag = "system",
-    responses((status = 200, description = "Prometheus text format", body = String, content_type = "text/plain")))]
-pub async fn metrics(State(st): State<AppState>) -> impl IntoResponse {
+    description = "Public by default; when the server has a metrics key (`--metrics-key`, `KROK_METRICS_KEY`) it needs `Authorization: Bearer <metrics key>` (not an API key).",
+    security((), ("bearer" = [])),
+    responses(
+        (status = 200, description = "Prometheus text format", body = String, content_type = "text/plain"),
+        (status = 401, description = "A metrics key is set and was not given", body = Problem, content_type = "application/problem+json"),
+    ))]
+pub async fn metrics(State(st): State<AppState>, _: MetricsReader) -> impl IntoResponse {
     ([(CONTENT_TYPE, "text/plain; version=0.0.4")], st.metrics.render())
 }

@@ -90,11 +90,18 @@ pub trait Store: Send + Sync + 'static {
     async fn create_evaluation(&self, tenant_id: &str, request_json: &str, total: i64) -> Result<EvaluationRec>;
     async fn get_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec>;
     async fn list_evaluations(&self, tenant_id: &str) -> Result<Vec<EvaluationRec>>;
-    /// The oldest queued job, now marked running.
+    /// The next queued job, now marked running: the oldest job of the tenant with the fewest
+    /// running jobs, least recently served first, so one tenant's big queue does not hold
+    /// another's small job (a tenant gets a second worker only when no other tenant waits).
     async fn claim_evaluation(&self) -> Result<Option<EvaluationRec>>;
-    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<()>;
-    /// `Ok(result)` → done, `Err(reason)` → failed.
+    /// Record a running job's progress; `Ok(false)`: it is no longer running (cancelled).
+    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<bool>;
+    /// `Ok(result)` → done, `Err(reason)` → failed; a job no longer running (cancelled) stays.
     async fn finish_evaluation(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()>;
+    /// Mark a queued or running job cancelled; a finished one is [`StoreError::Conflict`].
+    async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec>;
+    /// Runs (whole totals) of the tenant's queued and running jobs.
+    async fn queued_runs(&self, tenant_id: &str) -> Result<i64>;
     /// Jobs a crash left running go back to the queue.
     async fn requeue_running_evaluations(&self) -> Result<u64>;
 

@@ -649,11 +649,17 @@ impl Store for SqliteStore {
     async fn claim_evaluation(&self) -> Result<Option<EvaluationRec>> {
         self.claim_evaluation_impl().await
     }
-    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<()> {
+    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<bool> {
         self.evaluation_progress_impl(id, done).await
     }
     async fn finish_evaluation(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()> {
         self.finish_evaluation_impl(id, outcome).await
+    }
+    async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
+        self.cancel_evaluation_impl(tenant_id, id).await
+    }
+    async fn queued_runs(&self, tenant_id: &str) -> Result<i64> {
+        self.queued_runs_impl(tenant_id).await
     }
     async fn requeue_running_evaluations(&self) -> Result<u64> {
         self.requeue_running_evaluations_impl().await
@@ -736,32 +742,73 @@ impl SqliteStore {
     pub(super) async fn claim_evaluation_impl(&self) -> Result<Option<EvaluationRec>> {
         // One writer connection: select-then-update cannot race another claimer.
         let mut tx = self.writer.begin().await?;
-        let row = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {EVAL_COLS} FROM evaluations WHERE status = 'queued' ORDER BY created_ms LIMIT 1")))
-            .fetch_optional(&mut *tx)
-            .await?;
+        let row = sqlx::query(sqlx::AssertSqlSafe(format!(
+            "SELECT {EVAL_COLS} FROM evaluations e WHERE e.status = 'queued' \
+               AND e.rowid = (SELECT q.rowid FROM evaluations q WHERE q.tenant_id = e.tenant_id AND q.status = 'queued' \
+                              ORDER BY q.created_ms, q.rowid LIMIT 1) \
+             ORDER BY (SELECT COUNT(*) FROM evaluations r WHERE r.tenant_id = e.tenant_id AND r.status = 'running'), \
+                      COALESCE((SELECT MAX(c.claim_seq) FROM evaluations c WHERE c.tenant_id = e.tenant_id), 0), \
+                      e.created_ms, e.rowid \
+             LIMIT 1"
+        )))
+        .fetch_optional(&mut *tx)
+        .await?;
         let Some(row) = row else {
             tx.commit().await?;
             return Ok(None);
         };
         let mut rec = evaluation_row(&row)?;
-        sqlx::query("UPDATE evaluations SET status = 'running', updated_ms = ? WHERE id = ?").bind(now_ms()).bind(&rec.id).execute(&mut *tx).await?;
+        sqlx::query("UPDATE evaluations SET status = 'running', updated_ms = ?, claim_seq = (SELECT COALESCE(MAX(claim_seq), 0) + 1 FROM evaluations) WHERE id = ?")
+            .bind(now_ms())
+            .bind(&rec.id)
+            .execute(&mut *tx)
+            .await?;
         tx.commit().await?;
         rec.status = "running".into();
         Ok(Some(rec))
     }
 
-    pub(super) async fn evaluation_progress_impl(&self, id: &str, done: i64) -> Result<()> {
-        sqlx::query("UPDATE evaluations SET done = ?, updated_ms = ? WHERE id = ?").bind(done).bind(now_ms()).bind(id).execute(&self.writer).await?;
-        Ok(())
+    pub(super) async fn evaluation_progress_impl(&self, id: &str, done: i64) -> Result<bool> {
+        let r = sqlx::query("UPDATE evaluations SET done = ?, updated_ms = ? WHERE id = ? AND status = 'running'")
+            .bind(done)
+            .bind(now_ms())
+            .bind(id)
+            .execute(&self.writer)
+            .await?;
+        Ok(r.rows_affected() > 0)
     }
 
     pub(super) async fn finish_evaluation_impl(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()> {
         let q = match outcome {
-            Ok(result) => sqlx::query("UPDATE evaluations SET status = 'done', done = total, result_json = ?, updated_ms = ? WHERE id = ?").bind(result),
-            Err(reason) => sqlx::query("UPDATE evaluations SET status = 'failed', error = ?, updated_ms = ? WHERE id = ?").bind(reason),
+            Ok(result) => sqlx::query("UPDATE evaluations SET status = 'done', done = total, result_json = ?, updated_ms = ? WHERE id = ? AND status = 'running'").bind(result),
+            Err(reason) => sqlx::query("UPDATE evaluations SET status = 'failed', error = ?, updated_ms = ? WHERE id = ? AND status = 'running'").bind(reason),
         };
         q.bind(now_ms()).bind(id).execute(&self.writer).await?;
         Ok(())
+    }
+
+    pub(super) async fn cancel_evaluation_impl(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
+        let r = sqlx::query("UPDATE evaluations SET status = 'cancelled', updated_ms = ? WHERE id = ? AND tenant_id = ? AND status IN ('queued', 'running')")
+            .bind(now_ms())
+            .bind(id)
+            .bind(tenant_id)
+            .execute(&self.writer)
+            .await?;
+        let rec = self.get_evaluation_impl(tenant_id, id).await?;
+        if r.rows_affected() == 0 {
+            return Err(StoreError::Conflict(format!("the evaluation is {}; only a queued or running one can be cancelled", rec.status)));
+        }
+        Ok(rec)
+    }
+
+    pub(super) async fn queued_runs_impl(&self, tenant_id: &str) -> Result<i64> {
+        // A running job holds its whole size until it ends, so the count does not move
+        // under a client deciding what to post.
+        let row = sqlx::query("SELECT COALESCE(SUM(total), 0) AS n FROM evaluations WHERE tenant_id = ? AND status IN ('queued', 'running')")
+            .bind(tenant_id)
+            .fetch_one(&self.writer)
+            .await?;
+        Ok(row.try_get("n")?)
     }
 
     pub(super) async fn requeue_running_evaluations_impl(&self) -> Result<u64> {

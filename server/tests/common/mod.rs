@@ -35,7 +35,12 @@ impl TestServer {
     }
 
     pub async fn start_in(dir: tempfile::TempDir) -> TestServer {
-        let running = krok_server::start(config(dir.path())).await.expect("server starts");
+        Self::start_with(dir, |c| c).await
+    }
+
+    /// Start on `dir` with the test config changed by `f`.
+    pub async fn start_with(dir: tempfile::TempDir, f: impl FnOnce(Config) -> Config) -> TestServer {
+        let running = krok_server::start(f(config(dir.path()))).await.expect("server starts");
         let base = format!("http://{}", running.addr);
         TestServer { running: Some(running), base, dir, http: Client::new() }
     }
@@ -80,7 +85,7 @@ impl TestServer {
     pub async fn evaluation_finished(&self, key: &str, id: &str) -> Value {
         for _ in 0..200 {
             let v = ok_json(self.get(&format!("/v1/evaluations/{id}"), key).await, 200).await;
-            if v["status"] == "done" || v["status"] == "failed" {
+            if v["status"] == "done" || v["status"] == "failed" || v["status"] == "cancelled" {
                 return v;
             }
             tokio::time::sleep(std::time::Duration::from_millis(100)).await;
