@@ -67,6 +67,17 @@ pub struct ServeArgs {
     /// Event streams open at once over all tenants; past it 503.
     #[arg(long, env = "KROK_MAX_EVENT_STREAMS", default_value_t = 512)]
     pub max_event_streams: usize,
+    /// Evaluation jobs run at once; tenants take turns, and a tenant gets a second worker
+    /// only when no other tenant is waiting.
+    #[arg(long, env = "KROK_EVALUATION_WORKERS", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
+    pub evaluation_workers: u32,
+    /// Runs (sessions × systems × strategies) one tenant may have queued or running; an
+    /// evaluation past it is answered 429.
+    #[arg(long, env = "KROK_MAX_QUEUED_RUNS", default_value_t = 20_000, value_parser = clap::value_parser!(i64).range(1..))]
+    pub max_queued_runs: i64,
+    /// When set, `/metrics` needs `Authorization: Bearer <this key>` (else 401).
+    #[arg(long, env = "KROK_METRICS_KEY", hide_env_values = true)]
+    pub metrics_key: Option<String>,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -99,6 +110,9 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         track_cache_bytes: a.track_cache_mib << 20,
         max_connections: a.max_connections,
         max_event_streams: a.max_event_streams,
+        evaluation_workers: a.evaluation_workers as usize,
+        max_queued_runs_per_tenant: a.max_queued_runs,
+        metrics_key: a.metrics_key.clone().filter(|k| !k.is_empty()),
         ..Default::default()
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;
