@@ -78,6 +78,12 @@ pub struct ServeArgs {
     /// When set, `/metrics` needs `Authorization: Bearer <this key>` (else 401).
     #[arg(long, env = "KROK_METRICS_KEY", hide_env_values = true)]
     pub metrics_key: Option<String>,
+    /// MiB of batch JSON one live session may hold; a batch past it is refused (422).
+    #[arg(long, env = "KROK_MAX_LIVE_SESSION_MIB", default_value_t = 256)]
+    pub max_live_session_mib: i64,
+    /// Steps one live session may hold (a day of walking is ~100,000); past it 422.
+    #[arg(long, env = "KROK_MAX_SESSION_STEPS", default_value_t = 1_000_000)]
+    pub max_session_steps: i64,
     /// Print the OpenAPI document and exit.
     #[arg(long)]
     pub print_openapi: bool,
@@ -110,6 +116,8 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         track_cache_bytes: a.track_cache_mib << 20,
         max_connections: a.max_connections,
         max_event_streams: a.max_event_streams,
+        max_live_session_bytes: a.max_live_session_mib.max(1) << 20,
+        max_session_steps: a.max_session_steps,
         evaluation_workers: a.evaluation_workers as usize,
         max_queued_runs_per_tenant: a.max_queued_runs,
         metrics_key: a.metrics_key.clone().filter(|k| !k.is_empty()),

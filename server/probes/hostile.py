@@ -1,14 +1,15 @@
 #!/usr/bin/env python3
 """Hostile-client probes against a real `krok serve` (issue 12): peak memory for one and for
 four 10 GB gzip bombs, /healthz latency with 1,100 stalled connections under `ulimit -n 1024`,
-and another tenant's batch-POST latency during a 250 MB upload.
+another tenant's batch-POST latency during a 250 MB upload, and memory while sessions of
+many 1 MB live batches are fetched.
 
 Standard library only. Each probe starts its own server (release build) on a fresh database
 in a temporary directory and reads the server's peak RSS (VmHWM) from /proc.
 
     cargo build --release -p krok
     python3 server/probes/hostile.py            # all probes
-    python3 server/probes/hostile.py bombs      # one of: bombs, conns, upload
+    python3 server/probes/hostile.py bombs      # one of: bombs, conns, upload, caches
 """
 
 import http.client
@@ -168,8 +169,11 @@ def probe_upload(mb=250):
     a, b = srv.tenant("uploader"), srv.tenant("phone")
     sid_a = srv.session(a)
     sid_b = srv.session(b, {"device": "phone", "start_lat": 49.2, "start_lon": 16.6})
-    # A valid native header, then garbage lines (random-ish, so gzip does not shrink them).
-    head = b"timestamp_ns,value\n1700000000000000000,1.0\n"
+    # A valid MSFT-layout start (header, 10 s of accelerometer), then garbage lines
+    # (random-ish, so gzip does not shrink them).
+    t0 = 1574559495401
+    head = (f"#\tstartTime:{t0}\n#\tSiteID:probe\tSiteName:probe\tFloorId:f1\tFloorName:F1\n"
+            + "".join(f"{t0 + 20 * k}\tTYPE_ACCELEROMETER\t-0.85\t1.82\t9.82\t2\n" for k in range(500))).encode()
     rnd = os.urandom(1 << 20).hex().encode()
     garbage = bytearray()
     while len(garbage) < mb * 1_000_000:
@@ -209,7 +213,38 @@ def probe_upload(mb=250):
     return p99
 
 
+def probe_caches(sessions=3, batches=200, kb=1000):
+    """Sessions of many 1 MB live batches (mostly compass readings), each fetched twice:
+    memory stays near the cache and parse budgets however much is stored."""
+    srv = Server()
+    key = srv.tenant("caches")
+    h = {"content-type": "application/json", "authorization": f"Bearer {key}"}
+    n_az = kb * 1000 // 40
+    t0 = 1_700_000_000.0
+    for i in range(sessions):
+        c = http.client.HTTPConnection("127.0.0.1", srv.port, timeout=120)
+        sid = srv.session(key, {"device": "probe", "start_lat": 49.2, "start_lon": 16.6})
+        for seq in range(1, batches + 1):
+            base = t0 + (seq - 1) * n_az * 0.001
+            az = ",".join(f'{{"t":{base + k * 0.001:.3f},"azimuth_deg":40.0}}' for k in range(n_az))
+            steps = ",".join(f'{{"t":{base + k * 0.5:.3f}}}' for k in range(1, 40))
+            body = f'{{"seq":{seq},"steps":[{steps}],"azimuth":[{az}]}}'
+            c.request("POST", f"/v1/sessions/{sid}/batches", body=body, headers=h)
+            r = c.getresponse()
+            data = r.read()
+            if r.status != 200:
+                raise RuntimeError(f"batch {seq}: {r.status} {data[:200]}")
+        c.close()
+        after_posts = srv.peak_rss_mib()
+        for _ in range(2):
+            t1 = time.time()
+            st, data = srv.request("GET", f"/v1/sessions/{sid}/track?format=csv", key)
+            what = f"{len(data) / 1e6:.1f} MB" if st == 200 else data[:200]
+            print(f"session {i + 1}: {batches} x {kb} kB batches, GET track {st} ({what}) in {time.time() - t1:.1f} s; peak RSS after posts {after_posts:.0f} MiB, now {srv.peak_rss_mib():.0f} MiB")
+    srv.stop()
+
+
 if __name__ == "__main__":
-    which = sys.argv[1:] or ["bombs", "conns", "upload"]
+    which = sys.argv[1:] or ["bombs", "conns", "upload", "caches"]
     for w in which:
-        {"bombs": probe_bombs, "conns": probe_conns, "upload": probe_upload}[w]()
+        {"bombs": probe_bombs, "conns": probe_conns, "upload": probe_upload, "caches": probe_caches}[w]()

@@ -63,6 +63,14 @@ pub fn parse_estimate(raw: u64, expanded: u64) -> u64 {
     raw + expanded.saturating_mul(2)
 }
 
+/// What rebuilding a live session from `bytes` of batch JSON holds at its peak: the
+/// stored bodies, the decoded batches and the session made of them (measured with
+/// `server/probes/hostile.py caches`: 200 MB of compass-reading batches peaked at 1.07 GiB
+/// over the idle server, 5.4x).
+pub fn live_estimate(bytes: u64) -> u64 {
+    bytes.saturating_mul(11) / 2
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -69,7 +69,7 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
         Source::Live => {
             let bodies = state.store.batches(&rec.id).await?;
             let bytes: u64 = bodies.iter().map(|b| b.len() as u64).sum();
-            let _held = state.memory.hold(crate::budget::parse_estimate(bytes, bytes), "reading the session").await?;
+            let _held = state.memory.hold(crate::budget::live_estimate(bytes), "reading the session").await?;
             blocking(move || -> Result<Session, ApiError> {
                 let batches = bodies
                     .iter()

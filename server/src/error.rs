@@ -155,6 +155,10 @@ impl From<crate::store::StoreError> for ApiError {
             StoreError::Db(e) => ApiError::Internal(e.to_string()),
             StoreError::Migrate(e) => ApiError::Internal(e.to_string()),
             e @ StoreError::SpanTooLong { .. } => ApiError::unprocessable(e.to_string()),
+            StoreError::SessionFull { what, have, max } => {
+                let field = (what == "steps").then(|| "steps".to_string());
+                ApiError::Unprocessable { detail: StoreError::SessionFull { what, have, max }.to_string(), field, file: None, line: None }
+            }
         }
     }
 }

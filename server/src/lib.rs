@@ -81,6 +81,10 @@ pub struct Config {
     pub max_connections: Option<usize>,
     /// Event streams open at once over all tenants.
     pub max_event_streams: usize,
+    /// Bytes of batch JSON and steps one live session may hold (rebuilding it takes memory
+    /// in proportion); a batch past either is refused with 422.
+    pub max_live_session_bytes: i64,
+    pub max_session_steps: i64,
     /// Evaluation jobs run at once (at least 1).
     pub evaluation_workers: usize,
     /// Runs (sessions × systems × strategies) one tenant may have queued or running; a job
@@ -113,6 +117,8 @@ impl Default for Config {
             track_cache_bytes: 64 << 20,
             max_connections: None,
             max_event_streams: 512,
+            max_live_session_bytes: 256 << 20,
+            max_session_steps: 1_000_000,
             evaluation_workers: 2,
             max_queued_runs_per_tenant: 20_000,
             metrics_key: None,
@@ -239,6 +245,11 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         max_expanded: config.max_expanded,
         memory: Arc::new(budget::MemoryBudget::new(config.memory_budget, config.memory_wait)),
         max_span_s: config.max_session_span_s,
+        batch_limits: store::BatchLimits {
+            max_span_s: config.max_session_span_s,
+            max_bytes: config.max_live_session_bytes,
+            max_steps: config.max_session_steps,
+        },
         event_streams: Arc::new(routes::events::StreamSlots::new(config.max_event_streams_per_tenant, config.max_event_streams)),
         auth_limiter: Arc::new(ratelimit::AuthLimiter::new(config.auth_fail_burst, config.auth_fail_per_s)),
         jobs: Arc::new(tokio::sync::Notify::new()),

@@ -31,6 +31,8 @@ pub struct AppState {
     pub memory: Arc<crate::budget::MemoryBudget>,
     /// Longest span of one session's times, seconds (`Config::max_session_span_s`).
     pub max_span_s: f64,
+    /// What one live session may grow to (span, batch bytes, steps).
+    pub batch_limits: crate::store::BatchLimits,
     /// Open event streams per tenant.
     pub event_streams: Arc<crate::routes::events::StreamSlots>,
     /// Failed authentications per client address.

@@ -48,7 +48,7 @@ pub async fn store_batch(st: &AppState, tenant_id: &str, session_id: &str, b: &B
     let range = times::check_batch(b, times::now_s(), st.max_span_s)?;
     let body = serde_json::to_string(b).map_err(|e| ApiError::Internal(e.to_string()))?;
     let nb = NewBatch { seq, body: &body, steps: b.steps.len() as i64, range: range.map(|(lo, hi)| (lo.t, hi.t)) };
-    let out = match st.store.put_batch(tenant_id, session_id, nb, st.max_span_s).await {
+    let out = match st.store.put_batch(tenant_id, session_id, nb, st.batch_limits).await {
         // Name the record that stretches the session: the batch's latest if it is past the
         // session's range, else its earliest.
         Err(StoreError::SpanTooLong { lo, hi, max_span_s }) => {

@@ -20,6 +20,18 @@ pub enum StoreError {
     /// current range (session clock, seconds) is given.
     #[error("the batch would make the session span more than {max_span_s} s")]
     SpanTooLong { lo: f64, hi: f64, max_span_s: f64 },
+    /// A live session would hold more batch bytes or steps than [`BatchLimits`] allow.
+    #[error("the batch would make the session hold {have} {what}, more than the {max} allowed; start a new session")]
+    SessionFull { what: &'static str, have: i64, max: i64 },
+}
+
+/// What one live session may grow to.
+#[derive(Debug, Clone, Copy)]
+pub struct BatchLimits {
+    pub max_span_s: f64,
+    /// Bytes of batch JSON.
+    pub max_bytes: i64,
+    pub max_steps: i64,
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
@@ -67,8 +79,8 @@ pub trait Store: Send + Sync + 'static {
     async fn get_log(&self, session_id: &str) -> Result<Option<StoredLog>>;
     /// Store a live batch whose records span `range` (session clock); a replayed seq changes
     /// nothing. A batch that would make the session span more than `max_span_s` is
-    /// [`StoreError::SpanTooLong`].
-    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, max_span_s: f64) -> Result<BatchOutcome>;
+    /// [`StoreError::SpanTooLong`]; past the byte or step cap [`StoreError::SessionFull`].
+    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, limits: BatchLimits) -> Result<BatchOutcome>;
     /// Remove one batch of a live session (a session left without batches has no data again).
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()>;
     async fn batches(&self, session_id: &str) -> Result<Vec<String>>;

@@ -1,7 +1,7 @@
 //! SQLite storage: WAL, a busy timeout, and a single writer connection so concurrent
 //! writers queue in the pool instead of failing with SQLITE_BUSY.
 
-use super::{Result, Store, StoreError};
+use super::{BatchLimits, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
@@ -460,9 +460,10 @@ impl Store for SqliteStore {
         .transpose()
     }
 
-    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, max_span_s: f64) -> Result<BatchOutcome> {
+    async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, limits: BatchLimits) -> Result<BatchOutcome> {
+        let max_span_s = limits.max_span_s;
         let mut tx = self.writer.begin().await?;
-        let src = sqlx::query("SELECT source, steps_total, t_min, t_max FROM sessions WHERE tenant_id = ? AND id = ?")
+        let src = sqlx::query("SELECT source, steps_total, t_min, t_max, batch_bytes FROM sessions WHERE tenant_id = ? AND id = ?")
             .bind(tenant_id)
             .bind(session_id)
             .fetch_optional(&mut *tx)
@@ -483,6 +484,15 @@ impl Store for SqliteStore {
                 return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
             }
         }
+        // Memory to rebuild the session grows with these, so they are capped by configuration.
+        let bytes = src.try_get::<i64, _>("batch_bytes")? + b.body.len() as i64;
+        if bytes > limits.max_bytes {
+            return Err(StoreError::SessionFull { what: "bytes of batches", have: bytes, max: limits.max_bytes });
+        }
+        let steps = src.try_get::<i64, _>("steps_total")? + b.steps;
+        if steps > limits.max_steps {
+            return Err(StoreError::SessionFull { what: "steps", have: steps, max: limits.max_steps });
+        }
         sqlx::query("INSERT INTO batches (session_id, seq, body, steps, received_ms, t_min, t_max) VALUES (?, ?, ?, ?, ?, ?, ?)")
             .bind(session_id)
             .bind(b.seq)
@@ -494,12 +504,13 @@ impl Store for SqliteStore {
             .execute(&mut *tx)
             .await?;
         let total: i64 = sqlx::query(
-            "UPDATE sessions SET source = 'live', rev = rev + 1, steps_total = steps_total + ?, \
+            "UPDATE sessions SET source = 'live', rev = rev + 1, steps_total = steps_total + ?, batch_bytes = batch_bytes + ?, \
              t_min = CASE WHEN ? IS NULL THEN t_min ELSE MIN(COALESCE(t_min, ?), ?) END, \
              t_max = CASE WHEN ? IS NULL THEN t_max ELSE MAX(COALESCE(t_max, ?), ?) END \
              WHERE id = ? RETURNING steps_total",
         )
         .bind(b.steps)
+        .bind(b.body.len() as i64)
         .bind(b.range.map(|r| r.0))
         .bind(b.range.map(|r| r.0))
         .bind(b.range.map(|r| r.0))
@@ -522,16 +533,17 @@ impl Store for SqliteStore {
             .fetch_optional(&mut *tx)
             .await?
             .ok_or(StoreError::NotFound("session"))?;
-        let gone = sqlx::query("DELETE FROM batches WHERE session_id = ? AND seq = ? RETURNING steps")
+        let gone = sqlx::query("DELETE FROM batches WHERE session_id = ? AND seq = ? RETURNING steps, LENGTH(CAST(body AS BLOB))")
             .bind(session_id)
             .bind(seq)
             .fetch_optional(&mut *tx)
             .await?
             .ok_or(StoreError::NotFound("batch"))?;
         let steps: i64 = gone.try_get(0)?;
+        let bytes: i64 = gone.try_get(1)?;
         // The range from the batches left; none left: the session has no data again.
         sqlx::query(
-            "UPDATE sessions SET rev = rev + 1, steps_total = MAX(steps_total - ?1, 0), \
+            "UPDATE sessions SET rev = rev + 1, steps_total = MAX(steps_total - ?1, 0), batch_bytes = MAX(batch_bytes - ?3, 0), \
              t_min = (SELECT MIN(t_min) FROM batches WHERE session_id = ?2), \
              t_max = (SELECT MAX(t_max) FROM batches WHERE session_id = ?2), \
              source = CASE WHEN EXISTS (SELECT 1 FROM batches WHERE session_id = ?2) THEN source ELSE 'none' END \
@@ -539,6 +551,7 @@ impl Store for SqliteStore {
         )
         .bind(steps)
         .bind(session_id)
+        .bind(bytes)
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
