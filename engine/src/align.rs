@@ -42,7 +42,15 @@ pub enum AlignError {
     /// steps, and the step band-pass cannot be built below this rate.
     #[error("the accelerometer has one sample every {0:.2} s (median); steps need at least {MIN_RATE_HZ} Hz")]
     TooSparse(f64),
+    /// A few samples far apart (a corrupt sensor time hours off the rest): the grid would
+    /// be almost all interpolation across the gaps, meaningless and slow to walk.
+    #[error("the accelerometer has {samples} samples over {span_s:.0} s: the log is mostly gaps (at most {MAX_GRID_PER_SAMPLE} grid points per sample)")]
+    Gappy { samples: usize, span_s: f64 },
 }
+
+/// Most grid points per accelerometer sample (real logs: under 2; the grid never samples
+/// faster than the sensor by much).
+pub const MAX_GRID_PER_SAMPLE: f64 = 20.0;
 
 /// Slowest accelerometer rate a walk is read from, Hz (the step band-pass reaches 3 Hz).
 pub const MIN_RATE_HZ: f64 = 8.0;
@@ -160,6 +168,9 @@ pub fn align(session: &Session) -> Result<(ImuSeries, AlignStats), AlignError> {
     }
     let fs = grid_rate(period);
     let n = ((t1 - t0) * fs).floor() as usize + 1;
+    if n as f64 > MAX_GRID_PER_SAMPLE * acc.len() as f64 {
+        return Err(AlignError::Gappy { samples: acc.len(), span_s: t1 - t0 });
+    }
     let t: Vec<f64> = (0..n).map(|k| t0 + k as f64 / fs).collect();
     let series = ImuSeries {
         fs,
@@ -221,6 +232,17 @@ mod tests {
         let k = 100;
         let expect = (imu.t[k] - 0.006) / 0.02;
         assert!((imu.acc[k].x - expect).abs() < 1e-6, "{} vs {expect}", imu.acc[k].x);
+    }
+
+    #[test]
+    fn a_few_samples_hours_apart_are_refused_not_gridded() {
+        // Fuzz finding: 22 GnssLogger samples, one with a sensor time 5 h off, made a
+        // 3.6 M-point grid and a track taking seconds; now a clear error.
+        let mut acc: Vec<_> = (0..22).map(|i| s(i as f64 * 0.005, i as f64 * 0.005, 9.8)).collect();
+        acc[0].sensor_t -= 18_000.0;
+        let e = align(&Session { accel: acc, ..Default::default() }).unwrap_err();
+        assert!(matches!(e, AlignError::Gappy { samples: 22, .. }), "{e}");
+        assert!(e.to_string().contains("mostly gaps"), "{e}");
     }
 
     #[test]

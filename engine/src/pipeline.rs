@@ -264,7 +264,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         (align::event_grid(session)?, align::AlignStats::default())
     } else {
         align::align(session).map_err(|e| match e {
-            AlignError::TooSparse(_) => PipelineError::NoMotion(e.to_string()),
+            AlignError::TooSparse(_) | AlignError::Gappy { .. } => PipelineError::NoMotion(e.to_string()),
             e => e.into(),
         })?
     };

@@ -57,6 +57,18 @@ pub enum ApiError {
     Internal(String),
 }
 
+/// Longest detail a rejection repeats from the request, characters: serde quotes the bad
+/// value, which may be megabytes.
+pub const MAX_DETAIL: usize = 1000;
+
+/// A rejection's detail cut to [`MAX_DETAIL`] characters.
+pub fn clip_detail(s: String) -> String {
+    match s.char_indices().nth(MAX_DETAIL) {
+        Some((i, _)) => format!("{}… ({} more bytes)", &s[..i], s.len() - i),
+        None => s,
+    }
+}
+
 impl ApiError {
     pub fn bad_request(detail: impl Into<String>) -> Self {
         ApiError::BadRequest { detail: detail.into(), field: None }
@@ -152,5 +164,18 @@ impl From<crate::store::StoreError> for ApiError {
             StoreError::Migrate(e) => ApiError::Internal(e.to_string()),
             e @ StoreError::SpanTooLong { .. } => ApiError::unprocessable(e.to_string()),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_huge_bad_value_is_not_echoed_whole() {
+        // Fuzz finding: serde quoted a 5000-character string back in the 422.
+        let long = format!("invalid type: string \"{}\", expected f64", "é".repeat(5000));
+        let d = super::clip_detail(long.clone());
+        assert_eq!(d.chars().count(), super::MAX_DETAIL + "… (8059 more bytes)".chars().count(), "{d}");
+        assert!(d.starts_with("invalid type: string \"éé"));
+        assert_eq!(super::clip_detail("short".into()), "short");
     }
 }

@@ -28,7 +28,7 @@ pub struct Path<T>(pub T);
 
 impl From<JsonRejection> for ApiError {
     fn from(r: JsonRejection) -> Self {
-        let detail = r.body_text();
+        let detail = crate::error::clip_detail(r.body_text());
         match r.status() {
             StatusCode::PAYLOAD_TOO_LARGE => ApiError::PayloadTooLarge(detail),
             StatusCode::UNSUPPORTED_MEDIA_TYPE => ApiError::UnsupportedMediaType(detail),
@@ -52,12 +52,12 @@ fn json_field(r: &JsonRejection) -> Option<String> {
 
 impl From<QueryRejection> for ApiError {
     fn from(r: QueryRejection) -> Self {
-        ApiError::BadRequest { detail: r.body_text(), field: None }
+        ApiError::BadRequest { detail: crate::error::clip_detail(r.body_text()), field: None }
     }
 }
 
 impl From<PathRejection> for ApiError {
     fn from(r: PathRejection) -> Self {
-        ApiError::BadRequest { detail: r.body_text(), field: None }
+        ApiError::BadRequest { detail: crate::error::clip_detail(r.body_text()), field: None }
     }
 }

@@ -121,7 +121,11 @@ fn num(v: &serde_json::Map<String, serde_json::Value>, k: &str) -> Option<f64> {
 /// Sensor Logger records → a live batch: compass → azimuth, barometer → pressure,
 /// location → GNSS. Raw IMU is not part of the live path and is counted as ignored.
 /// Records at implausible times (Sensor Logger's are UTC) are refused, naming the record.
-fn sensorlogger_batch(m: &SensorLoggerMessage, now: f64) -> Result<(Batch, BTreeMap<String, u64>), ApiError> {
+/// Pure (public for the fuzz harness); the batch still goes through `store_batch`'s checks.
+pub fn sensorlogger_batch(m: &SensorLoggerMessage, now: f64) -> Result<(Batch, BTreeMap<String, u64>), ApiError> {
+    if m.session_id.is_empty() || m.session_id.len() > 200 {
+        return Err(ApiError::invalid_field("sessionId", "sessionId must be 1–200 characters"));
+    }
     let mut b = Batch { seq: m.message_id, ..Default::default() };
     let mut ignored = BTreeMap::new();
     for (i, r) in m.payload.iter().enumerate() {
@@ -170,9 +174,6 @@ fn sensorlogger_batch(m: &SensorLoggerMessage, now: f64) -> Result<(Batch, BTree
     ))]
 pub async fn sensorlogger(State(st): State<AppState>, ip: ClientIp, Path(token): Path<String>, Json(m): Json<SensorLoggerMessage>) -> Result<Json<PushAck>, ApiError> {
     let g = grant(&st, ip, &token).await?;
-    if m.session_id.is_empty() || m.session_id.len() > 200 {
-        return Err(ApiError::invalid_field("sessionId", "sessionId must be 1–200 characters"));
-    }
     let (batch, ignored) = sensorlogger_batch(&m, crate::times::now_s())?;
     let ses = st.store.push_session(&g, &format!("sensorlogger:{}", m.session_id)).await?;
     let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
@@ -258,12 +259,18 @@ pub async fn osmand(
     Query(q): Query<OsmandFields>,
     body: axum::body::Bytes,
 ) -> Result<Json<PushAck>, ApiError> {
+    osmand_fix(&st, ip, &token, osmand_fields(q, &body)?).await
+}
+
+/// The OsmAnd POST's fields: the form body's over the query's, the required ones present.
+/// Pure (public for the fuzz harness).
+pub fn osmand_fields(query: OsmandFields, body: &[u8]) -> Result<OsmandQuery, ApiError> {
     let form: OsmandFields = if body.is_empty() {
         OsmandFields::default()
     } else {
-        serde_urlencoded::from_bytes(&body).map_err(|e| ApiError::bad_request(format!("form body: {e}")))?
+        serde_urlencoded::from_bytes(body).map_err(|e| ApiError::bad_request(crate::error::clip_detail(format!("form body: {e}"))))?
     };
-    osmand_fix(&st, ip, &token, form.or(q).required()?).await
+    form.or(query).required()
 }
 
 /// The same as the POST: OsmAnd's and Traccar's clients may send either.
@@ -283,16 +290,26 @@ pub async fn osmand_get(State(st): State<AppState>, ip: ClientIp, Path(token): P
 async fn osmand_fix(st: &AppState, ip: ClientIp, token: &str, q: OsmandQuery) -> Result<Json<PushAck>, ApiError> {
     let st = st.clone();
     let g = grant(&st, ip, token).await?;
+    let batch = osmand_batch(&q, crate::times::now_s())?;
+    let ses = st.store.push_session(&g, &format!("osmand:{}", q.id)).await?;
+    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
+    Ok(Json(PushAck { session_id: ses.id, batch: ack, ignored: BTreeMap::new() }))
+}
+
+/// One OsmAnd / Traccar fix as a live batch (`seq`: the fix time in ms); `now`, Unix
+/// seconds, is the time of a fix without one. Pure (public for the fuzz harness); the batch
+/// still goes through `store_batch`'s checks.
+pub fn osmand_batch(q: &OsmandQuery, now: f64) -> Result<Batch, ApiError> {
     if q.id.is_empty() || q.id.len() > 200 {
         return Err(ApiError::invalid_field("id", "id must be 1–200 characters"));
     }
     let t = match q.timestamp {
         Some(ts) if ts > 1e11 => ts / 1000.0,
         Some(ts) => ts,
-        None => crate::model::now_ms() as f64 / 1000.0,
+        None => now,
     };
     // OsmAnd and Traccar always send Unix time.
-    if let Some(why) = crate::times::unix_problem(t, crate::times::now_s()) {
+    if let Some(why) = crate::times::unix_problem(t, now) {
         return Err(ApiError::invalid_field("timestamp", format!("timestamp: {why}")));
     }
     let fix = LiveGnss {
@@ -305,8 +322,5 @@ async fn osmand_fix(st: &AppState, ip: ClientIp, token: &str, q: OsmandQuery) ->
         bearing_deg: q.bearing,
         provider: Some("osmand".into()),
     };
-    let batch = Batch { seq: (t * 1000.0).round() as u64, gnss: vec![fix], ..Default::default() };
-    let ses = st.store.push_session(&g, &format!("osmand:{}", q.id)).await?;
-    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
-    Ok(Json(PushAck { session_id: ses.id, batch: ack, ignored: BTreeMap::new() }))
+    Ok(Batch { seq: (t * 1000.0).round() as u64, gnss: vec![fix], ..Default::default() })
 }

@@ -78,7 +78,7 @@ pub struct Ingested {
 /// `.gz` files and `.zip` archives are expanded first. With `opts.format = None` the format
 /// is detected from content; a forced format parses every file of the input as that format.
 pub fn ingest(input: LogInput<'_>, opts: &IngestOptions) -> Result<Ingested, IngestError> {
-    let files = archive::expand(input.files)?;
+    let files = named(archive::expand(named(input.files))?);
     if files.is_empty() {
         return Err(IngestError::UnknownFormat(format!("the input has no files; {}", detect::LOOKED_FOR)));
     }
@@ -126,6 +126,17 @@ pub fn ingest(input: LogInput<'_>, opts: &IngestOptions) -> Result<Ingested, Ing
         return Err(IngestError::NoMotion(no_motion_message(&report)));
     }
     Ok(Ingested { session, report })
+}
+
+/// What a file without a name (an upload without one, a zip entry named "") is called in
+/// messages: every error names its file.
+pub const UNNAMED: &str = "(unnamed file)";
+
+fn named(mut files: Vec<LogFile<'_>>) -> Vec<LogFile<'_>> {
+    for f in files.iter_mut().filter(|f| f.name.trim().is_empty()) {
+        f.name = UNNAMED.to_string();
+    }
+    files
 }
 
 /// Any sensor a walk could be reconstructed from.
@@ -188,4 +199,19 @@ pub(crate) fn group_wifi(mut rows: Vec<(f64, WifiReading)>) -> Vec<WifiScan> {
         }
     }
     scans
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn errors_of_a_file_without_a_name_still_name_one() {
+        // Fuzz finding: an upload named "" gave `:1: …` messages naming no file.
+        let opts = IngestOptions { format: Some(Format::Ipin), strict: true, ..Default::default() };
+        let Err(IngestError::Malformed(i)) = ingest(LogInput::single("", &b"ACCE;x;1;2;3;4;3\n"[..]), &opts) else {
+            panic!("not a malformed line")
+        };
+        assert_eq!((i.file.as_str(), i.line), (UNNAMED, 1));
+    }
 }

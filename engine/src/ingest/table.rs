@@ -45,7 +45,7 @@ impl<'a> Table<'a> {
         IngestError::Malformed(LineIssue {
             file: self.file.to_string(),
             line: self.header_line,
-            reason: format!("{what} (header has: {})", self.header.join(",")),
+            reason: format!("{what} (header has: {})", shown_header(&self.header)),
         })
     }
 
@@ -135,5 +135,35 @@ impl Cells<'_> {
         parse_f64(r)
             .map(|v| v * 1e-9)
             .ok_or_else(|| format!("field {} ({}) \"{}\" is not a timestamp", i + 1, self.name(i), show(trim(r))))
+    }
+}
+
+/// Most header columns a message lists.
+const SHOWN_COLUMNS: usize = 12;
+
+/// A header for a message: the first columns, each cut short (a binary or one-line file's
+/// "header" can be megabytes).
+fn shown_header(header: &[String]) -> String {
+    let mut cols: Vec<String> = header.iter().take(SHOWN_COLUMNS).map(|h| show(h.as_bytes())).collect();
+    if header.len() > SHOWN_COLUMNS {
+        cols.push(format!("… {} more", header.len() - SHOWN_COLUMNS));
+    }
+    cols.join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_huge_header_is_shown_short() {
+        // Fuzz finding: a 100 kB first line came back whole in the error.
+        let data = format!("{},{}\n1,2\n", "9".repeat(100_000), vec!["x"; 40].join(","));
+        let t = Table::open("a.csv", data.as_bytes()).unwrap();
+        let IngestError::Malformed(issue) = t.require("time").unwrap_err() else { panic!("not a line issue") };
+        assert_eq!((issue.file.as_str(), issue.line), ("a.csv", 1));
+        assert!(issue.reason.len() < 400, "{}", issue.reason);
+        assert!(issue.reason.starts_with("missing required column `time` (header has: 9999"), "{}", issue.reason);
+        assert!(issue.reason.ends_with("… 29 more)"), "{}", issue.reason);
     }
 }

@@ -250,15 +250,16 @@ pub fn detect(t: &[f64], fs: f64, x: &[f64], range_of: &[f64], p: &AdaptiveParam
             cycles(&y, fs).into_iter().filter(|c| (st.i0..=st.i1).contains(&(a + c.peak))).collect();
         let reach = LOCAL_CYCLES_S * fs;
         let in_core = |c: &Cycle| (st.c0..=st.c1).contains(&(a + c.peak));
+        // The cycles do not overlap, so they are in peak order and a cycle's neighbours are
+        // one window of them: linear, where comparing every pair hung on long stretches.
+        let peaks: Vec<f64> = cyc.iter().map(|c| c.peak as f64).collect();
         let core: Vec<&Cycle> = cyc
             .iter()
             .filter(|c| in_core(c))
             .filter(|c| {
-                let near: Vec<f64> = cyc
-                    .iter()
-                    .filter(|d| in_core(d) && (d.peak as f64 - c.peak as f64).abs() <= reach)
-                    .map(|d| d.height)
-                    .collect();
+                let pc = c.peak as f64;
+                let (lo, hi) = (peaks.partition_point(|&q| q < pc - reach), peaks.partition_point(|&q| q <= pc + reach));
+                let near: Vec<f64> = cyc[lo..hi].iter().filter(|d| in_core(d)).map(|d| d.height).collect();
                 c.height >= p.min_cycle_fraction * median(near).unwrap_or(c.height)
             })
             .collect();
