@@ -135,11 +135,19 @@ async fn a_small_job_does_not_wait_behind_a_big_tenant() {
     let srv = TestServer::start_with(dir, |c| krok_server::Config { evaluation_workers: 1, ..c }).await;
     let vb = srv.evaluation_finished(&key_b, &b1).await;
     assert_eq!(vb["status"], "done", "{vb}");
-    // b's job ran before a's second: first come first served would have run both of a's.
-    let va2 = status(&srv, &key_a, &a2).await;
-    assert_ne!(va2["status"], "done", "a's second job ran first ({} of {} runs)", va2["done"], va2["total"]);
     assert_eq!(srv.evaluation_finished(&key_a, &a1).await["status"], "done");
     assert_eq!(srv.evaluation_finished(&key_a, &a2).await["status"], "done");
+    // b's job was claimed before a's second: first come first served would have run both of
+    // a's first. The claim order is read from the database (a's cached runs finish too fast
+    // for polling to tell).
+    let mut srv = srv;
+    srv.running.take().unwrap().stop().await.unwrap();
+    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", srv.dir.path().join("krok.db").display())).await.unwrap();
+    let mut order = Vec::new();
+    for id in [&a1, &a2, &b1] {
+        order.push(sqlx::query_scalar::<_, i64>("SELECT claim_seq FROM evaluations WHERE id = ?").bind(id).fetch_one(&pool).await.unwrap());
+    }
+    assert!(order[0] < order[2] && order[2] < order[1], "claims a1, a2, b1 in the order {order:?}");
 }
 
 #[tokio::test]

@@ -218,3 +218,31 @@ async fn event_streams_are_capped_over_all_tenants() {
     assert!(p["detail"].as_str().unwrap().contains("the server has 2 event streams open"), "{p}");
     drop((one, two));
 }
+
+#[tokio::test]
+async fn a_live_session_is_capped_by_steps_and_batch_bytes() {
+    let dir = tempfile::tempdir().unwrap();
+    let srv = start(Config { max_session_steps: 50, max_live_session_bytes: 8 << 10, ..config(dir.path()) }, dir).await;
+    let key = srv.tenant("full").await;
+    let batch = |seq: u64, n: usize, pad: usize| {
+        let t0 = 1_700_000_000.0 + seq as f64 * 100.0;
+        let steps: Vec<_> = (0..n).map(|k| json!({"t": t0 + k as f64 * 0.5})).collect();
+        let az: Vec<_> = (0..pad).map(|k| json!({"t": t0 + k as f64 * 0.01, "azimuth_deg": 40.0})).collect();
+        json!({"seq": seq, "steps": steps, "azimuth": az})
+    };
+    let sid = srv.session(&key, json!({"device": "d"})).await;
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(1, 30, 1)).await, 200).await;
+    let p = problem(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(2, 30, 1)).await, 422).await;
+    assert_eq!(p["field"], "steps", "{p}");
+    assert!(p["detail"].as_str().unwrap().contains("60 steps, more than the 50 allowed"), "{p}");
+    // Removing a batch makes room again.
+    assert_eq!(srv.req(Method::DELETE, &format!("/v1/sessions/{sid}/batches/1"), Some(&key)).send().await.unwrap().status().as_u16(), 204);
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(2, 30, 1)).await, 200).await;
+    // Bytes: compass readings add up past 8 KiB.
+    let sid = srv.session(&key, json!({"device": "d"})).await;
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(1, 2, 150)).await, 200).await;
+    let p = problem(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(2, 2, 150)).await, 422).await;
+    assert!(p["detail"].as_str().unwrap().contains("bytes of batches, more than the 8192 allowed"), "{p}");
+    let s = ok_json(srv.get(&format!("/v1/sessions/{sid}"), &key).await, 200).await;
+    assert_eq!(s["steps_total"], 2, "the refused batch changed nothing: {s}");
+}
