@@ -49,7 +49,7 @@ impl Listener {
 }
 
 /// How many connections are served, and how long a request head may take.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone)]
 pub struct Limits {
     pub header_read_timeout: Duration,
     /// A request body that sends nothing for this long ends with an error (408 for uploads).
@@ -61,6 +61,8 @@ pub struct Limits {
     /// oldest goes, so a stalled sender cannot keep a health probe out. Past both, a
     /// connection is closed as soon as it is accepted.
     pub reserve: usize,
+    /// Connections open now (shared with `/metrics`).
+    pub open: Arc<AtomicUsize>,
 }
 
 /// What stays free of the open-file limit for the database, spool files and the like.
@@ -70,12 +72,12 @@ const OVERFLOW_HEAD_TIMEOUT: Duration = Duration::from_secs(2);
 
 impl Limits {
     /// `max` connections, or as many as the open-file limit leaves room for.
-    pub fn new(header_read_timeout: Duration, body_read_timeout: Duration, max: Option<usize>) -> Self {
+    pub fn new(header_read_timeout: Duration, body_read_timeout: Duration, max: Option<usize>, open: Arc<AtomicUsize>) -> Self {
         let max = max.unwrap_or_else(|| {
             let fds = raise_fd_limit();
             (fds.saturating_sub(FDS_KEPT) as usize).saturating_sub(RESERVE).max(16)
         });
-        Limits { header_read_timeout, body_read_timeout, max, reserve: RESERVE }
+        Limits { header_read_timeout, body_read_timeout, max, reserve: RESERVE, open }
     }
 }
 
@@ -118,7 +120,7 @@ pub async fn serve(mut listener: Listener, router: Router, limits: Limits, shutd
     // Connections watch `stop` for the shutdown and hold `alive` while they run.
     let (stop_tx, stop_rx) = tokio::sync::watch::channel(());
     let (alive_tx, alive_rx) = tokio::sync::watch::channel(());
-    let live = Arc::new(AtomicUsize::new(0));
+    let live = limits.open.clone();
     let overflow = Arc::new(Mutex::new(Overflow::default()));
     let mut shutdown = std::pin::pin!(shutdown);
     loop {

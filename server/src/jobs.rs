@@ -93,7 +93,7 @@ async fn run(state: &AppState, job: &EvaluationRec) -> Result<Option<String>, St
     let mut runs = Vec::new();
     let mut skipped = Vec::new();
     for (i, sid) in req.sessions.iter().enumerate() {
-        match session_runs(state, &job.tenant_id, sid, &req).await {
+        match session_runs_when_memory_frees(state, &job.tenant_id, sid, &req).await {
             Ok(r) => runs.extend(r),
             Err(e) => skipped.push(Skipped { session_id: sid.clone(), reason: e.to_string() }),
         }
@@ -132,6 +132,22 @@ async fn run(state: &AppState, job: &EvaluationRec) -> Result<Option<String>, St
     .await
     .map_err(|e| e.to_string())?
     .map(Some)
+}
+
+/// A job has no client to send back: when the memory budget is spent it waits and tries
+/// again (for up to about ten minutes) instead of skipping the session.
+async fn session_runs_when_memory_frees(state: &AppState, tenant: &str, sid: &str, req: &EvaluationRequest) -> Result<Vec<Run>, ApiError> {
+    let mut waited = 0;
+    loop {
+        match session_runs(state, tenant, sid, req).await {
+            Err(ApiError::Unavailable { retry_after_s, .. }) if waited < 600 => {
+                let pause = retry_after_s.clamp(1, 30);
+                waited += pause;
+                tokio::time::sleep(Duration::from_secs(pause)).await;
+            }
+            r => return r,
+        }
+    }
 }
 
 async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &EvaluationRequest) -> Result<Vec<Run>, ApiError> {

@@ -267,7 +267,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());
-    let limits = conn::Limits::new(config.header_read_timeout, config.body_read_timeout, config.max_connections);
+    let limits = conn::Limits::new(config.header_read_timeout, config.body_read_timeout, config.max_connections, state.metrics.connections_open.clone());
     tracing::info!(max_connections = limits.max, "connection limit");
     let task = tokio::spawn(async move {
         conn::serve(listener, router, limits, async move {

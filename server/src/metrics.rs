@@ -1,7 +1,8 @@
 //! Prometheus counters in the text exposition format, hand-rolled: a few atomics.
 
 use std::fmt::Write;
-use std::sync::atomic::{AtomicU64, Ordering::Relaxed};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering::Relaxed};
 
 #[derive(Default)]
 pub struct Metrics {
@@ -12,6 +13,15 @@ pub struct Metrics {
     pub upload_bytes: AtomicU64,
     pub tracks_computed: AtomicU64,
     pub track_cache_hits: AtomicU64,
+    /// Connections open now (the accept loop counts them).
+    pub connections_open: Arc<AtomicUsize>,
+}
+
+/// A value sampled when `/metrics` is read.
+pub struct Gauge {
+    pub name: &'static str,
+    pub help: &'static str,
+    pub value: u64,
 }
 
 impl Metrics {
@@ -20,7 +30,7 @@ impl Metrics {
         self.requests[class].fetch_add(1, Relaxed);
     }
 
-    pub fn render(&self) -> String {
+    pub fn render(&self, gauges: &[Gauge]) -> String {
         let mut s = String::new();
         s.push_str("# HELP krok_http_requests_total HTTP requests by status class.\n# TYPE krok_http_requests_total counter\n");
         for class in 1..=5 {
@@ -36,6 +46,10 @@ impl Metrics {
         ];
         for (name, help, c) in counters {
             let _ = writeln!(s, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Relaxed));
+        }
+        let open = Gauge { name: "krok_connections_open", help: "Connections open now.", value: self.connections_open.load(Relaxed) as u64 };
+        for g in std::iter::once(&open).chain(gauges) {
+            let _ = writeln!(s, "# HELP {} {}\n# TYPE {} gauge\n{} {}", g.name, g.help, g.name, g.name, g.value);
         }
         s
     }

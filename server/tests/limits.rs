@@ -113,6 +113,13 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
     assert_eq!(r.headers()["content-length"].to_str().unwrap(), native_zip().len().to_string());
     assert_eq!(r.bytes().await.unwrap().as_ref(), &native_zip()[..]);
     assert_eq!(state.memory.in_use(), 0);
+    // What the budget and caches hold is on /metrics.
+    let m = srv.req(Method::GET, "/metrics", None).send().await.unwrap().text().await.unwrap();
+    assert!(m.contains("\nkrok_parse_memory_bytes 0\n"), "{m}");
+    let cached: u64 = m.lines().find_map(|l| l.strip_prefix("krok_session_cache_bytes ")).unwrap().parse().unwrap();
+    assert!(cached > 0, "the session read back is cached: {m}");
+    let open: u64 = m.lines().find_map(|l| l.strip_prefix("krok_connections_open ")).unwrap().parse().unwrap();
+    assert!(open >= 1, "{m}");
 }
 
 #[tokio::test]
@@ -245,4 +252,30 @@ async fn a_live_session_is_capped_by_steps_and_batch_bytes() {
     assert!(p["detail"].as_str().unwrap().contains("bytes of batches, more than the 8192 allowed"), "{p}");
     let s = ok_json(srv.get(&format!("/v1/sessions/{sid}"), &key).await, 200).await;
     assert_eq!(s["steps_total"], 2, "the refused batch changed nothing: {s}");
+}
+
+#[tokio::test]
+async fn an_evaluation_waits_for_memory_instead_of_skipping_sessions() {
+    let dir = tempfile::tempdir().unwrap();
+    let srv = start(Config { memory_budget: 4 << 20, memory_wait: Duration::from_millis(100), ..config(dir.path()) }, dir).await;
+    let key = srv.tenant("patient").await;
+    let state = srv.running.as_ref().unwrap().state.clone();
+    let sid = srv.session(&key, json!({"device": "d", "start_lat": 49.2, "start_lon": 16.6})).await;
+    let t0 = 1_700_000_000.0;
+    let steps: Vec<_> = (1..=20).map(|k| json!({"t": t0 + k as f64 * 0.5})).collect();
+    let az: Vec<_> = (0..52).map(|k| json!({"t": t0 + k as f64 * 0.2, "azimuth_deg": 41.5})).collect();
+    let cps = json!([{"t": t0, "lat": 49.2, "lon": 16.6}, {"t": t0 + 10.0, "lat": 49.20005, "lon": 16.60007}]);
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, json!({"seq": 1, "steps": steps, "azimuth": az, "checkpoints": cps})).await, 200).await;
+    state.sessions.clear();
+    state.tracks.clear();
+    let held = state.memory.hold(4 << 20, "test").await.unwrap();
+    let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [sid], "strategies": ["pdr"], "systems": ["a"]})).await, 202).await;
+    let id = job["id"].as_str().unwrap().to_string();
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let v = ok_json(srv.get(&format!("/v1/evaluations/{id}"), &key).await, 200).await;
+    assert_eq!(v["status"], "running", "the job waits for memory: {v}");
+    drop(held);
+    let v = srv.evaluation_finished(&key, &id).await;
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["skipped"].as_array().map_or(0, Vec::len), 0, "no session skipped: {v}");
 }

@@ -21,5 +21,11 @@ pub async fn healthz() -> &'static str {
         (status = 401, description = "A metrics key is set and was not given", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn metrics(State(st): State<AppState>, _: MetricsReader) -> impl IntoResponse {
-    ([(CONTENT_TYPE, "text/plain; version=0.0.4")], st.metrics.render())
+    use crate::metrics::Gauge;
+    let gauges = [
+        Gauge { name: "krok_parse_memory_bytes", help: "Bytes of the parsing memory budget held now.", value: st.memory.in_use() },
+        Gauge { name: "krok_session_cache_bytes", help: "Bytes of parsed sessions cached.", value: st.sessions.weight() as u64 },
+        Gauge { name: "krok_track_cache_bytes", help: "Bytes of tracks cached.", value: st.tracks.weight() as u64 },
+    ];
+    ([(CONTENT_TYPE, "text/plain; version=0.0.4")], st.metrics.render(&gauges))
 }
