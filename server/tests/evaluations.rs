@@ -6,24 +6,13 @@ use common::{TestServer, ok_json};
 use reqwest::Method;
 use serde_json::json;
 
-fn msft(name: &str) -> Vec<u8> {
-    common::real(&format!("msft-indoor/site2/F8/path_data_files/{name}"))
-}
-
-async fn uploaded(srv: &TestServer, key: &str, name: &str) -> String {
-    let sid = srv.session(key, json!({"device": "pixel"})).await;
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(msft(name)).send().await.unwrap();
-    ok_json(r, 200).await;
-    sid
-}
-
 #[tokio::test]
 async fn evaluation_job_gives_tables_and_plots() {
     krok_testdata::data_or_skip!();
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
-    let a = uploaded(&srv, &key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
-    let b = uploaded(&srv, &key, "5ddbb8dac5b77e0006b17a3f.txt.gz").await;
+    let a = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let b = srv.uploaded_msft_f8(&key, "5ddbb8dac5b77e0006b17a3f.txt.gz").await;
     let r = srv.post_json("/v1/evaluations", &key, json!({"sessions": [a, b], "systems": ["a", "b"]})).await;
     let job = ok_json(r, 202).await;
     assert_eq!(job["total"], 4);
@@ -61,7 +50,7 @@ async fn evaluations_are_tenant_scoped_and_validated() {
     let srv = TestServer::start().await;
     let key = srv.tenant("one").await;
     let other = srv.tenant("two").await;
-    let a = uploaded(&srv, &key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let a = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
     // Another tenant's session is a 404, as is its evaluation.
     assert_eq!(srv.post_json("/v1/evaluations", &other, json!({"sessions": [a]})).await.status(), 404);
     let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [a]})).await, 202).await;
@@ -94,7 +83,7 @@ async fn a_job_interrupted_by_a_crash_runs_after_restart() {
     use krok_server::store::Store;
     let mut srv = TestServer::start().await;
     let key = srv.tenant("crash").await;
-    let a = uploaded(&srv, &key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let a = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
     // Stop the server, then leave a job `running` in its database, as a server killed in the
     // middle of the job would.
     srv.running.take().unwrap().stop().await.unwrap();

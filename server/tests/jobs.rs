@@ -9,17 +9,6 @@ use reqwest::Method;
 use serde_json::{Value, json};
 use std::time::Duration;
 
-fn msft(name: &str) -> Vec<u8> {
-    common::real(&format!("msft-indoor/site2/F8/path_data_files/{name}"))
-}
-
-async fn uploaded(srv: &TestServer, key: &str, name: &str) -> String {
-    let sid = srv.session(key, json!({"device": "pixel"})).await;
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(msft(name)).send().await.unwrap();
-    ok_json(r, 200).await;
-    sid
-}
-
 async fn status(srv: &TestServer, key: &str, id: &str) -> Value {
     ok_json(srv.get(&format!("/v1/evaluations/{id}"), key).await, 200).await
 }
@@ -116,8 +105,8 @@ async fn a_small_job_does_not_wait_behind_a_big_tenant() {
     let srv = TestServer::start().await;
     let key_a = srv.tenant("big").await;
     let key_b = srv.tenant("small").await;
-    let sa = uploaded(&srv, &key_a, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
-    let sb = uploaded(&srv, &key_b, "5ddbb8dac5b77e0006b17a3f.txt.gz").await;
+    let sa = srv.uploaded_msft_f8(&key_a, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let sb = srv.uploaded_msft_f8(&key_b, "5ddbb8dac5b77e0006b17a3f.txt.gz").await;
     // Queue the jobs with the server stopped, so the order they wait in is known: two of a's
     // before b's one; then run them on one worker.
     let mut srv = srv;
@@ -158,7 +147,7 @@ async fn jobs_are_capped_and_cancelled() {
     let srv = TestServer::start_with(dir, |c| krok_server::Config { evaluation_workers: 1, max_queued_runs_per_tenant: 4002, ..c }).await;
     let key = srv.tenant("lab").await;
     let other = srv.tenant("other").await;
-    let sid = uploaded(&srv, &key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let sid = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
     let big = ok_json(srv.post_json("/v1/evaluations", &key, big_job(&sid)).await, 202).await;
     let big = big["id"].as_str().unwrap().to_string();
     wait_status(&srv, &key, &big, "running").await;

@@ -25,23 +25,7 @@ fn gz(data: &[u8]) -> Vec<u8> {
 
 /// A native folder (zip) of step events and compass: a small valid log.
 fn native_zip() -> Vec<u8> {
-    let t0 = 1_700_000_000_000_000_000i64;
-    let mut steps = String::from("timestamp_ns,value\n");
-    for k in 1..=20i64 {
-        steps.push_str(&format!("{},1.0\n", t0 + k * 500_000_000));
-    }
-    let mut az = String::from("timestamp_ns,azimuth_deg\n");
-    for k in 0..52i64 {
-        az.push_str(&format!("{},41.5\n", t0 + k * 200_000_000));
-    }
-    let mut buf = std::io::Cursor::new(Vec::new());
-    let mut z = zip::ZipWriter::new(&mut buf);
-    for (sensor, text) in [("stepdetector", steps), ("orientation", az)] {
-        z.start_file(format!("w/2023-11-14--22-13-20-{sensor}.csv"), zip::write::SimpleFileOptions::default()).unwrap();
-        z.write_all(text.as_bytes()).unwrap();
-    }
-    z.finish().unwrap();
-    buf.into_inner()
+    common::native_zip("w", 1_700_000_000_000_000_000, 20, 52, &[])
 }
 
 async fn upload(srv: &TestServer, key: &str, sid: &str, ctype: &str, body: Vec<u8>) -> reqwest::Response {

@@ -58,22 +58,7 @@ async fn a_non_ascii_log_name_downloads_with_filename_star() {
     let srv = TestServer::start().await;
     let key = srv.tenant("names").await;
     // A native folder of step events and compass (Unix ns), as a zip.
-    let mut steps = String::from("timestamp_ns,value\n");
-    let mut az = String::from("timestamp_ns,azimuth_deg\n");
-    for k in 1..=20i64 {
-        steps.push_str(&format!("{},1.0\n", 1_700_000_000_000_000_000 + k * 500_000_000));
-    }
-    for k in 0..52i64 {
-        az.push_str(&format!("{},41.5\n", 1_700_000_000_000_000_000 + k * 200_000_000));
-    }
-    let mut buf = std::io::Cursor::new(Vec::new());
-    let mut z = zip::ZipWriter::new(&mut buf);
-    for (sensor, text) in [("stepdetector", steps), ("orientation", az)] {
-        z.start_file(format!("w/2023-11-14--22-13-20-{sensor}.csv"), zip::write::SimpleFileOptions::default()).unwrap();
-        z.write_all(text.as_bytes()).unwrap();
-    }
-    z.finish().unwrap();
-    let body = buf.into_inner();
+    let body = common::native_zip("w", 1_700_000_000_000_000_000, 20, 52, &[]);
     for (name, ascii, star) in [
         ("Müller.txt.gz", "M_ller.txt.gz", Some("UTF-8''M%C3%BCller.txt.gz")),
         ("a\tb\r\nc.zip", "a_b__c.zip", None),

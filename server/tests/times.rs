@@ -7,7 +7,6 @@ mod common;
 use common::*;
 use reqwest::Method;
 use serde_json::{Value, json};
-use std::io::Write;
 
 const T0: f64 = 1_700_000_000.0;
 
@@ -165,25 +164,7 @@ async fn a_batch_can_be_deleted_by_its_own_tenant_only() {
 /// A native folder (zip) of step events and compass on the clock `t0_ns + k·…`, plus
 /// `extra` step lines (nanoseconds) appended.
 fn native_zip(t0_ns: i64, extra: &[i64]) -> Vec<u8> {
-    let mut steps = String::from("timestamp_ns,value\n");
-    for k in 1..=40i64 {
-        steps.push_str(&format!("{},1.0\n", t0_ns + k * 500_000_000));
-    }
-    for t in extra {
-        steps.push_str(&format!("{t},1.0\n"));
-    }
-    let mut az = String::from("timestamp_ns,azimuth_deg\n");
-    for k in 0..105i64 {
-        az.push_str(&format!("{},41.5\n", t0_ns + k * 200_000_000));
-    }
-    let mut buf = std::io::Cursor::new(Vec::new());
-    let mut z = zip::ZipWriter::new(&mut buf);
-    for (sensor, text) in [("stepdetector", steps), ("orientation", az)] {
-        z.start_file(format!("walk/2023-11-14--22-13-20-{sensor}.csv"), zip::write::SimpleFileOptions::default()).unwrap();
-        z.write_all(text.as_bytes()).unwrap();
-    }
-    z.finish().unwrap();
-    buf.into_inner()
+    common::native_zip("walk", t0_ns, 40, 105, extra)
 }
 
 async fn upload(srv: &TestServer, key: &str, sid: &str, query: &str, body: Vec<u8>) -> reqwest::Response {

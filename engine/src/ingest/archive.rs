@@ -79,7 +79,9 @@ fn skip_entry(path: &str) -> bool {
     path.ends_with('/') || path.starts_with("__MACOSX/") || path.contains("/__MACOSX/") || base.starts_with('.') || base.is_empty()
 }
 
-fn unzip<'a>(data: &[u8], name: &str, budget: &mut Budget, out: &mut Vec<LogFile<'a>>) -> Result<(), IngestError> {
+/// Call `f` with each file entry of the zip archive `data` (folders and skipped entries left
+/// out): its reader, its path in the archive and its name for messages (`name/path`).
+fn each_zip_entry(data: &[u8], name: &str, mut f: impl FnMut(&mut dyn Read, String, String) -> Result<(), IngestError>) -> Result<(), IngestError> {
     let mut zip = zip::ZipArchive::new(Cursor::new(data)).map_err(|e| archive_err(name, format!("bad zip archive: {e}")))?;
     for i in 0..zip.len() {
         let mut entry = zip.by_index(i).map_err(|e| archive_err(name, format!("bad zip entry {i}: {e}")))?;
@@ -88,7 +90,14 @@ fn unzip<'a>(data: &[u8], name: &str, budget: &mut Budget, out: &mut Vec<LogFile
             continue;
         }
         let inner = format!("{name}/{path}");
-        let bytes = read_capped(&mut entry, budget, &inner, "zip entry")?;
+        f(&mut entry, path, inner)?;
+    }
+    Ok(())
+}
+
+fn unzip<'a>(data: &[u8], name: &str, budget: &mut Budget, out: &mut Vec<LogFile<'a>>) -> Result<(), IngestError> {
+    each_zip_entry(data, name, |entry, path, inner| {
+        let bytes = read_capped(entry, budget, &inner, "zip entry")?;
         if is_gzip(&bytes) {
             let plain = gunzip(&bytes, budget, &inner)?;
             let n = strip_suffix_ci(&path, ".gz").unwrap_or(&path).to_string();
@@ -99,8 +108,8 @@ fn unzip<'a>(data: &[u8], name: &str, budget: &mut Budget, out: &mut Vec<LogFile
         } else {
             out.push(LogFile { name: path, data: Cow::Owned(bytes) });
         }
-    }
-    Ok(())
+        Ok(())
+    })
 }
 
 /// Every plain file of the input: `.gz` files decompressed, `.zip` archives expanded (entry
@@ -154,7 +163,7 @@ pub fn expanded_size(files: &[LogFile<'_>], cap: u64) -> Result<u64, IngestError
 }
 
 /// Fill `buf` as far as `r` goes.
-fn read_prefix(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
+fn read_prefix(r: &mut (impl Read + ?Sized), buf: &mut [u8]) -> std::io::Result<usize> {
     let mut got = 0;
     while got < buf.len() {
         match r.read(&mut buf[got..])? {
@@ -166,30 +175,20 @@ fn read_prefix(r: &mut impl Read, buf: &mut [u8]) -> std::io::Result<usize> {
 }
 
 fn count_zip(data: &[u8], name: &str, budget: &mut Budget) -> Result<u64, IngestError> {
-    let mut zip = zip::ZipArchive::new(Cursor::new(data)).map_err(|e| archive_err(name, format!("bad zip archive: {e}")))?;
     let mut total = 0;
-    for i in 0..zip.len() {
-        let mut entry = zip.by_index(i).map_err(|e| archive_err(name, format!("bad zip entry {i}: {e}")))?;
-        let path = entry.name().replace('\\', "/");
-        if entry.is_dir() || skip_entry(&path) {
-            continue;
-        }
-        let inner = format!("{name}/{path}");
+    each_zip_entry(data, name, |entry, _, inner| {
         let mut head = [0u8; 2];
-        let got = read_prefix(&mut entry, &mut head).map_err(|e| archive_err(&inner, format!("corrupt zip entry: {e}")))?;
-        if is_gzip(&head[..got]) {
+        let got = read_prefix(entry, &mut head).map_err(|e| archive_err(&inner, format!("corrupt zip entry: {e}")))?;
+        let whole = head[..got].chain(entry);
+        total += if is_gzip(&head[..got]) {
             // `expand` holds the entry and its expansion.
-            let rest = std::io::Read::chain(&head[..got], &mut entry);
-            let bytes = read_capped(rest, budget, &inner, "zip entry")?;
-            total += bytes.len() as u64 + count_capped(flate2::read::MultiGzDecoder::new(&bytes[..]), budget, &inner, "gzip data")?;
+            let bytes = read_capped(whole, budget, &inner, "zip entry")?;
+            bytes.len() as u64 + count_capped(flate2::read::MultiGzDecoder::new(&bytes[..]), budget, &inner, "gzip data")?
         } else {
-            if budget.left < got as u64 {
-                return Err(budget.exceeded(&inner));
-            }
-            budget.left -= got as u64;
-            total += got as u64 + count_capped(&mut entry, budget, &inner, "zip entry")?;
-        }
-    }
+            count_capped(whole, budget, &inner, "zip entry")?
+        };
+        Ok(())
+    })?;
     Ok(total)
 }
 

@@ -63,10 +63,6 @@ impl StreamSlots {
         *n += 1;
         Ok(Slot { slots: self.clone(), tenant: tenant.to_string() })
     }
-
-    pub fn open(&self, tenant: &str) -> usize {
-        self.open.lock().map_or(0, |m| m.get(tenant).copied().unwrap_or(0))
-    }
 }
 
 impl Drop for Slot {

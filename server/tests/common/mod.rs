@@ -81,6 +81,15 @@ impl TestServer {
         s["id"].as_str().expect("id").to_string()
     }
 
+    /// A new session with the MSFT site2/F8 path `name` (gzip) uploaded; its id.
+    pub async fn uploaded_msft_f8(&self, key: &str, name: &str) -> String {
+        let sid = self.session(key, json!({"device": "pixel"})).await;
+        let body = real(&format!("msft-indoor/site2/F8/path_data_files/{name}"));
+        let r = self.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(body).send().await.expect("request");
+        ok_json(r, 200).await;
+        sid
+    }
+
     /// Poll an evaluation job until it is done or failed (20 s at most); returns its record.
     pub async fn evaluation_finished(&self, key: &str, id: &str) -> Value {
         for _ in 0..200 {
@@ -137,4 +146,30 @@ pub fn real_text(rel: &str) -> String {
 pub fn msft_log() -> Vec<u8> {
     let files = krok_testdata::logs_under(&data_dir(), "msft-indoor/site1/F1/path_data_files");
     krok_testdata::read_gzip(files.first().expect("an MSFT log"))
+}
+
+/// A native folder log (zip, files under `folder/`): `steps` step events every 0.5 s and
+/// `azimuths` compass readings every 0.2 s from `t0_ns` (Unix ns), plus `extra` step lines
+/// (ns) appended.
+pub fn native_zip(folder: &str, t0_ns: i64, steps: i64, azimuths: i64, extra: &[i64]) -> Vec<u8> {
+    use std::io::Write;
+    let mut st = String::from("timestamp_ns,value\n");
+    for k in 1..=steps {
+        st.push_str(&format!("{},1.0\n", t0_ns + k * 500_000_000));
+    }
+    for t in extra {
+        st.push_str(&format!("{t},1.0\n"));
+    }
+    let mut az = String::from("timestamp_ns,azimuth_deg\n");
+    for k in 0..azimuths {
+        az.push_str(&format!("{},41.5\n", t0_ns + k * 200_000_000));
+    }
+    let mut buf = std::io::Cursor::new(Vec::new());
+    let mut z = zip::ZipWriter::new(&mut buf);
+    for (sensor, text) in [("stepdetector", st), ("orientation", az)] {
+        z.start_file(format!("{folder}/2023-11-14--22-13-20-{sensor}.csv"), zip::write::SimpleFileOptions::default()).expect("zip entry");
+        z.write_all(text.as_bytes()).expect("zip write");
+    }
+    z.finish().expect("zip");
+    buf.into_inner()
 }
