@@ -60,6 +60,9 @@ pub struct ServeArgs {
     /// MiB of computed tracks kept in memory.
     #[arg(long, env = "KROK_TRACK_CACHE_MIB", default_value_t = 64)]
     pub track_cache_mib: usize,
+    /// MiB of parsed floor plans and radio maps kept in memory.
+    #[arg(long, env = "KROK_AID_CACHE_MIB", default_value_t = 128)]
+    pub aid_cache_mib: usize,
     /// Connections served at once (default: the open-file limit less 224); 32 more are let
     /// in for /healthz and /metrics only.
     #[arg(long, env = "KROK_MAX_CONNECTIONS")]
@@ -114,6 +117,7 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         memory_wait: std::time::Duration::from_secs(a.memory_wait_s),
         session_cache_bytes: a.session_cache_mib << 20,
         track_cache_bytes: a.track_cache_mib << 20,
+        aid_cache_bytes: a.aid_cache_mib << 20,
         max_connections: a.max_connections,
         max_event_streams: a.max_event_streams,
         max_live_session_bytes: a.max_live_session_mib.max(1) << 20,

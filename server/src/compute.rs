@@ -172,38 +172,56 @@ pub async fn corrected(
     let plan = if strategy.uses_plan() { floor_plan(state, rec).await? } else { None };
     let (s2, o2) = (ses.clone(), out.clone());
     let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
-    let c = blocking(move || correct::correct_with(&s2, &o2.track, Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() }, &opts))
+    let c = blocking(move || correct::correct_with(&s2, &o2.track, Aids { radio_map: map.as_deref(), floor_plan: plan.as_deref() }, &opts))
         .await?
         .map_err(|e| ApiError::invalid_field("strategy", format!("{strategy}: {e}")))?;
     Ok((ses, out, c))
 }
 
 /// The plan of the session's floor (`site` and `floor`), if the tenant has one with walls.
-pub async fn floor_plan(state: &AppState, rec: &SessionRec) -> Result<Option<FloorPlan>, ApiError> {
+/// Parsed plans are cached by their version, so a plan is read and its walls indexed once
+/// per change, not once per request.
+pub async fn floor_plan(state: &AppState, rec: &SessionRec) -> Result<Option<Arc<FloorPlan>>, ApiError> {
     let (Some(site), Some(floor)) = (rec.site.as_deref(), rec.floor.as_deref()) else { return Ok(None) };
+    let Some(version) = state.store.floor_plan_version(&rec.tenant_id, site, floor).await? else { return Ok(None) };
+    let key = (rec.tenant_id.clone(), site.to_string(), floor.to_string(), version);
+    if let Some(p) = state.aids.plans.get(&key) {
+        return Ok(p);
+    }
     let stored = match state.store.get_floor_plan(&rec.tenant_id, site, floor).await {
         Ok(p) => p,
         Err(crate::store::StoreError::NotFound(_)) => return Ok(None),
         Err(e) => return Err(e.into()),
     };
     let size = stored.width_m.zip(stored.height_m);
-    match FloorPlan::from_geojson(&stored.geojson, size) {
-        Ok(p) => Ok(Some(p)),
+    let weight = stored.geojson.len() * 3;
+    let plan = match blocking(move || FloorPlan::from_geojson(&stored.geojson, size)).await? {
+        Ok(p) => Some(Arc::new(p)),
         // A plan can be fine to draw (points, labels) and have no wall to match against.
         Err(e) => {
             tracing::warn!(site, floor, error = %e, "floor plan not usable for map matching");
-            Ok(None)
+            None
         }
-    }
+    };
+    state.aids.plans.put_weighted(key, plan.clone(), weight);
+    Ok(plan)
 }
 
-/// The radio map of the session's site, if the tenant has one.
-pub async fn radio_map(state: &AppState, rec: &SessionRec) -> Result<Option<RadioMap>, ApiError> {
+/// The radio map of the session's site, if the tenant has one (parsed once per version; its
+/// error model, fitted on first use, stays with it).
+pub async fn radio_map(state: &AppState, rec: &SessionRec) -> Result<Option<Arc<RadioMap>>, ApiError> {
     let Some(site) = rec.site.as_deref() else { return Ok(None) };
-    match state.store.get_radio_map(&rec.tenant_id, site).await? {
-        None => Ok(None),
-        Some(json) => Ok(Some(RadioMap::from_json(&json).map_err(|e| ApiError::Internal(format!("stored radio map is corrupt: {e}")))?)),
+    let Some(version) = state.store.radio_map_version(&rec.tenant_id, site).await? else { return Ok(None) };
+    let key = (rec.tenant_id.clone(), site.to_string(), version);
+    if let Some(m) = state.aids.radio_maps.get(&key) {
+        return Ok(Some(m));
     }
+    let Some(json) = state.store.get_radio_map(&rec.tenant_id, site).await? else { return Ok(None) };
+    let weight = json.len() * 2;
+    let map = blocking(move || RadioMap::from_json(&json)).await?.map_err(|e| ApiError::Internal(format!("stored radio map is corrupt: {e}")))?;
+    let map = Arc::new(map);
+    state.aids.radio_maps.put_weighted(key, map.clone(), weight);
+    Ok(Some(map))
 }
 
 /// The session and its track (cached per revision and system).

@@ -76,6 +76,8 @@ pub struct Config {
     /// Bytes of parsed sessions and of tracks kept in the caches.
     pub session_cache_bytes: usize,
     pub track_cache_bytes: usize,
+    /// Bytes of parsed floor plans and radio maps kept.
+    pub aid_cache_bytes: usize,
     /// Connections served at once; `None`: from the open-file limit (see [`conn::Limits`]).
     /// Past it a few more are let in for `/healthz` and `/metrics` only.
     pub max_connections: Option<usize>,
@@ -115,6 +117,7 @@ impl Default for Config {
             memory_wait: std::time::Duration::from_secs(10),
             session_cache_bytes: 256 << 20,
             track_cache_bytes: 64 << 20,
+            aid_cache_bytes: 128 << 20,
             max_connections: None,
             max_event_streams: 512,
             max_live_session_bytes: 256 << 20,
@@ -238,6 +241,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         key_cache: Arc::new(Cache::new(10_000)),
         sessions: Arc::new(Cache::new(config.session_cache_bytes)),
         tracks: Arc::new(Cache::new(config.track_cache_bytes)),
+        aids: Arc::new(state::AidCache::new(config.aid_cache_bytes)),
         metrics: Arc::default(),
         spool_dir: spool_dir.clone(),
         spool_prefix: Arc::from(spool_prefix.as_str()),

@@ -19,6 +19,8 @@ pub struct AppState {
     pub sessions: Arc<Cache<(String, i64), Arc<Session>>>,
     /// Tracks by (session id, rev, system, options hash), bounded by bytes.
     pub tracks: Arc<Cache<(String, i64, String), Arc<TrackOutput>>>,
+    /// Parsed floor plans and radio maps by version.
+    pub aids: Arc<AidCache>,
     pub metrics: Arc<Metrics>,
     /// Where uploads are spooled before parsing.
     pub spool_dir: PathBuf,
@@ -47,6 +49,21 @@ pub struct AppState {
     pub max_queued_runs: i64,
     /// SHA-256 of the key `/metrics` needs, if it needs one.
     pub metrics_key: Option<Arc<[u8]>>,
+}
+
+/// Parsed aids by (tenant, site[, floor], version): a put makes a new version, so entries
+/// never go stale, and a replica sees another's put by the version it reads. Bounded by bytes.
+pub struct AidCache {
+    /// `None`: the plan has no walls to match against (cached too).
+    pub plans: Cache<(String, String, String, i64), Option<Arc<krok_engine::correct::FloorPlan>>>,
+    pub radio_maps: Cache<(String, String, i64), Arc<krok_engine::correct::RadioMap>>,
+}
+
+impl AidCache {
+    /// `bytes` shared evenly by plans and maps.
+    pub fn new(bytes: usize) -> Self {
+        AidCache { plans: Cache::new(bytes / 2), radio_maps: Cache::new(bytes / 2) }
+    }
 }
 
 /// A bounded map: each entry has a weight (1, or its size in bytes) and the total stays

@@ -92,4 +92,13 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     assert!(before > 0.0 && (after / before - 1.0).abs() < 0.05, "{}", plan["walls"]);
     assert!(plan["walls"]["respreads"].is_u64(), "{}", plan["walls"]);
     assert!(pdr.get("walls").is_none());
+    // Parsed plans are cached by version: a plan replaced (within the same millisecond or
+    // not) is the one used next; a points-only plan has no walls to match against.
+    let points = r#"{"type":"MultiPoint","coordinates":[[1,2],[3,4]]}"#;
+    let put = |body: String| srv.req(Method::PUT, url, Some(&key)).header("content-type", "application/geo+json").body(body).send();
+    assert_eq!(put(points.to_string()).await.unwrap().status(), 204);
+    ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 422).await;
+    assert_eq!(put(common::real_text(&format!("{dir}/geojson_map.json"))).await.unwrap().status(), 204);
+    let again = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 200).await;
+    assert_eq!(mean(&again), mean(&plan));
 }

@@ -7,6 +7,7 @@
 
 use super::frame::TrackFrame;
 use geojson::{GeoJson, Geometry, GeometryValue};
+use std::sync::{Arc, Mutex};
 
 /// Why a plan could not be read.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -66,6 +67,28 @@ pub struct FloorPlan {
     bbox: [f64; 4],
     /// Width × height in metres when the plan is in a log's local frame (MSFT).
     size_m: Option<(f64, f64)>,
+    placed: PlacedWalls,
+}
+
+/// The walls last placed in a few frames: a plan kept by its user (the server caches plans)
+/// indexes its walls once per frame, not once per correction.
+#[derive(Debug, Default)]
+struct PlacedWalls(Mutex<Vec<(TrackFrame, Arc<Walls>)>>);
+
+/// Frames remembered per plan (a local plan has one; a geodetic plan one per session anchor).
+const PLACED_FRAMES: usize = 8;
+
+impl Clone for PlacedWalls {
+    fn clone(&self) -> Self {
+        PlacedWalls::default()
+    }
+}
+
+impl PartialEq for PlacedWalls {
+    /// A cache says nothing about the plan it caches for.
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
 }
 
 impl FloorPlan {
@@ -81,7 +104,7 @@ impl FloorPlan {
         if lines.is_empty() || !(bbox[2] > bbox[0] && bbox[3] > bbox[1]) {
             return Err(FloorPlanError::NoWalls);
         }
-        Ok(FloorPlan { lines, bbox, size_m })
+        Ok(FloorPlan { lines, bbox, size_m, placed: PlacedWalls::default() })
     }
 
     /// West, south, east, north.
@@ -90,8 +113,26 @@ impl FloorPlan {
     }
 
     /// The walls in a track's frame; `None` when the frames do not meet (a local plan on a
-    /// geodetic track or the reverse).
-    pub fn place(&self, frame: &TrackFrame) -> Option<Walls> {
+    /// geodetic track or the reverse). Indexed once per frame and shared after.
+    pub fn place(&self, frame: &TrackFrame) -> Option<Arc<Walls>> {
+        // A local plan's walls do not depend on the track's anchor.
+        let key = if self.size_m.is_some() { TrackFrame::around(&crate::session::CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }) } else { frame.clone() };
+        if self.size_m.is_some() && !frame.is_local() {
+            return None;
+        }
+        let mut placed = self.placed.0.lock().unwrap_or_else(|p| p.into_inner());
+        if let Some((_, w)) = placed.iter().find(|(f, _)| *f == key) {
+            return Some(w.clone());
+        }
+        let w = Arc::new(self.build_walls(frame)?);
+        if placed.len() >= PLACED_FRAMES {
+            placed.remove(0);
+        }
+        placed.push((key, w.clone()));
+        Some(w)
+    }
+
+    fn build_walls(&self, frame: &TrackFrame) -> Option<Walls> {
         let b = self.bbox;
         let to_frame = |(x, y): (f64, f64)| -> Option<(f64, f64)> {
             match self.size_m {
@@ -256,10 +297,31 @@ mod tests {
         assert!(!w.crosses((30.0, 40.0), (30.0, 70.0)), "along the corridor west of it");
         assert!(!w.crosses((50.0, 30.0), (70.0, 50.0)), "inside the shop");
         assert!(w.crosses((10.0, 10.0), (-5.0, 10.0)), "out through the outline");
+        // Indexed once: placing again (in any local frame) shares the same walls.
+        let shifted = TrackFrame::of(&Track { anchor_offset: (3.0, 4.0), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) } });
+        assert!(Arc::ptr_eq(&w, &plan.place(&shifted).unwrap()));
         // A local plan does not place on a geodetic track, nor a geodetic one on a local.
         let geo = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track { system: System::B, frame: Frame::LogLocal, anchor: None, anchor_offset: (0.0, 0.0), declination_deg: None, points: vec![], ..Track::empty(System::B) } };
         assert!(plan.place(&TrackFrame::of(&geo)).is_none());
         assert!(FloorPlan::from_geojson(gj, None).unwrap().place(&local_frame()).is_none());
+    }
+
+    #[test]
+    fn geodetic_walls_are_indexed_per_anchor() {
+        let gj = r#"{"type":"LineString","coordinates":[[14.0,50.0],[14.001,50.0],[14.001,50.001]]}"#;
+        let plan = FloorPlan::from_geojson(gj, None).unwrap();
+        let at = |lat: f64| {
+            let t = Track { frame: Frame::StartRelative, anchor: Some(crate::geodesy::Geodetic { lat_deg: lat, lon_deg: 14.0, height_m: 0.0 }), ..Track::empty(System::B) };
+            TrackFrame::of(&t)
+        };
+        let a = plan.place(&at(50.0)).unwrap();
+        assert!(Arc::ptr_eq(&a, &plan.place(&at(50.0)).unwrap()), "same anchor: same walls");
+        let b = plan.place(&at(49.9999)).unwrap();
+        assert!(!Arc::ptr_eq(&a, &b), "another anchor: walls of its own");
+        // The wall runs along y = 0 from the first anchor, ≈ 11 m north of the second.
+        assert!(a.crosses((30.0, -1.0), (30.0, 1.0)));
+        assert!(!b.crosses((30.0, -1.0), (30.0, 1.0)));
+        assert!(b.crosses((30.0, 10.0), (30.0, 12.0)));
     }
 
     #[test]

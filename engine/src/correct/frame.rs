@@ -5,7 +5,7 @@ use crate::session::CheckpointPos;
 use crate::track::{Frame, Track};
 
 /// A track's metric frame, ready to convert into (built once: the ENU frame costs trig).
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct TrackFrame {
     enu: Option<EnuFrame>,
     height_m: f64,

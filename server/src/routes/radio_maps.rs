@@ -152,7 +152,7 @@ pub async fn build_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Pa
                 // fails the build (nothing stored).
                 let mut m = std::mem::take(&mut map);
                 let id = rec.id.clone();
-                let (added, m) = compute::blocking(move || (m.add_session_with(&ses, &out.track, plan.as_ref(), &opts, Some(id)), m)).await?;
+                let (added, m) = compute::blocking(move || (m.add_session_with(&ses, &out.track, plan.as_deref(), &opts, Some(id)), m)).await?;
                 map = m;
                 added.map_err(|e| ApiError::unprocessable(e.to_string()))
             }

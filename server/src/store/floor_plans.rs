@@ -12,7 +12,8 @@ pub async fn put(writer: &SqlitePool, tenant_id: &str, p: &FloorPlan) -> Result<
          VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) \
          ON CONFLICT (tenant_id, site, floor) DO UPDATE SET geojson = excluded.geojson, bbox_min_x = excluded.bbox_min_x, \
          bbox_min_y = excluded.bbox_min_y, bbox_max_x = excluded.bbox_max_x, bbox_max_y = excluded.bbox_max_y, \
-         width_m = excluded.width_m, height_m = excluded.height_m, updated_ms = excluded.updated_ms",
+         width_m = excluded.width_m, height_m = excluded.height_m, \
+         updated_ms = MAX(excluded.updated_ms, floor_plans.updated_ms + 1)",
     )
     .bind(tenant_id)
     .bind(&p.site)
@@ -28,6 +29,18 @@ pub async fn put(writer: &SqlitePool, tenant_id: &str, p: &FloorPlan) -> Result<
     .execute(writer)
     .await?;
     Ok(())
+}
+
+/// The plan's version: `updated_ms` grows on every put (by at least 1 ms), so it names one
+/// content and parsed plans can be cached by it.
+pub async fn version(readers: &SqlitePool, tenant_id: &str, site: &str, floor: &str) -> Result<Option<i64>> {
+    let r = sqlx::query("SELECT updated_ms FROM floor_plans WHERE tenant_id = ? AND site = ? AND floor = ?")
+        .bind(tenant_id)
+        .bind(site)
+        .bind(floor)
+        .fetch_optional(readers)
+        .await?;
+    Ok(r.map(|r| r.try_get("updated_ms")).transpose()?)
 }
 
 fn bbox(r: &SqliteRow) -> Result<[f64; 4]> {

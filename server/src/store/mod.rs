@@ -120,4 +120,8 @@ pub trait Store: Send + Sync + 'static {
     /// A site's radio map (engine `RadioMap` JSON), replacing any earlier one.
     async fn put_radio_map(&self, tenant_id: &str, site: &str, json: &str, fingerprints: i64) -> Result<()>;
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>>;
+    /// The versions (`updated_ms`, growing on every put) of a floor plan and a radio map:
+    /// what parsed aids are cached by, read without the aid itself.
+    async fn floor_plan_version(&self, tenant_id: &str, site: &str, floor: &str) -> Result<Option<i64>>;
+    async fn radio_map_version(&self, tenant_id: &str, site: &str) -> Result<Option<i64>>;
 }

@@ -680,7 +680,8 @@ impl Store for SqliteStore {
     async fn put_radio_map(&self, tenant_id: &str, site: &str, json: &str, fingerprints: i64) -> Result<()> {
         sqlx::query(
             "INSERT INTO radio_maps (tenant_id, site, json, fingerprints, updated_ms) VALUES (?, ?, ?, ?, ?) \
-             ON CONFLICT (tenant_id, site) DO UPDATE SET json = excluded.json, fingerprints = excluded.fingerprints, updated_ms = excluded.updated_ms",
+             ON CONFLICT (tenant_id, site) DO UPDATE SET json = excluded.json, fingerprints = excluded.fingerprints, \
+             updated_ms = MAX(excluded.updated_ms, radio_maps.updated_ms + 1)",
         )
         .bind(tenant_id)
         .bind(site)
@@ -690,6 +691,13 @@ impl Store for SqliteStore {
         .execute(&self.writer)
         .await?;
         Ok(())
+    }
+    async fn floor_plan_version(&self, tenant_id: &str, site: &str, floor: &str) -> Result<Option<i64>> {
+        super::floor_plans::version(&self.readers, tenant_id, site, floor).await
+    }
+    async fn radio_map_version(&self, tenant_id: &str, site: &str) -> Result<Option<i64>> {
+        let row = sqlx::query("SELECT updated_ms FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
+        Ok(row.map(|r| r.try_get("updated_ms")).transpose()?)
     }
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>> {
         let row = sqlx::query("SELECT json FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
