@@ -1,6 +1,7 @@
 //! `krok`: dead reckoning from phone logs on the command line.
 
 mod atomic;
+mod backup_cmd;
 mod eval_cmd;
 mod floor_plan_file;
 mod evaluate_cmd;
@@ -38,6 +39,8 @@ enum Command {
     Radiomap(radiomap_cmd::RadioMapArgs),
     /// Run the REST server.
     Serve(serve_cmd::ServeArgs),
+    /// Copy a SQLite database consistently while the server runs (VACUUM INTO).
+    Backup(backup_cmd::BackupArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate_cmd::run(&a),
         Command::Radiomap(a) => radiomap_cmd::run(&a),
         Command::Serve(a) => serve_cmd::run(&a),
+        Command::Backup(a) => backup_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

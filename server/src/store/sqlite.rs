@@ -51,6 +51,22 @@ impl SqliteStore {
         Ok(sqlx::query("PRAGMA integrity_check").fetch_one(&self.readers).await?.try_get::<String, _>(0)?)
     }
 
+    /// A consistent copy of the database at `url` in a new file (`VACUUM INTO`), taken while a
+    /// server runs on it: its readers and writers go on, the copy is one snapshot. Opened
+    /// read-only and not migrated: the copy has the schema the server has.
+    pub async fn backup(url: &str, to: &std::path::Path) -> Result<()> {
+        if to.exists() {
+            return Err(StoreError::Conflict(format!("{} exists; a backup does not overwrite", to.display())));
+        }
+        let p = to.to_str().ok_or_else(|| StoreError::Conflict(format!("{} is not a UTF-8 path", to.display())))?;
+        let opts = SqliteConnectOptions::from_str(url)?.read_only(true).busy_timeout(Duration::from_secs(10));
+        let pool = SqlitePoolOptions::new().max_connections(1).connect_with(opts).await?;
+        let r = sqlx::query("VACUUM INTO ?").bind(p).execute(&pool).await;
+        pool.close().await;
+        r?;
+        Ok(())
+    }
+
     pub async fn close(&self) {
         self.writer.close().await;
         self.readers.close().await;
