@@ -5,7 +5,7 @@
 use crate::correct::{GnssGates, TrackFrame, gnss_gate};
 use crate::session::Session;
 use crate::track::Track;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Seconds after the start whose good fixes give the start altitude.
 const GNSS_WINDOW_S: f64 = 60.0;
@@ -13,7 +13,7 @@ const GNSS_WINDOW_S: f64 = 60.0;
 const GNSS_FIXES: usize = 15;
 
 /// Where a start altitude comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum AltitudeSource {
     /// Given with the session (`--start-alt`, `start_alt_m`).
@@ -33,7 +33,7 @@ impl AltitudeSource {
 }
 
 /// Altitude of a track's start point, metres.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct StartAltitude {
     pub m: f64,
     pub source: AltitudeSource,

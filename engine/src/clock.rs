@@ -35,7 +35,7 @@ impl ClockSource {
 }
 
 /// How a track's times (`TrackPoint::t`, the log's own clock) map to UTC.
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Clock {
     /// The log's clock is Unix time.

@@ -27,5 +27,9 @@ pub mod step_length;
 pub mod steps;
 pub mod track;
 
+/// The engine's version: what a stored track was made by (the server recomputes tracks made
+/// by another).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+
 pub use session::{Format, Session};
 pub use track::{System, Track, TrackPoint};

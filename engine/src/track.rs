@@ -38,7 +38,7 @@ impl std::fmt::Display for System {
 }
 
 /// One point of a track.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct TrackPoint {
     /// Seconds on the log's own clock.
     pub t: f64,
@@ -56,7 +56,7 @@ pub struct TrackPoint {
 }
 
 /// The metric frame a track's east/north are in.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Frame {
     /// The log's own local frame (MSFT waypoint metres).
@@ -65,8 +65,8 @@ pub enum Frame {
     StartRelative,
 }
 
-/// A track and how to place it on the Earth.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+/// A track and how to place it on the Earth (deserializable so the server can store it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Track {
     pub system: System,
     pub frame: Frame,

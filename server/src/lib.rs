@@ -20,6 +20,7 @@ pub mod ratelimit;
 pub mod routes;
 pub mod state;
 pub mod store;
+pub mod stored_tracks;
 pub mod times;
 
 pub use routes::{app, openapi};
@@ -238,6 +239,8 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         key_cache: Arc::new(Cache::new(10_000)),
         sessions: Arc::new(Cache::new(config.session_cache_bytes)),
         tracks: Arc::new(Cache::new(config.track_cache_bytes)),
+        served: Arc::new(Cache::new(config.track_cache_bytes)),
+        track_jobs: Arc::new(tokio::sync::Notify::new()),
         metrics: Arc::default(),
         spool_dir: spool_dir.clone(),
         spool_prefix: Arc::from(spool_prefix.as_str()),
@@ -259,6 +262,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         closing,
     };
     jobs::spawn_worker(state.clone(), config.evaluation_workers);
+    stored_tracks::spawn_refresh(state.clone());
     let listener = conn::Listener(
         tokio::net::TcpListener::bind(&config.addr)
             .await

@@ -13,6 +13,10 @@ pub struct Metrics {
     pub upload_bytes: AtomicU64,
     pub tracks_computed: AtomicU64,
     pub track_cache_hits: AtomicU64,
+    /// Tracks served from the `tracks` table (no recomputation).
+    pub tracks_from_table: AtomicU64,
+    /// Tracks written to the `tracks` table.
+    pub tracks_stored: AtomicU64,
     /// Connections open now (the accept loop counts them).
     pub connections_open: Arc<AtomicUsize>,
 }
@@ -43,6 +47,8 @@ impl Metrics {
             ("krok_upload_bytes_total", "Bytes of uploaded logs.", &self.upload_bytes),
             ("krok_tracks_computed_total", "Tracks computed by the engine.", &self.tracks_computed),
             ("krok_track_cache_hits_total", "Track requests served from the cache.", &self.track_cache_hits),
+            ("krok_tracks_from_table_total", "Tracks served from the tracks table without recomputing.", &self.tracks_from_table),
+            ("krok_tracks_stored_total", "Tracks computed and written to the tracks table.", &self.tracks_stored),
         ];
         for (name, help, c) in counters {
             let _ = writeln!(s, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Relaxed));

@@ -318,3 +318,57 @@ pub struct FloorInfo {
     pub size: i64,
     pub updated_at: String,
 }
+
+/// One stored track (table `tracks`): what it was made from, where and when it is, and the
+/// served output. `output_gz`/`points_gz` are `None` on an error row (and in query hits,
+/// which carry only the points).
+#[derive(Debug, Clone, Default)]
+pub struct TrackRow {
+    pub session_id: String,
+    pub system: String,
+    pub strategy: String,
+    pub is_default: bool,
+    pub options_hash: String,
+    pub rev: i64,
+    pub engine_version: String,
+    pub stale: bool,
+    pub computed_ms: i64,
+    pub error: Option<String>,
+    /// Unix seconds of the first and last point.
+    pub t_start: Option<f64>,
+    pub t_end: Option<f64>,
+    /// min_lon, min_lat, max_lon, max_lat.
+    pub bbox: Option<[f64; 4]>,
+    pub n_points: i64,
+    pub points_gz: Option<Vec<u8>>,
+    pub output_gz: Option<Vec<u8>>,
+}
+
+/// Which stored default PDR tracks a query across sessions wants (all `None`: any).
+#[derive(Debug, Clone, Default)]
+pub struct TrackFilter {
+    pub site: Option<String>,
+    pub floor: Option<String>,
+    pub walker_id: Option<String>,
+    pub device: Option<String>,
+    /// Tracks overlapping [from, to] (Unix seconds).
+    pub from_unix: Option<f64>,
+    pub to_unix: Option<f64>,
+    /// min_lon, min_lat, max_lon, max_lat: tracks whose bbox overlaps it.
+    pub bbox: Option<[f64; 4]>,
+    pub after_seq: i64,
+    pub limit: i64,
+}
+
+/// A stored track found by [`TrackFilter`], with its session's place and people.
+#[derive(Debug, Clone)]
+pub struct TrackHit {
+    pub seq: i64,
+    pub site: Option<String>,
+    pub floor: Option<String>,
+    pub walker_id: Option<String>,
+    pub device: Option<String>,
+    /// The session's rev now (the track's `rev` may lag behind while it is refreshed).
+    pub session_rev: i64,
+    pub track: TrackRow,
+}

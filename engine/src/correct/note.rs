@@ -2,10 +2,10 @@
 //! `<extensions>`, GeoJSON properties): the strategy and every fix's verdict.
 
 use super::{FixVerdict, Strategy, WifiFix};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 /// Which sensor a fix came from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum FixSource {
     Gnss,
@@ -22,7 +22,7 @@ impl FixSource {
 }
 
 /// One fix and what the correction made of it.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct FixNote {
     /// Log-clock time of the fix.
     pub t: f64,
@@ -33,7 +33,7 @@ pub struct FixNote {
 }
 
 /// The strategy of a corrected track and its fixes' verdicts, in time order.
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CorrectionNote {
     pub strategy: Strategy,
     pub fixes: Vec<FixNote>,

@@ -63,6 +63,7 @@ pub async fn store_batch(st: &AppState, tenant_id: &str, session_id: &str, b: &B
         st.metrics.batches_duplicate.fetch_add(1, Relaxed);
     } else {
         st.metrics.batches.fetch_add(1, Relaxed);
+        crate::stored_tracks::data_changed(st);
     }
     Ok(BatchAck { seq: b.seq, duplicate: out.duplicate, steps_total: out.steps_total })
 }
@@ -78,5 +79,6 @@ pub async fn store_batch(st: &AppState, tenant_id: &str, session_id: &str, b: &B
 pub async fn delete_batch(State(st): State<AppState>, Auth(g): Auth, Path((id, seq)): Path<(String, u64)>) -> Result<StatusCode, ApiError> {
     let seq = i64::try_from(seq).map_err(|_| ApiError::not_found("batch"))?;
     st.store.delete_batch(&g.tenant_id, &id, seq).await?;
+    crate::stored_tracks::data_changed(&st);
     Ok(StatusCode::NO_CONTENT)
 }

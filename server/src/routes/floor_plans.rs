@@ -100,6 +100,8 @@ pub async fn put_plan(
     let bbox = validate(&text)?;
     let plan = FloorPlan { site, floor, geojson: text, bbox, width_m, height_m, updated_ms: now_ms() };
     st.store.put_floor_plan(&g.tenant_id, &plan).await?;
+    // Tracks matched against the old plan are stale.
+    crate::stored_tracks::aids_changed(&st, &g.tenant_id, &plan.site).await?;
     Ok(StatusCode::NO_CONTENT)
 }
 

@@ -162,9 +162,11 @@ pub async fn upload_log(
             tracing::info!(session = %id, "no step-length calibration from this upload: {e}");
         }
     }
-    // The default track (with the calibration just made), so the listing has the walk's
-    // summary at once; a log that makes no track simply has none.
-    if let Err(e) = crate::compute::track(&st, &rec, None).await {
+    // The default track (with the calibration just made), stored, so the listing has the
+    // walk's summary at once; a log that makes no track simply has none (the refresh loop
+    // records that).
+    if let Err(e) = crate::stored_tracks::served(&st, &rec, None, krok_engine::correct::Strategy::Pdr).await {
+        crate::stored_tracks::data_changed(&st);
         tracing::info!(session = %id, "no track (and no listing summary) from this upload: {e}");
     }
     Ok(Json(report))

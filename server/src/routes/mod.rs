@@ -9,6 +9,7 @@ pub mod floor_plans;
 pub mod logs;
 pub mod sessions;
 pub mod system;
+pub mod track_queries;
 pub mod tracks;
 pub mod walkers;
 
@@ -73,6 +74,8 @@ fn api_router() -> OpenApiRouter<AppState> {
         .routes(routes!(batches::delete_batch))
         .routes(routes!(tracks::get_track))
         .routes(routes!(tracks::get_report))
+        .routes(routes!(track_queries::list_tracks))
+        .routes(routes!(track_queries::walker_position))
         .routes(routes!(events::session_events))
         .routes(routes!(floor_plans::list_floors))
         .routes(routes!(evaluations::create_evaluation, evaluations::list_evaluations))

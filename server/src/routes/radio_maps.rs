@@ -93,6 +93,7 @@ async fn store(st: &AppState, tenant: &str, site: &str, mut map: RadioMap, sessi
     st.store.put_radio_map(tenant, site, &json, map.fingerprints.len() as i64).await?;
     // Tracks corrected with the old map are stale.
     st.tracks.clear();
+    crate::stored_tracks::aids_changed(st, tenant, site).await?;
     Ok(RadioMapInfo { site: site.to_string(), fingerprints: map.fingerprints.len(), floors: map.floors(), sessions, retired_aps })
 }
 

@@ -10,7 +10,7 @@ use axum::http::header::CONTENT_TYPE;
 use axum::response::{IntoResponse, Response};
 use krok_engine::output::{self, OutputFormat};
 use krok_engine::correct::Strategy;
-use krok_engine::{System, eval};
+use krok_engine::System;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -85,8 +85,8 @@ pub struct ReportQuery {
 pub async fn get_track(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Query(q): Query<TrackQuery>) -> Result<Response, ApiError> {
     let rec = st.store.get_session(&g.tenant_id, &id).await?;
     let strategy = q.strategy.unwrap_or_default();
-    let (_, pdr, c) = compute::corrected(&st, &rec, q.system.map(Into::into), strategy).await?;
-    let out = std::sync::Arc::new(krok_engine::pipeline::TrackOutput { track: c.track, diagnostics: pdr.diagnostics.clone() });
+    // Stored: served from the table while fresh, so a restart recomputes nothing.
+    let out = crate::stored_tracks::served(&st, &rec, q.system.map(Into::into), strategy).await?;
     let format = q.format.unwrap_or(TrackFormat::Geojson);
     let (ctype, body) = compute::blocking(move || -> Result<(&'static str, Vec<u8>), ApiError> {
         let mut buf = Vec::new();
@@ -144,7 +144,7 @@ pub struct Report {
 }
 
 /// What one aid gave a corrected track.
-#[derive(Debug, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct AidUsed {
     /// `gnss`, `wifi` or `checkpoints`.
     pub aid: String,
@@ -155,7 +155,7 @@ pub struct AidUsed {
 }
 
 /// What the floor plan's walls did to a map-matched track.
-#[derive(Debug, Serialize, ToSchema)]
+#[derive(Debug, Clone, Serialize, Deserialize, ToSchema)]
 pub struct WallsUsed {
     /// Steps where the walls stopped some of the particles.
     pub steps_constrained: usize,
@@ -184,28 +184,17 @@ pub struct WallsUsed {
 pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Query(q): Query<ReportQuery>) -> Result<crate::extract::Json<Report>, ApiError> {
     let rec = st.store.get_session(&g.tenant_id, &id).await?;
     let strategy = q.strategy.unwrap_or_default();
-    let (ses, out, c) = compute::corrected(&st, &rec, q.system.map(Into::into), strategy).await?;
-    let ev = eval::evaluate(&c.track, &ses.checkpoints).map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
+    let s = crate::stored_tracks::served(&st, &rec, q.system.map(Into::into), strategy).await?;
+    let evaluation = s.evaluation.clone().map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
     Ok(crate::extract::Json(Report {
         session_id: rec.id,
-        system: out.track.system.to_string(),
+        system: s.track.system.to_string(),
         strategy: strategy.to_string(),
-        evaluation: to_json(&ev),
-        diagnostics: to_json(&out.diagnostics),
-        gnss_fixes: to_json(&c.gnss),
-        walls: c.walls.map(|w| WallsUsed {
-            steps_constrained: w.steps_constrained,
-            steps_through_walls: w.steps_through_walls,
-            respreads: w.respreads,
-            walked_before_m: w.walked_before_m,
-            walked_after_m: w.walked_after_m,
-        }),
-        wifi_device_offset_db: c.wifi_device_offset_db,
-        aids: c.aids.iter().map(|a| AidUsed { aid: a.aid.to_string(), offered: a.offered, used: a.used, median_sd_m: a.median_sd_m }).collect(),
+        evaluation,
+        diagnostics: s.diagnostics.clone(),
+        gnss_fixes: s.gnss_fixes.clone(),
+        walls: s.walls.clone(),
+        wifi_device_offset_db: s.wifi_device_offset_db,
+        aids: s.aids.clone(),
     }))
-}
-
-/// Serialize to a JSON value; NaN (no data) becomes null.
-fn to_json<T: Serialize>(v: &T) -> serde_json::Value {
-    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
 }

@@ -1,6 +1,7 @@
 //! Storage behind a small trait; [`sqlite::SqliteStore`] is the one implementation.
 
 mod floor_plans;
+mod tracks;
 pub mod sqlite;
 
 use crate::model::*;
@@ -120,4 +121,17 @@ pub trait Store: Send + Sync + 'static {
     /// A site's radio map (engine `RadioMap` JSON), replacing any earlier one.
     async fn put_radio_map(&self, tenant_id: &str, site: &str, json: &str, fingerprints: i64) -> Result<()>;
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>>;
+
+    /// The stored track of `system` (`None`: the session's default) and `strategy`.
+    async fn get_track(&self, session_id: &str, system: Option<&str>, strategy: &str) -> Result<Option<TrackRow>>;
+    /// Store (or replace) a track, only if the session is still at `t.rev` (`Ok(false)`: it
+    /// changed, nothing stored); a default row replaces the strategy's other default row.
+    async fn put_track(&self, t: &TrackRow) -> Result<bool>;
+    /// Sessions with data whose default `pdr` track is missing or stale (older rev, other
+    /// engine version, marked stale): (tenant id, session id), at most `limit`.
+    async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>>;
+    /// Mark stale the stored tracks of the tenant's sessions at `site`.
+    async fn mark_tracks_stale(&self, tenant_id: &str, site: &str) -> Result<u64>;
+    /// A page of the tenant's stored default `pdr` tracks matching `f`, and the next cursor.
+    async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)>;
 }

@@ -695,6 +695,26 @@ impl Store for SqliteStore {
         let row = sqlx::query("SELECT json FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
         Ok(row.map(|r| r.try_get("json")).transpose()?)
     }
+
+    async fn get_track(&self, session_id: &str, system: Option<&str>, strategy: &str) -> Result<Option<TrackRow>> {
+        super::tracks::get(&self.readers, session_id, system, strategy).await
+    }
+
+    async fn put_track(&self, t: &TrackRow) -> Result<bool> {
+        super::tracks::put(&self.writer, t).await
+    }
+
+    async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>> {
+        super::tracks::to_refresh(&self.readers, engine_version, limit).await
+    }
+
+    async fn mark_tracks_stale(&self, tenant_id: &str, site: &str) -> Result<u64> {
+        super::tracks::mark_stale(&self.writer, tenant_id, site).await
+    }
+
+    async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)> {
+        super::tracks::find(&self.readers, tenant_id, f).await
+    }
 }
 
 fn const_format_session(tail: &str) -> String {

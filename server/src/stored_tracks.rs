@@ -1,0 +1,307 @@
+//! Tracks kept in the database (issue 13): what `GET /v1/sessions/{id}/track` and `/report`
+//! serve, per session × system × strategy, with what it was made from. A request is served
+//! from memory, else from the table while the row is fresh (same session rev, engine
+//! version and options, not marked stale), else computed and written back. A background
+//! loop keeps every session's default PDR track fresh, so new batches, a new engine version
+//! or a changed aid recompute it without a request, and queries across sessions read it.
+
+use crate::compute;
+use crate::error::ApiError;
+use crate::model::{SessionRec, TrackRow, now_ms};
+use crate::routes::tracks::{AidUsed, WallsUsed};
+use crate::state::AppState;
+use krok_engine::correct::{CorrectionNote, Strategy};
+use krok_engine::{System, Track, eval};
+use serde::{Deserialize, Serialize};
+use std::io::{Read, Write};
+use std::sync::Arc;
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::Duration;
+
+/// Bumped when what the server stores of a track changes (its layout or how it is made
+/// beyond the engine), so rows written before are recomputed.
+const STORED_FORMAT: u32 = 1;
+
+/// What a stored row must have been made by to be served.
+pub fn engine_version() -> String {
+    format!("{}+s{STORED_FORMAT}", krok_engine::VERSION)
+}
+
+/// A served track and its report, as stored (gzip JSON in `tracks.output_gz`).
+#[derive(Debug, Serialize, Deserialize)]
+pub struct Served {
+    /// The corrected track (the PDR track for `pdr`), its correction note in `track.correction`.
+    pub track: Track,
+    /// `Track::correction` is not serialized with the track; kept here.
+    correction: Option<CorrectionNote>,
+    pub diagnostics: serde_json::Value,
+    pub gnss_fixes: serde_json::Value,
+    pub walls: Option<WallsUsed>,
+    pub wifi_device_offset_db: Option<f64>,
+    pub aids: Vec<AidUsed>,
+    /// The track scored against the session's checkpoints, or why it cannot be.
+    pub evaluation: Result<serde_json::Value, String>,
+}
+
+impl Served {
+    fn approx_bytes(&self) -> usize {
+        std::mem::size_of::<Self>() + std::mem::size_of_val(&self.track.points[..]) * 2 + 4096
+    }
+}
+
+/// One point as stored for queries across sessions.
+#[derive(Debug, Clone, Copy, Serialize, Deserialize, PartialEq, utoipa::ToSchema)]
+pub struct StoredPoint {
+    /// Seconds on the log's clock.
+    pub t: f64,
+    /// Unix seconds, when the log's clock maps to UTC.
+    pub unix: Option<f64>,
+    pub lat: Option<f64>,
+    pub lon: Option<f64>,
+    pub east_m: f64,
+    pub north_m: f64,
+    pub up_m: Option<f64>,
+    pub floor: Option<i32>,
+    pub heading_deg: f64,
+}
+
+/// What a track was made with besides the session's data: the walker's step model and
+/// height (its calibration changes them), the start, the place (which aids apply). FNV-1a
+/// of their JSON: stable across builds, unlike `std`'s hasher.
+pub async fn options_hash(state: &AppState, rec: &SessionRec) -> Result<String, ApiError> {
+    // The system is a key column of its own.
+    let opts = compute::track_options(state, rec, System::B).await?;
+    let json = serde_json::to_string(&(opts, &rec.site, &rec.floor)).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in json.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+    }
+    Ok(format!("{h:016x}"))
+}
+
+/// The session's track of `system` (`None`: its default) corrected by `strategy`, with its
+/// report: from memory, the table, or computed (and stored).
+pub async fn served(state: &AppState, rec: &SessionRec, system: Option<System>, strategy: Strategy) -> Result<Arc<Served>, ApiError> {
+    let hash = options_hash(state, rec).await?;
+    let (sys, strat) = (system.map(|s| s.to_string()), strategy.to_string());
+    let key = (rec.id.clone(), rec.rev, sys.clone().unwrap_or_default(), strat.clone(), hash.clone());
+    if let Some(s) = state.served.get(&key) {
+        state.metrics.track_cache_hits.fetch_add(1, Relaxed);
+        return Ok(s);
+    }
+    let version = engine_version();
+    if let Some(row) = state.store.get_track(&rec.id, sys.as_deref(), &strat).await? {
+        let fresh = row.rev == rec.rev && row.engine_version == version && !row.stale && row.options_hash == hash;
+        match row.output_gz {
+            Some(gz) if fresh => match compute::blocking(move || decode::<Served>(&gz)).await? {
+                Ok(mut s) => {
+                    s.track.correction = s.correction.clone();
+                    state.metrics.tracks_from_table.fetch_add(1, Relaxed);
+                    tracing::debug!(session = %rec.id, system = %row.system, strategy = %strat, rev = rec.rev, "track served from the table");
+                    let s = Arc::new(s);
+                    state.served.put_weighted(key, s.clone(), s.approx_bytes());
+                    return Ok(s);
+                }
+                // Recomputed and written over below.
+                Err(e) => tracing::warn!(session = %rec.id, "stored track unreadable, recomputing: {e}"),
+            },
+            _ => {
+                let why = if row.error.is_some() && fresh { "no track last time" } else { "stale" };
+                tracing::debug!(session = %rec.id, strategy = %strat, row_rev = row.rev, rev = rec.rev, engine = %row.engine_version, why, "stored track not served");
+            }
+        }
+    }
+    let (ses, pdr, c) = compute::corrected(state, rec, system, strategy).await?;
+    let is_default = c.track.system == compute::default_system(&ses);
+    let evaluation = eval::evaluate(&c.track, &ses.checkpoints).map(|e| to_json(&e)).map_err(|e| e.to_string());
+    let served = Served {
+        correction: c.track.correction.clone(),
+        track: c.track,
+        diagnostics: to_json(&pdr.diagnostics),
+        gnss_fixes: to_json(&c.gnss),
+        walls: c.walls.map(|w| WallsUsed {
+            steps_constrained: w.steps_constrained,
+            steps_through_walls: w.steps_through_walls,
+            respreads: w.respreads,
+            walked_before_m: w.walked_before_m,
+            walked_after_m: w.walked_after_m,
+        }),
+        wifi_device_offset_db: c.wifi_device_offset_db,
+        aids: c.aids.iter().map(|a| AidUsed { aid: a.aid.to_string(), offered: a.offered, used: a.used, median_sd_m: a.median_sd_m }).collect(),
+        evaluation,
+    };
+    let served = Arc::new(served);
+    let s2 = served.clone();
+    let mut row = compute::blocking(move || row_of(&s2)).await??;
+    row.session_id = rec.id.clone();
+    row.strategy = strat;
+    row.is_default = is_default;
+    row.options_hash = hash;
+    row.rev = rec.rev;
+    row.engine_version = version;
+    match state.store.put_track(&row).await {
+        Ok(true) => {
+            state.metrics.tracks_stored.fetch_add(1, Relaxed);
+            tracing::debug!(session = %rec.id, system = %row.system, strategy = %row.strategy, rev = rec.rev, "track computed and stored");
+        }
+        Ok(false) => tracing::debug!(session = %rec.id, rev = rec.rev, "track not stored: the session changed meanwhile"),
+        // Served anyway: the next request computes it again.
+        Err(e) => tracing::warn!(session = %rec.id, "track not stored: {e}"),
+    }
+    state.served.put_weighted(key, served.clone(), served.approx_bytes());
+    Ok(served)
+}
+
+/// The row of a served track (session, rev, options filled in by the caller).
+fn row_of(s: &Served) -> Result<TrackRow, ApiError> {
+    let t = &s.track;
+    let points: Vec<StoredPoint> = t
+        .points
+        .iter()
+        .map(|p| {
+            let ll = t.lat_lon(p);
+            StoredPoint {
+                t: p.t,
+                unix: t.unix_time(p),
+                lat: ll.map(|l| l.0),
+                lon: ll.map(|l| l.1),
+                east_m: p.east_m,
+                north_m: p.north_m,
+                up_m: p.up_m,
+                floor: p.floor,
+                heading_deg: p.heading_deg,
+            }
+        })
+        .collect();
+    let times: Vec<f64> = points.iter().filter_map(|p| p.unix).collect();
+    let lls: Vec<(f64, f64)> = points.iter().filter_map(|p| p.lat.zip(p.lon)).collect();
+    let fold = |f: fn(f64, f64) -> f64, v: &mut dyn Iterator<Item = f64>| v.reduce(f);
+    let bbox = match (
+        fold(f64::min, &mut lls.iter().map(|l| l.1)),
+        fold(f64::min, &mut lls.iter().map(|l| l.0)),
+        fold(f64::max, &mut lls.iter().map(|l| l.1)),
+        fold(f64::max, &mut lls.iter().map(|l| l.0)),
+    ) {
+        (Some(a), Some(b), Some(c), Some(d)) => Some([a, b, c, d]),
+        _ => None,
+    };
+    Ok(TrackRow {
+        system: t.system.to_string(),
+        computed_ms: now_ms(),
+        t_start: times.iter().copied().reduce(f64::min),
+        t_end: times.iter().copied().reduce(f64::max),
+        bbox,
+        n_points: points.len() as i64,
+        points_gz: Some(encode(&points)?),
+        output_gz: Some(encode(s)?),
+        ..TrackRow::default()
+    })
+}
+
+/// The stored points of a query hit.
+pub fn points_of(row: &TrackRow) -> Result<Vec<StoredPoint>, ApiError> {
+    match &row.points_gz {
+        Some(gz) => decode(gz),
+        None => Ok(Vec::new()),
+    }
+}
+
+fn encode<T: Serialize + ?Sized>(v: &T) -> Result<Vec<u8>, ApiError> {
+    let json = serde_json::to_vec(v).map_err(|e| ApiError::Internal(format!("track not serializable: {e}")))?;
+    let mut gz = flate2::write::GzEncoder::new(Vec::with_capacity(json.len() / 4), flate2::Compression::fast());
+    gz.write_all(&json).and_then(|_| gz.finish()).map_err(|e| ApiError::Internal(format!("gzip: {e}")))
+}
+
+fn decode<T: serde::de::DeserializeOwned>(gz: &[u8]) -> Result<T, ApiError> {
+    let mut json = Vec::new();
+    flate2::read::GzDecoder::new(gz).read_to_end(&mut json).map_err(|e| ApiError::Internal(format!("stored track is corrupt: {e}")))?;
+    serde_json::from_slice(&json).map_err(|e| ApiError::Internal(format!("stored track is corrupt: {e}")))
+}
+
+/// Serialize to a JSON value; NaN (no data) becomes null.
+fn to_json<T: Serialize>(v: &T) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+/// After a session's data changed: wake the refresh loop (it waits a moment, so a burst of
+/// batches is one recomputation).
+pub fn data_changed(state: &AppState) {
+    state.track_jobs.notify_one();
+}
+
+/// A site's radio map or floor plan changed: the tracks of its sessions are stale (the
+/// strategies using them come out differently; marking all is simpler than knowing which).
+pub async fn aids_changed(state: &AppState, tenant_id: &str, site: &str) -> Result<(), ApiError> {
+    let n = state.store.mark_tracks_stale(tenant_id, site).await?;
+    state.served.clear();
+    tracing::debug!(site, n, "stored tracks marked stale");
+    data_changed(state);
+    Ok(())
+}
+
+/// How long the refresh loop waits after a wake-up before it looks (batches coalesce).
+const DEBOUNCE: Duration = Duration::from_millis(500);
+/// How often it looks without being woken (an engine version change at start, rows a
+/// crash left stale, aids that changed).
+const IDLE: Duration = Duration::from_secs(5);
+
+/// Start the loop that keeps every session's default PDR track fresh in the table.
+pub fn spawn_refresh(state: AppState) {
+    tokio::spawn(async move {
+        let mut closing = state.closing.clone();
+        loop {
+            refresh_some(&state).await;
+            tokio::select! {
+                _ = state.track_jobs.notified() => tokio::time::sleep(DEBOUNCE).await,
+                _ = tokio::time::sleep(IDLE) => {}
+                _ = closing.changed() => return,
+            }
+            if *closing.borrow() {
+                return;
+            }
+        }
+    });
+}
+
+/// One pass over the sessions whose default track is missing or stale.
+async fn refresh_some(state: &AppState) {
+    let version = engine_version();
+    let todo = match state.store.tracks_to_refresh(&version, 32).await {
+        Ok(t) => t,
+        Err(e) => return tracing::warn!("finding stale tracks: {e}"),
+    };
+    for (tenant, sid) in todo {
+        let rec = match state.store.get_session(&tenant, &sid).await {
+            Ok(r) => r,
+            // Deleted meanwhile.
+            Err(crate::store::StoreError::NotFound(_)) => continue,
+            Err(e) => return tracing::warn!(session = %sid, "refreshing its track: {e}"),
+        };
+        match served(state, &rec, None, Strategy::Pdr).await {
+            Ok(_) => tracing::info!(session = %sid, rev = rec.rev, "stored track refreshed"),
+            // A limit reached for now: retried on the next pass.
+            Err(e @ (ApiError::Unavailable { .. } | ApiError::TooManyRequests { .. })) => {
+                tracing::info!(session = %sid, "track refresh deferred: {e}")
+            }
+            // The session makes no track at this rev: say so in the table, so it is not
+            // tried again until its data changes.
+            Err(e) => {
+                tracing::info!(session = %sid, rev = rec.rev, "session makes no track: {e}");
+                let row = TrackRow {
+                    session_id: sid.clone(),
+                    strategy: Strategy::Pdr.to_string(),
+                    is_default: true,
+                    options_hash: options_hash(state, &rec).await.unwrap_or_default(),
+                    rev: rec.rev,
+                    engine_version: version.clone(),
+                    computed_ms: now_ms(),
+                    error: Some(e.to_string()),
+                    ..TrackRow::default()
+                };
+                if let Err(e) = state.store.put_track(&row).await {
+                    tracing::warn!(session = %sid, "storing that it makes no track: {e}");
+                }
+            }
+        }
+    }
+}
