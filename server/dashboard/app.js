@@ -2,7 +2,7 @@
 // floor plans, evaluations. Uses only the public REST API (api.js).
 
 import { api, ApiError, clearKey, followEvents, getKey, logType, query, setKey, uploadWithProgress } from "./api.js";
-import { drawHeight, drawMap, OVERLAY_COLOURS, planShapes } from "./draw.js";
+import { drawHeight, drawMap, drawSite, isGeographic, OVERLAY_COLOURS, panZoom, planFrame, planShapes, SITE_COLOURS } from "./draw.js";
 import { tilesFor } from "./tiles.js";
 
 // The track endpoint takes `?strategy=` for everything but plain PDR (servers that do not
@@ -459,6 +459,103 @@ $("#upload-form").addEventListener("submit", async (ev) => {
     text("#upload-status", "");
   }
 });
+
+// ---- site view: every session's stored track on a floor's plan, in a time window ----
+
+const site = { tracks: [], plan: null, info: null };
+
+function siteParams() {
+  const f = new FormData($("#site-form"));
+  const secs = (v) => (v ? Math.floor(new Date(v).getTime() / 1000) : undefined);
+  // A simplified line (25 cm) is plenty on a building's plan.
+  return { site: f.get("site"), floor: f.get("floor"), walker: f.get("walker"), from: secs(f.get("from")), to: secs(f.get("to")), simplify: 0.25, limit: 100 };
+}
+
+/** Every page of `/v1/tracks` (at most 20 of 100 tracks). */
+async function storedTracks(params) {
+  const out = [];
+  let cursor = "";
+  for (let i = 0; i < 20; i++) {
+    const page = await api(`/v1/tracks${query({ ...params, cursor })}`);
+    out.push(...page.items);
+    if (!page.next_cursor) break;
+    cursor = page.next_cursor;
+  }
+  return out;
+}
+
+/** A point in the drawing's metres: a lon/lat plan's frame where the point has lon/lat (so
+ * sessions started at different places line up), else the track's own east/north (MSFT
+ * waypoint metres are the plan's frame already); without a plan, lon/lat about the first. */
+function siteXY(info, tracks) {
+  const geoPlan = info && isGeographic(info.bbox) ? planFrame(info) : null;
+  const first = tracks.flatMap((t) => t.points).find((p) => Number.isFinite(p.lat) && Number.isFinite(p.lon));
+  const k = (Math.PI / 180) * 6371008.8;
+  return (p) => {
+    const geo = Number.isFinite(p.lat) && Number.isFinite(p.lon);
+    if (geoPlan && geo) return geoPlan(p.lon, p.lat);
+    if (!info && first && geo) return [(p.lon - first.lon) * k * Math.cos((first.lat * Math.PI) / 180), (p.lat - first.lat) * k];
+    return [p.east_m, p.north_m];
+  };
+}
+
+async function loadSite() {
+  const params = siteParams();
+  showError("#site-error", null);
+  text("#site-status", "loading…");
+  try {
+    const enc = encodeURIComponent;
+    const floors = await api(`/v1/sites/${enc(params.site)}/floors`);
+    const dl = $("#site-floors");
+    dl.replaceChildren(...floors.items.map((f) => Object.assign(document.createElement("option"), { value: f.floor })));
+    site.info = params.floor ? floors.items.find((f) => f.floor === params.floor) ?? null : null;
+    site.plan = site.info ? planShapes(await api(`/v1/sites/${enc(params.site)}/floors/${enc(params.floor)}/plan`), site.info) : null;
+    site.tracks = await storedTracks(params);
+    drawSiteView();
+    const stale = site.tracks.filter((t) => t.stale).length;
+    text("#site-status", `${site.tracks.length} tracks${stale ? `, ${stale} being recomputed` : ""}${site.plan ? "" : params.floor ? " (no plan of this floor)" : ""}`);
+  } catch (e) {
+    text("#site-status", "");
+    showError("#site-error", e);
+  }
+}
+
+function drawSiteView() {
+  const xy = siteXY(site.info, site.tracks);
+  const tracks = site.tracks.map((t) => ({
+    id: t.session_id,
+    label: `${t.session_id}${t.device ? " · " + t.device : ""}${t.walker_id ? " · walker " + t.walker_id : ""}: ${t.points.length} of ${t.points_total} points`,
+    xy: t.points.map(xy),
+  }));
+  drawSite($("#site-map"), { plan: site.plan, tracks });
+  const ul = $("#site-legend");
+  ul.replaceChildren();
+  tracks.filter((t) => t.xy.length).forEach((t, i) => {
+    const li = document.createElement("li");
+    li.dataset.session = t.id;
+    const k = document.createElement("span");
+    k.className = "k";
+    k.style.background = SITE_COLOURS[i % SITE_COLOURS.length];
+    li.append(k, ` ${t.label}`);
+    li.addEventListener("click", () => openSession(t.id));
+    ul.appendChild(li);
+  });
+}
+
+$("#site-form").addEventListener("submit", (ev) => {
+  ev.preventDefault();
+  loadSite();
+});
+$("#site-fit").addEventListener("click", () => {
+  const svg = $("#site-map");
+  if (svg.dataset.fit) svg.setAttribute("viewBox", svg.dataset.fit);
+});
+panZoom($("#site-map"), (target) => {
+  const id = target.closest?.("[data-session]")?.dataset.session;
+  if (id) openSession(id);
+});
+// The session's map pans and zooms too (a redraw fits the walk again).
+panZoom($("#map"));
 
 // ---- floor plans ----
 

@@ -10,7 +10,7 @@ export function el(name, attrs = {}, parent) {
   return e;
 }
 
-const isGeographic = (b) => b[0] >= -180 && b[2] <= 180 && b[1] >= -90 && b[3] <= 90 && b[2] - b[0] < 1 && b[3] - b[1] < 1;
+export const isGeographic = (b) => b[0] >= -180 && b[2] <= 180 && b[1] >= -90 && b[3] <= 90 && b[2] - b[0] < 1 && b[3] - b[1] < 1;
 
 /**
  * A function mapping the plan's coordinates to the track frame's metres. MSFT plans are in
@@ -208,4 +208,82 @@ export function drawHeight(svg, points, { truth = [], storey = 3.5, floorName = 
     el("text", { x: x + 21, y: 15, class: "legend-label" }, g).textContent = label;
     x += 30 + label.length * 6.2;
   }
+}
+
+/** Colours of the site view's tracks, one per session. */
+export const SITE_COLOURS = ["#1565c0", "#2ca02c", "#d62728", "#9467bd", "#ff7f0e", "#8c564b", "#e377c2", "#17becf", "#7f7f7f", "#bcbd22"];
+
+/**
+ * Draw the site view: the floor plan (or a metric grid) and every session's track, fitted
+ * to the tracks (the plan when there is none). `tracks`: [{id, label, xy: [[x,y]...]}].
+ */
+export function drawSite(svg, { plan, tracks }) {
+  svg.replaceChildren();
+  const drawn = tracks.filter((t) => t.xy.length);
+  const b = drawn.length ? bounds(drawn.map((t) => t.xy)) : bounds(plan ? [...plan.rings, ...plan.lines] : []);
+  const pad = Math.max(5, Math.max(b[2] - b[0], b[3] - b[1]) * 0.1);
+  const [x0, y0, x1, y1] = [b[0] - pad, b[1] - pad, b[2] + pad, b[3] + pad];
+  const box = `${x0} ${-y1} ${x1 - x0} ${y1 - y0}`;
+  svg.setAttribute("viewBox", box);
+  svg.dataset.fit = box;
+  svg.setAttribute("preserveAspectRatio", "xMidYMid meet");
+  if (plan) {
+    const g = el("g", { class: "plan" }, svg);
+    for (const r of plan.rings) el("path", { d: path(r, true), class: "plan-ring" }, g);
+    for (const l of plan.lines) el("path", { d: path(l, false), class: "plan-line" }, g);
+  } else {
+    // A grid well beyond the fitted box, so panning does not leave it at once.
+    const g = el("g", { class: "grid" }, svg);
+    const s = niceStep(Math.max(x1 - x0, y1 - y0));
+    const [gx0, gy0, gx1, gy1] = [x0 - 5 * (x1 - x0), y0 - 5 * (y1 - y0), x1 + 5 * (x1 - x0), y1 + 5 * (y1 - y0)];
+    for (let x = Math.ceil(gx0 / s) * s; x <= gx1; x += s) el("line", { x1: x, y1: -gy0, x2: x, y2: -gy1, class: "grid-line" }, g);
+    for (let y = Math.ceil(gy0 / s) * s; y <= gy1; y += s) el("line", { x1: gx0, y1: -y, x2: gx1, y2: -y, class: "grid-line" }, g);
+  }
+  const r = Math.max(0.3, (x1 - x0) / 300);
+  drawn.forEach((t, i) => {
+    const colour = SITE_COLOURS[i % SITE_COLOURS.length];
+    const g = el("g", { class: "site-track-group", "data-session": t.id }, svg);
+    const line = el("polyline", { points: t.xy.map((p) => `${p[0].toFixed(2)},${(-p[1]).toFixed(2)}`).join(" "), class: "site-track", "data-session": t.id, stroke: colour }, g);
+    el("title", {}, line).textContent = t.label;
+    const [sx, sy] = t.xy[0];
+    el("circle", { cx: sx, cy: -sy, r, class: "site-track-start", fill: colour }, g);
+  });
+}
+
+/**
+ * Pan (drag) and zoom (wheel, about the pointer) an SVG by its viewBox. `onClick(target)` is
+ * called for a click that was not a drag. Attach once; redrawing resets the viewBox.
+ */
+export function panZoom(svg, onClick) {
+  let drag = null;
+  const box = () => svg.getAttribute("viewBox")?.split(/[ ,]+/).map(Number);
+  // SVG units per screen pixel (uniform under `meet`).
+  const unit = () => 1 / (svg.getScreenCTM()?.a || 1);
+  svg.addEventListener("wheel", (ev) => {
+    const b = box();
+    const ctm = svg.getScreenCTM();
+    if (!b || !ctm) return;
+    ev.preventDefault();
+    const k = ev.deltaY > 0 ? 1.25 : 0.8;
+    const pt = new DOMPoint(ev.clientX, ev.clientY).matrixTransform(ctm.inverse());
+    svg.setAttribute("viewBox", `${pt.x - (pt.x - b[0]) * k} ${pt.y - (pt.y - b[1]) * k} ${b[2] * k} ${b[3] * k}`);
+  }, { passive: false });
+  svg.addEventListener("pointerdown", (ev) => {
+    const b = box();
+    if (!b) return;
+    drag = { x: ev.clientX, y: ev.clientY, b, u: unit(), moved: false, target: ev.target };
+  });
+  svg.addEventListener("pointermove", (ev) => {
+    if (!drag) return;
+    const dx = ev.clientX - drag.x, dy = ev.clientY - drag.y;
+    if (Math.abs(dx) + Math.abs(dy) > 3) drag.moved = true;
+    if (!drag.moved) return;
+    svg.setAttribute("viewBox", `${drag.b[0] - dx * drag.u} ${drag.b[1] - dy * drag.u} ${drag.b[2]} ${drag.b[3]}`);
+  });
+  const end = () => {
+    if (drag && !drag.moved && onClick) onClick(drag.target);
+    drag = null;
+  };
+  svg.addEventListener("pointerup", end);
+  svg.addEventListener("pointerleave", () => (drag = null));
 }

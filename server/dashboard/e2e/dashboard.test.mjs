@@ -4,7 +4,8 @@
 // length) and height chart legend, saved as docs/dashboard.png (and the list as
 // docs/dashboard-sessions.png). Then signs in to another tenant, saves the MSFT site1/F1 floor plan, uploads a real site1/F1 log, checks the drawn
 // track/checkpoints/plan and the report table, switches system and strategy, follows a live
-// session, and saves docs/dashboard.png.
+// session, opens the site view (every stored track of site1/F1 on its plan: drawn, panned,
+// zoomed, windowed), and saves docs/dashboard.png.
 // Run: KROK_BIN=target/debug/krok node --test dashboard.test.mjs  (see .ci/dashboard.sh)
 
 import { test } from "node:test";
@@ -368,6 +369,57 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     for (let i = 0; i < 50 && !tileHits.length; i++) await new Promise((r) => setTimeout(r, 100));
     if (process.env.KROK_E2E_SHOTS) await page.screenshot({ path: join(process.env.KROK_E2E_SHOTS, "live.png"), fullPage: true });
     assert.ok(tileHits.some((u) => /^\/\d+\/\d+\/\d+\.png$/.test(u)), `tiles fetched: ${tileHits.join(" ")}`);
+
+    // ---- The site view: every stored track of site1/F1 on its plan; pan, zoom, a window. ----
+    await page.click("#tabs [data-tab=site]");
+    await page.fill("#site-form [name=site]", "site1");
+    await page.fill("#site-form [name=floor]", "F1");
+    await page.click("#site-form button[type=submit]");
+    const msftLine = `#site-map polyline.site-track[data-session="${msftId}"]`;
+    await page.waitForSelector(msftLine, { timeout: 30_000 });
+    assert.ok((await page.$$("#site-map .plan path.plan-ring")).length > 10, "the floor's plan under the tracks");
+    const sitePts = (await page.getAttribute(msftLine, "points")).split(" ");
+    assert.ok(sitePts.length >= 10, `site track has ${sitePts.length} points`);
+    assert.ok(sitePts.every((p) => {
+      const [x, y] = p.split(",").map(Number);
+      return x > -5 && x < 245 && -y > -5 && -y < 181;
+    }), "the stored track lies on the plan");
+    // The tracks drawn are the ones the API stores for the floor.
+    const stored = await call(base, key, "GET", "/v1/tracks?site=site1&floor=F1");
+    const drawnIds = await page.$$eval("#site-map polyline.site-track", (ls) => ls.map((l) => l.dataset.session).sort());
+    assert.deepEqual(drawnIds, stored.items.filter((t) => t.points.length).map((t) => t.session_id).sort());
+    // Zoom in with the wheel, pan by dragging, back with Fit.
+    const fit = await page.getAttribute("#site-map", "viewBox");
+    const vb = async () => (await page.getAttribute("#site-map", "viewBox")).split(" ").map(Number);
+    await page.hover("#site-map");
+    await page.mouse.wheel(0, -300);
+    await page.waitForFunction((f) => document.querySelector("#site-map").getAttribute("viewBox") !== f, fit);
+    const zoomed = await vb();
+    assert.ok(zoomed[2] < Number(fit.split(" ")[2]), `zoomed in: ${fit} → ${zoomed}`);
+    const bb = await page.$eval("#site-map", (e) => { const r = e.getBoundingClientRect(); return { x: r.x, y: r.y }; });
+    await page.mouse.move(bb.x + 60, bb.y + 60);
+    await page.mouse.down();
+    await page.mouse.move(bb.x + 160, bb.y + 100, { steps: 5 });
+    await page.mouse.up();
+    const panned = await vb();
+    assert.ok(panned[0] < zoomed[0] && panned[1] < zoomed[1] && panned[2] === zoomed[2], `panned: ${zoomed} → ${panned}`);
+    if (process.env.KROK_E2E_SHOTS) await page.screenshot({ path: join(process.env.KROK_E2E_SHOTS, "site.png"), fullPage: true });
+    await page.click("#site-fit");
+    assert.equal(await page.getAttribute("#site-map", "viewBox"), fit);
+    // A time window in which nobody walked: nothing drawn.
+    await page.fill("#site-form [name=from]", "2000-01-01T00:00:00");
+    await page.fill("#site-form [name=to]", "2000-01-02T00:00:00");
+    await page.click("#site-form button[type=submit]");
+    await page.waitForFunction(() => document.querySelector("#site-status").textContent.startsWith("0 tracks"));
+    assert.equal(await page.$("#site-map polyline.site-track"), null);
+    // Without the window again; a track's legend entry opens its session.
+    await page.fill("#site-form [name=from]", "");
+    await page.fill("#site-form [name=to]", "");
+    await page.click("#site-form button[type=submit]");
+    await page.waitForSelector(msftLine);
+    await page.click(`#site-legend li[data-session="${msftId}"]`);
+    await page.waitForFunction((id) => document.querySelector("#session-title").textContent.startsWith(id) && !document.querySelector("#session").hidden, msftId);
+    await page.waitForSelector("#map polyline.track", { timeout: 60_000 });
     assert.deepEqual(pageErrors, []);
   } finally {
     await ctx?.close();

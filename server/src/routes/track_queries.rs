@@ -320,7 +320,8 @@ mod tests {
         let pts = [p(0.0, 0.0, 0.0), p(1.0, 1.0, 0.01), p(2.0, 2.0, 0.0), p(3.0, 2.0, 1.0), p(4.0, 2.0, 2.0)];
         let s = simplify(&pts, 0.1);
         assert_eq!(s.iter().map(|p| p.unix.unwrap_or(-1.0)).collect::<Vec<_>>(), vec![0.0, 2.0, 4.0]);
-        assert_eq!(simplify(&pts, 0.0).len(), 5);
+        // Tolerance 0 drops only points exactly on the line (2,0)–(2,2).
+        assert_eq!(simplify(&pts, 0.0).len(), 4);
     }
 
     #[test]
