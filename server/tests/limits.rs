@@ -85,13 +85,17 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
     });
     ok_json(upload(&srv, &key, &sid, "application/zip", native_zip()).await, 200).await;
     release.await.unwrap();
-    // A stored log read back (not cached) waits for the budget too.
+    // A stored log read back (not cached) waits for the budget too. The default track is
+    // stored (served from the tracks table without reading the log); a strategy not yet
+    // stored reads the log back.
     state.sessions.clear();
     state.tracks.clear();
+    state.served.clear();
     let held = state.memory.hold(4 << 20, "test").await.unwrap();
-    problem(srv.get(&format!("/v1/sessions/{sid}/track"), &key).await, 503).await;
-    drop(held);
     ok_json(srv.get(&format!("/v1/sessions/{sid}/track"), &key).await, 200).await;
+    problem(srv.get(&format!("/v1/sessions/{sid}/track?strategy=gnss"), &key).await, 503).await;
+    drop(held);
+    ok_json(srv.get(&format!("/v1/sessions/{sid}/track?strategy=gnss"), &key).await, 200).await;
     // The download is the stored bytes, streamed.
     let r = srv.get(&format!("/v1/sessions/{sid}/log"), &key).await;
     assert_eq!(r.headers()["content-length"].to_str().unwrap(), native_zip().len().to_string());

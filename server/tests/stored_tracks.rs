@@ -123,6 +123,23 @@ async fn new_batches_make_the_row_stale_and_it_is_refreshed_in_the_background() 
     let r = srv.req(Method::DELETE, &format!("/v1/sessions/{sid}/batches/2"), Some(&key)).send().await.expect("delete");
     assert_eq!(r.status(), 204);
     tracks_until(&srv, &key, "site=hq", |v| v["items"][0]["points_total"] == 21 && v["items"][0]["stale"] == false).await;
+    // A floor plan of the site: its sessions' rows are stale and recomputed.
+    let stored = metric(&srv, "krok_tracks_stored_total").await;
+    let plan = r#"{"type":"Polygon","coordinates":[[[0,0],[10,0],[10,5],[0,0]]]}"#;
+    let r = srv.req(Method::PUT, "/v1/sites/hq/floors/F1/plan", Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.expect("plan");
+    assert_eq!(r.status(), 204);
+    for _ in 0..100 {
+        if metric(&srv, "krok_tracks_stored_total").await > stored {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    assert!(metric(&srv, "krok_tracks_stored_total").await > stored, "recomputed after the plan changed");
+    tracks_until(&srv, &key, "site=hq", |v| v["items"][0]["stale"] == false).await;
+    // A deleted session's rows go with it.
+    let r = srv.req(Method::DELETE, &format!("/v1/sessions/{sid}"), Some(&key)).send().await.expect("delete");
+    assert_eq!(r.status(), 204);
+    assert!(ids(&ok_json(srv.get("/v1/tracks", &key).await, 200).await).is_empty());
 }
 
 #[tokio::test]
