@@ -385,9 +385,9 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
       return x > -5 && x < 245 && -y > -5 && -y < 181;
     }), "the stored track lies on the plan");
     // The tracks drawn are the ones the API stores for the floor.
-    const stored = await call(base, key, "GET", "/v1/tracks?site=site1&floor=F1");
+    const storedList = await call(base, key, "GET", "/v1/tracks?site=site1&floor=F1");
     const drawnIds = await page.$$eval("#site-map polyline.site-track", (ls) => ls.map((l) => l.dataset.session).sort());
-    assert.deepEqual(drawnIds, stored.items.filter((t) => t.points.length).map((t) => t.session_id).sort());
+    assert.deepEqual(drawnIds, storedList.items.filter((t) => t.points.length).map((t) => t.session_id).sort());
     // Zoom in with the wheel, pan by dragging, back with Fit.
     const fit = await page.getAttribute("#site-map", "viewBox");
     const vb = async () => (await page.getAttribute("#site-map", "viewBox")).split(" ").map(Number);
