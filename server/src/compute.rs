@@ -153,8 +153,9 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result
         return Ok(false);
     }
     state.store.put_walker_calibration(&rec.tenant_id, wid, &rec.id, source, scale, cal.true_distance_m).await?;
-    // The walker's other sessions' cached tracks were made with the old scale.
+    // The walker's other sessions' cached and stored tracks were made with the old scale.
     state.tracks.clear();
+    crate::stored_tracks::walker_changed(state, &rec.tenant_id, wid).await?;
     Ok(true)
 }
 

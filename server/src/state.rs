@@ -21,7 +21,7 @@ pub struct AppState {
     pub tracks: Arc<Cache<(String, i64, String), Arc<TrackOutput>>>,
     /// Served tracks and reports by (session id, rev, system or "" for the default,
     /// strategy, options hash), bounded by bytes; behind them the `tracks` table.
-    pub served: Arc<Cache<(String, i64, String, String, String), Arc<crate::stored_tracks::Served>>>,
+    pub served: Arc<Cache<crate::stored_tracks::ServedKey, Arc<crate::stored_tracks::Served>>>,
     /// Wakes the loop that refreshes stored tracks when a session's data changed.
     pub track_jobs: Arc<tokio::sync::Notify>,
     pub metrics: Arc<Metrics>,

@@ -27,6 +27,9 @@ pub fn engine_version() -> String {
     format!("{}+s{STORED_FORMAT}", krok_engine::VERSION)
 }
 
+/// (session id, rev, system or "" for the session's default, strategy, options hash).
+pub type ServedKey = (String, i64, String, String, String);
+
 /// A served track and its report, as stored (gzip JSON in `tracks.output_gz`).
 #[derive(Debug, Serialize, Deserialize)]
 pub struct Served {
@@ -232,9 +235,18 @@ pub fn data_changed(state: &AppState) {
 /// A site's radio map or floor plan changed: the tracks of its sessions are stale (the
 /// strategies using them come out differently; marking all is simpler than knowing which).
 pub async fn aids_changed(state: &AppState, tenant_id: &str, site: &str) -> Result<(), ApiError> {
-    let n = state.store.mark_tracks_stale(tenant_id, site).await?;
+    let n = state.store.mark_tracks_stale(tenant_id, Some(site), None).await?;
     state.served.clear();
     tracing::debug!(site, n, "stored tracks marked stale");
+    data_changed(state);
+    Ok(())
+}
+
+/// A walker's profile or calibration changed: its sessions' stored tracks are stale (served
+/// tracks check the options hash anyway; this is for the refresh loop and the queries).
+pub async fn walker_changed(state: &AppState, tenant_id: &str, walker_id: &str) -> Result<(), ApiError> {
+    let n = state.store.mark_tracks_stale(tenant_id, None, Some(walker_id)).await?;
+    tracing::debug!(walker = walker_id, n, "stored tracks marked stale");
     data_changed(state);
     Ok(())
 }

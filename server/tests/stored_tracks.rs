@@ -258,3 +258,21 @@ async fn bad_track_query_parameters_are_named() {
     }
     problem(srv.req(Method::GET, "/v1/tracks", None).send().await.expect("request"), 401).await;
 }
+
+#[tokio::test]
+async fn a_walker_profile_change_recomputes_its_sessions_tracks() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("profile").await;
+    let w: Value = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "cy", "height_m": 1.6})).await, 201).await;
+    let wid = w["id"].as_str().expect("id").to_string();
+    live(&srv, &key, json!({"walker_id": wid}), O).await;
+    let q = format!("walker={wid}");
+    let east = |v: &Value| v["items"][0]["points"].as_array().and_then(|p| p.last()).and_then(|p| p["east_m"].as_f64());
+    let v = tracks_until(&srv, &key, &q, |v| east(v).is_some()).await;
+    let before = east(&v).expect("a point");
+    let r = srv.req(Method::PATCH, &format!("/v1/walkers/{wid}"), Some(&key)).json(&json!({"height_m": 2.0})).send().await.expect("patch");
+    assert_eq!(r.status(), 200);
+    // Taller: longer steps, in the table without anyone asking for the track.
+    let v = tracks_until(&srv, &key, &q, |v| east(v).is_some_and(|e| e > before * 1.1) && v["items"][0]["stale"] == false).await;
+    assert!(east(&v).expect("a point") > before, "{v}");
+}

@@ -127,10 +127,10 @@ pub async fn list_tracks(State(st): State<AppState>, Auth(g): Auth, Query(q): Qu
     };
     let from = q.from.as_deref().map(|s| parse_time("from", s)).transpose()?;
     let to = q.to.as_deref().map(|s| parse_time("to", s)).transpose()?;
-    if let (Some(a), Some(b)) = (from, to) {
-        if a > b {
-            return Err(bad("to", "to must not be before from"));
-        }
+    if let (Some(a), Some(b)) = (from, to)
+        && a > b
+    {
+        return Err(bad("to", "to must not be before from"));
     }
     let bbox = q.bbox.as_deref().map(parse_bbox).transpose()?;
     let tolerance = match q.simplify.as_deref() {
@@ -213,12 +213,12 @@ pub fn simplify(pts: &[StoredPoint], tol: f64) -> Vec<StoredPoint> {
             if len == 0.0 { (p.east_m - a.east_m).hypot(p.north_m - a.north_m) } else { ((p.east_m - a.east_m) * dy - (p.north_m - a.north_m) * dx).abs() / len }
         };
         let far = (i + 1..j).map(|k| (k, dist(&pts[k]))).max_by(|x, y| x.1.total_cmp(&y.1));
-        if let Some((k, d)) = far {
-            if d > tol {
-                keep[k] = true;
-                stack.push((i, k));
-                stack.push((k, j));
-            }
+        if let Some((k, d)) = far
+            && d > tol
+        {
+            keep[k] = true;
+            stack.push((i, k));
+            stack.push((k, j));
         }
     }
     pts.iter().zip(keep).filter(|(_, k)| *k).map(|(p, _)| *p).collect()

@@ -111,8 +111,9 @@ pub async fn update_walker(State(st): State<AppState>, Auth(g): Auth, Path(id): 
     let (a, b) = check_profile(req.step_a.unwrap_or(cur.step_a), req.step_b.unwrap_or(cur.step_b))?;
     let height_m = check_height(req.height_m.unwrap_or(cur.height_m))?;
     let w = st.store.update_walker(&g.tenant_id, &id, &WalkerProfile { name, step_a: a, step_b: b, height_m }).await?;
-    // Cached tracks were made with the old profile.
+    // Cached and stored tracks were made with the old profile.
     st.tracks.clear();
+    crate::stored_tracks::walker_changed(&st, &g.tenant_id, &id).await?;
     Ok(Json(w))
 }
 
@@ -176,6 +177,7 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
     // The new profile holds the sessions' evidence so far; their calibrations are dropped.
     let walker = st.store.update_walker(&g.tenant_id, &id, &WalkerProfile { name: w.name.clone(), step_a: a, step_b: b, height_m: w.height_m }).await?;
     st.tracks.clear();
+    crate::stored_tracks::walker_changed(&st, &g.tenant_id, &id).await?;
     Ok(Json(Calibrated { walker, source: source.into(), scale: cal.scale, segments: cal.segments, true_distance_m: cal.true_distance_m }))
 }
 
@@ -188,6 +190,8 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
         (status = 404, description = "No such walker in this tenant", body = Problem, content_type = "application/problem+json"),
     ))]
 pub async fn delete_walker(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>) -> Result<StatusCode, ApiError> {
+    // Marked while the sessions still name the walker (deleting unsets it).
+    crate::stored_tracks::walker_changed(&st, &g.tenant_id, &id).await?;
     st.store.delete_walker(&g.tenant_id, &id).await?;
     st.tracks.clear();
     Ok(StatusCode::NO_CONTENT)

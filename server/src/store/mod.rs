@@ -130,8 +130,9 @@ pub trait Store: Send + Sync + 'static {
     /// Sessions with data whose default `pdr` track is missing or stale (older rev, other
     /// engine version, marked stale): (tenant id, session id), at most `limit`.
     async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>>;
-    /// Mark stale the stored tracks of the tenant's sessions at `site`.
-    async fn mark_tracks_stale(&self, tenant_id: &str, site: &str) -> Result<u64>;
+    /// Mark stale the stored tracks of the tenant's sessions at `site` and/or of `walker_id`
+    /// (`None`: any).
+    async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64>;
     /// A page of the tenant's stored default `pdr` tracks matching `f`, and the next cursor.
     async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)>;
 }

@@ -708,8 +708,8 @@ impl Store for SqliteStore {
         super::tracks::to_refresh(&self.readers, engine_version, limit).await
     }
 
-    async fn mark_tracks_stale(&self, tenant_id: &str, site: &str) -> Result<u64> {
-        super::tracks::mark_stale(&self.writer, tenant_id, site).await
+    async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64> {
+        super::tracks::mark_stale(&self.writer, tenant_id, site, walker_id).await
     }
 
     async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)> {

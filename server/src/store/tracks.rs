@@ -110,13 +110,20 @@ pub async fn to_refresh(readers: &SqlitePool, engine_version: &str, limit: i64) 
 }
 
 /// Mark stale the tracks of a tenant's sessions at `site` (its radio map or a floor plan
-/// changed: the strategies using them would come out differently).
-pub async fn mark_stale(writer: &SqlitePool, tenant_id: &str, site: &str) -> Result<u64> {
-    let r = sqlx::query("UPDATE tracks SET stale = 1 WHERE session_id IN (SELECT id FROM sessions WHERE tenant_id = ? AND site = ?)")
-        .bind(tenant_id)
-        .bind(site)
-        .execute(writer)
-        .await?;
+/// changed: the strategies using them would come out differently) and/or of `walker_id` (its
+/// profile or calibration changed the step lengths).
+pub async fn mark_stale(writer: &SqlitePool, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64> {
+    let r = sqlx::query(
+        "UPDATE tracks SET stale = 1 WHERE session_id IN (SELECT id FROM sessions WHERE tenant_id = ? \
+         AND (? IS NULL OR site = ?) AND (? IS NULL OR walker_id = ?))",
+    )
+    .bind(tenant_id)
+    .bind(site)
+    .bind(site)
+    .bind(walker_id)
+    .bind(walker_id)
+    .execute(writer)
+    .await?;
     Ok(r.rows_affected())
 }
 
