@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The dashboard's end-to-end test: `krok serve` + Debian's chromium driven by playwright-core
 # (pinned in server/dashboard/e2e/package-lock.json; it never downloads a browser).
-# Writes docs/dashboard.png. Usage: bash .ci/dashboard.sh
+# Writes docs/dashboard.png, docs/dashboard-sessions.png and docs/dashboard-site.png. Usage: bash .ci/dashboard.sh
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 

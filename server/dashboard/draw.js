@@ -239,7 +239,7 @@ export function drawSite(svg, { plan, tracks }) {
     for (let x = Math.ceil(gx0 / s) * s; x <= gx1; x += s) el("line", { x1: x, y1: -gy0, x2: x, y2: -gy1, class: "grid-line" }, g);
     for (let y = Math.ceil(gy0 / s) * s; y <= gy1; y += s) el("line", { x1: gx0, y1: -y, x2: gx1, y2: -y, class: "grid-line" }, g);
   }
-  const r = Math.max(0.3, (x1 - x0) / 300);
+  const r = Math.max(0.2, (x1 - x0) / 400);
   drawn.forEach((t, i) => {
     const colour = SITE_COLOURS[i % SITE_COLOURS.length];
     const g = el("g", { class: "site-track-group", "data-session": t.id }, svg);

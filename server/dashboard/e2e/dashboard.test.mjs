@@ -5,7 +5,7 @@
 // docs/dashboard-sessions.png). Then signs in to another tenant, saves the MSFT site1/F1 floor plan, uploads a real site1/F1 log, checks the drawn
 // track/checkpoints/plan and the report table, switches system and strategy, follows a live
 // session, opens the site view (every stored track of site1/F1 on its plan: drawn, panned,
-// zoomed, windowed), and saves docs/dashboard.png.
+// zoomed, windowed; saved as docs/dashboard-site.png), and saves docs/dashboard.png.
 // Run: KROK_BIN=target/debug/krok node --test dashboard.test.mjs  (see .ci/dashboard.sh)
 
 import { test } from "node:test";
@@ -371,12 +371,22 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     assert.ok(tileHits.some((u) => /^\/\d+\/\d+\/\d+\.png$/.test(u)), `tiles fetched: ${tileHits.join(" ")}`);
 
     // ---- The site view: every stored track of site1/F1 on its plan; pan, zoom, a window. ----
+    // A second walk of the floor, uploaded through the API.
+    const second = readdirSync(join(FLOOR, "path_data_files")).filter((f) => /\.txt(\.gz)?$/.test(f)).sort()[1];
+    const s2 = await call(base, key, "POST", "/v1/sessions", { device: "pixel", site: "site1", floor: "F1" });
+    const up2 = await fetch(`${base}/v1/sessions/${s2.id}/log?name=${encodeURIComponent(second)}`, {
+      method: "POST",
+      headers: { Authorization: `Bearer ${key}`, "content-type": /\.gz$/.test(second) ? "application/gzip" : "text/plain" },
+      body: readFileSync(join(FLOOR, "path_data_files", second)),
+    });
+    assert.ok(up2.ok, `second upload: ${up2.status} ${await up2.text()}`);
     await page.click("#tabs [data-tab=site]");
     await page.fill("#site-form [name=site]", "site1");
     await page.fill("#site-form [name=floor]", "F1");
     await page.click("#site-form button[type=submit]");
     const msftLine = `#site-map polyline.site-track[data-session="${msftId}"]`;
     await page.waitForSelector(msftLine, { timeout: 30_000 });
+    await page.waitForSelector(`#site-map polyline.site-track[data-session="${s2.id}"]`);
     assert.ok((await page.$$("#site-map .plan path.plan-ring")).length > 10, "the floor's plan under the tracks");
     const sitePts = (await page.getAttribute(msftLine, "points")).split(" ");
     assert.ok(sitePts.length >= 10, `site track has ${sitePts.length} points`);
@@ -406,6 +416,8 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     if (process.env.KROK_E2E_SHOTS) await page.screenshot({ path: join(process.env.KROK_E2E_SHOTS, "site.png"), fullPage: true });
     await page.click("#site-fit");
     assert.equal(await page.getAttribute("#site-map", "viewBox"), fit);
+    const siteBox = await page.$eval("#site", (e) => { const r = e.getBoundingClientRect(); return { x: r.x, y: r.y, width: r.width, height: r.height }; });
+    await page.screenshot({ path: join(ROOT, "docs/dashboard-site.png"), clip: siteBox });
     // A time window in which nobody walked: nothing drawn.
     await page.fill("#site-form [name=from]", "2000-01-01T00:00:00");
     await page.fill("#site-form [name=to]", "2000-01-02T00:00:00");
