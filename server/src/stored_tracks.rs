@@ -85,10 +85,16 @@ pub async fn options_hash(state: &AppState, rec: &SessionRec) -> Result<String, 
 /// The session's track of `system` (`None`: its default) corrected by `strategy`, with its
 /// report: from memory, the table, or computed (and stored).
 pub async fn served(state: &AppState, rec: &SessionRec, system: Option<System>, strategy: Strategy) -> Result<Arc<Served>, ApiError> {
+    served_from(state, rec, system, strategy, true).await
+}
+
+/// As [`served`]; the refresh loop skips the memory cache, which may hold what the table
+/// does not (a write that failed, a row marked stale under an unchanged key).
+async fn served_from(state: &AppState, rec: &SessionRec, system: Option<System>, strategy: Strategy, use_cache: bool) -> Result<Arc<Served>, ApiError> {
     let hash = options_hash(state, rec).await?;
     let (sys, strat) = (system.map(|s| s.to_string()), strategy.to_string());
     let key = (rec.id.clone(), rec.rev, sys.clone().unwrap_or_default(), strat.clone(), hash.clone());
-    if let Some(s) = state.served.get(&key) {
+    if let Some(s) = state.served.get(&key).filter(|_| use_cache) {
         state.metrics.track_cache_hits.fetch_add(1, Relaxed);
         return Ok(s);
     }
@@ -262,7 +268,12 @@ pub fn spawn_refresh(state: AppState) {
     tokio::spawn(async move {
         let mut closing = state.closing.clone();
         loop {
-            refresh_some(&state).await;
+            // A full pass that got through: more may wait (a new engine version marks every
+            // row), so go on at once.
+            if refresh_some(&state).await == PASS {
+                tokio::task::yield_now().await;
+                continue;
+            }
             tokio::select! {
                 _ = state.track_jobs.notified() => tokio::time::sleep(DEBOUNCE).await,
                 _ = tokio::time::sleep(IDLE) => {}
@@ -275,24 +286,37 @@ pub fn spawn_refresh(state: AppState) {
     });
 }
 
-/// One pass over the sessions whose default track is missing or stale.
-async fn refresh_some(state: &AppState) {
+/// Sessions one pass of the refresh loop looks at.
+const PASS: usize = 32;
+
+/// One pass over the sessions whose default track is missing or stale; how many it settled
+/// (refreshed, or recorded as making no track).
+async fn refresh_some(state: &AppState) -> usize {
     let version = engine_version();
-    let todo = match state.store.tracks_to_refresh(&version, 32).await {
+    let todo = match state.store.tracks_to_refresh(&version, PASS as i64).await {
         Ok(t) => t,
-        Err(e) => return tracing::warn!("finding stale tracks: {e}"),
+        Err(e) => {
+            tracing::warn!("finding stale tracks: {e}");
+            return 0;
+        }
     };
+    let mut settled = 0;
     for (tenant, sid) in todo {
         let rec = match state.store.get_session(&tenant, &sid).await {
             Ok(r) => r,
             // Deleted meanwhile.
             Err(crate::store::StoreError::NotFound(_)) => continue,
-            Err(e) => return tracing::warn!(session = %sid, "refreshing its track: {e}"),
+            Err(e) => {
+                tracing::warn!(session = %sid, "refreshing its track: {e}");
+                return settled;
+            }
         };
-        match served(state, &rec, None, Strategy::Pdr).await {
+        settled += 1;
+        match served_from(state, &rec, None, Strategy::Pdr, false).await {
             Ok(_) => tracing::info!(session = %sid, rev = rec.rev, "stored track refreshed"),
             // A limit reached for now: retried on the next pass.
             Err(e @ (ApiError::Unavailable { .. } | ApiError::TooManyRequests { .. })) => {
+                settled -= 1;
                 tracing::info!(session = %sid, "track refresh deferred: {e}")
             }
             // The session makes no track at this rev: say so in the table, so it is not
@@ -316,4 +340,5 @@ async fn refresh_some(state: &AppState) {
             }
         }
     }
+    settled
 }
