@@ -8,6 +8,7 @@ mod logfile;
 mod parallel;
 mod radiomap_cmd;
 mod serve_cmd;
+mod worker_cmd;
 mod simulate_cmd;
 mod track_cmd;
 
@@ -38,6 +39,8 @@ enum Command {
     Radiomap(radiomap_cmd::RadioMapArgs),
     /// Run the REST server.
     Serve(serve_cmd::ServeArgs),
+    /// Run evaluation jobs only (no HTTP), on the database `krok serve` replicas share.
+    Worker(worker_cmd::WorkerArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,6 +55,7 @@ fn main() -> ExitCode {
         Command::Simulate(a) => simulate_cmd::run(&a),
         Command::Radiomap(a) => radiomap_cmd::run(&a),
         Command::Serve(a) => serve_cmd::run(&a),
+        Command::Worker(a) => worker_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

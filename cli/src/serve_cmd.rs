@@ -8,9 +8,12 @@ pub struct ServeArgs {
     /// Address to listen on.
     #[arg(long, env = "KROK_ADDR", default_value = "127.0.0.1:8080")]
     pub addr: String,
-    /// SQLite database URL (created if missing).
-    #[arg(long, env = "KROK_DATABASE_URL", default_value = "sqlite://krok.db")]
-    pub db: String,
+    #[command(flatten)]
+    pub jobs: crate::worker_cmd::JobArgs,
+    /// Run no evaluation jobs here (as --evaluation-workers 0): `krok worker`s or other
+    /// replicas on the same database run them.
+    #[arg(long)]
+    pub no_jobs: bool,
     /// Largest log upload, MiB.
     #[arg(long, env = "KROK_UPLOAD_LIMIT_MIB", default_value_t = 256)]
     pub upload_limit_mib: u64,
@@ -22,10 +25,6 @@ pub struct ServeArgs {
     /// respecting its usage policy). Without it the dashboard needs no internet.
     #[arg(long, env = "KROK_TILE_URL")]
     pub tile_url: Option<String>,
-    /// Longest span of one session, hours: a live batch that would stretch a session further
-    /// is refused (422), an uploaded log's records outside it are skipped and counted.
-    #[arg(long, env = "KROK_MAX_SESSION_SPAN_HOURS", default_value_t = 168.0)]
-    pub max_session_span_hours: f64,
     /// Failed authentications (unknown or expired keys, unknown push tokens) a client address
     /// may make in a row before it is answered 429; 0 turns the limit off.
     #[arg(long, env = "KROK_AUTH_FAIL_BURST", default_value_t = 20)]
@@ -48,18 +47,6 @@ pub struct ServeArgs {
     /// past it 413.
     #[arg(long, env = "KROK_MAX_EXPANDED_MIB", default_value_t = 512)]
     pub max_expanded_mib: u64,
-    /// MiB that parsing logs (uploads, stored logs read back) may hold at once over all
-    /// requests; a request that does not fit waits --memory-wait-s, then gets 503.
-    #[arg(long, env = "KROK_MEMORY_BUDGET_MIB", default_value_t = 1024)]
-    pub memory_budget_mib: u64,
-    #[arg(long, env = "KROK_MEMORY_WAIT_S", default_value_t = 10)]
-    pub memory_wait_s: u64,
-    /// MiB of parsed sessions kept in memory.
-    #[arg(long, env = "KROK_SESSION_CACHE_MIB", default_value_t = 256)]
-    pub session_cache_mib: usize,
-    /// MiB of computed tracks kept in memory.
-    #[arg(long, env = "KROK_TRACK_CACHE_MIB", default_value_t = 64)]
-    pub track_cache_mib: usize,
     /// Connections served at once (default: the open-file limit less 224); 32 more are let
     /// in for /healthz and /metrics only.
     #[arg(long, env = "KROK_MAX_CONNECTIONS")]
@@ -67,10 +54,6 @@ pub struct ServeArgs {
     /// Event streams open at once over all tenants; past it 503.
     #[arg(long, env = "KROK_MAX_EVENT_STREAMS", default_value_t = 512)]
     pub max_event_streams: usize,
-    /// Evaluation jobs run at once; tenants take turns, and a tenant gets a second worker
-    /// only when no other tenant is waiting.
-    #[arg(long, env = "KROK_EVALUATION_WORKERS", default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=64))]
-    pub evaluation_workers: u32,
     /// Runs (sessions × systems × strategies) one tenant may have queued or running; an
     /// evaluation past it is answered 429.
     #[arg(long, env = "KROK_MAX_QUEUED_RUNS", default_value_t = 20_000, value_parser = clap::value_parser!(i64).range(1..))]
@@ -94,35 +77,31 @@ pub fn run(a: &ServeArgs) -> Result<()> {
         println!("{}", krok_server::openapi().to_pretty_json().context("rendering the OpenAPI document")?);
         return Ok(());
     }
-    let config = krok_server::Config {
+    let mut config = krok_server::Config {
         addr: a.addr.clone(),
-        database_url: a.db.clone(),
         // Read from the environment only, so the key never shows in `ps`.
         admin_key: std::env::var("KROK_ADMIN_KEY").ok().filter(|k| !k.is_empty()),
         upload_limit: a.upload_limit_mib << 20,
         spool_dir: None,
         demo: a.demo,
         tile_url: a.tile_url.clone().filter(|u| !u.is_empty()),
-        max_session_span_s: a.max_session_span_hours * 3600.0,
         auth_fail_burst: a.auth_fail_burst,
         auth_fail_per_s: a.auth_fail_per_s,
         max_event_streams_per_tenant: a.max_event_streams_per_tenant,
         header_read_timeout: std::time::Duration::from_secs(a.header_read_timeout_s.max(1)),
         body_read_timeout: std::time::Duration::from_secs(a.body_read_timeout_s.max(1)),
         max_expanded: a.max_expanded_mib << 20,
-        memory_budget: a.memory_budget_mib.max(1) << 20,
-        memory_wait: std::time::Duration::from_secs(a.memory_wait_s),
-        session_cache_bytes: a.session_cache_mib << 20,
-        track_cache_bytes: a.track_cache_mib << 20,
         max_connections: a.max_connections,
         max_event_streams: a.max_event_streams,
         max_live_session_bytes: a.max_live_session_mib.max(1) << 20,
         max_session_steps: a.max_session_steps,
-        evaluation_workers: a.evaluation_workers as usize,
         max_queued_runs_per_tenant: a.max_queued_runs,
         metrics_key: a.metrics_key.clone().filter(|k| !k.is_empty()),
-        ..Default::default()
+        ..a.jobs.apply(krok_server::Config::default())
     };
+    if a.no_jobs {
+        config.evaluation_workers = 0;
+    }
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;
     rt.block_on(krok_server::serve(config))?;
     Ok(())

@@ -65,7 +65,8 @@ impl FromRequestParts<AppState> for Auth {
         let hash = hash_key(key);
         let now = crate::model::now_ms();
         let ip = client_ip(parts);
-        if let Some(g) = state.key_cache.get(&hash) {
+        let cached = state.key_cache.get(&hash).filter(|(_, at)| at.elapsed() < crate::state::KEY_CACHE_TTL);
+        if let Some((g, _)) = cached {
             if g.expired(now) {
                 state.auth_limiter.failed(ip);
                 return Err(ApiError::Unauthorized("the API key has expired".into()));
@@ -81,7 +82,7 @@ impl FromRequestParts<AppState> for Auth {
                     state.auth_limiter.failed(ip);
                     return Err(ApiError::Unauthorized("the API key has expired".into()));
                 }
-                state.key_cache.put(hash, grant.clone());
+                state.key_cache.put(hash, (grant.clone(), std::time::Instant::now()));
                 Ok(Auth(grant))
             }
             _ => {

@@ -210,12 +210,14 @@ pub async fn radio_map(state: &AppState, rec: &SessionRec) -> Result<Option<Radi
 pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -> Result<(Arc<Session>, Arc<TrackOutput>), ApiError> {
     let ses = session(state, rec).await?;
     let system = system.unwrap_or_else(|| default_system(&ses));
-    let key = (rec.id.clone(), rec.rev, system.to_string());
+    // The options (walker profile and calibration) are part of the key: another replica may
+    // have changed them, and its cache clearing does not reach this one.
+    let opts = track_options(state, rec, system).await?;
+    let key = (rec.id.clone(), rec.rev, format!("{system}:{:016x}", options_hash(&opts)));
     if let Some(t) = state.tracks.get(&key) {
         state.metrics.track_cache_hits.fetch_add(1, Relaxed);
         return Ok((ses, t));
     }
-    let opts = track_options(state, rec, system).await?;
     let s2 = ses.clone();
     let out = blocking(move || pipeline::track(&s2, &opts)).await?.map_err(track_error)?;
     state.metrics.tracks_computed.fetch_add(1, Relaxed);
@@ -229,6 +231,13 @@ pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -
         }
     }
     Ok((ses, out))
+}
+
+fn options_hash(opts: &TrackOptions) -> u64 {
+    use std::hash::{Hash, Hasher};
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    format!("{opts:?}").hash(&mut h);
+    h.finish()
 }
 
 /// The listing's summary of a session's track (and, where it has checkpoints, its errors).

@@ -1,11 +1,15 @@
-//! The background worker that runs batch evaluations. Jobs live in the database, so a
-//! restart loses nothing: a job a crash left `running` is queued again and rerun. A job
-//! cancelled while running stops at the next session boundary.
+//! The background workers that run batch evaluations. Jobs live in the database, so a
+//! restart loses nothing. A claimed job is leased to its worker, which renews the lease
+//! while the job runs; a job whose lease ran out (its process crashed or hung) is claimed
+//! again by any replica, so several servers (and `krok worker`s) can share one database.
+//! A job cancelled while running stops at the next session boundary; one whose claim was
+//! lost stops at once.
 
 use crate::compute;
 use crate::error::ApiError;
 use crate::model::EvaluationRec;
 use crate::state::AppState;
+use crate::store::ClaimedJob;
 use krok_engine::evaluation::{self, Run};
 use krok_engine::correct::Strategy;
 use krok_engine::{System, eval};
@@ -39,56 +43,131 @@ pub struct Skipped {
     pub reason: String,
 }
 
-/// Start the workers: requeue what a crash interrupted, then run up to `workers` jobs at once
-/// (the store's claim order keeps tenants fair).
-pub fn spawn_worker(state: AppState, workers: usize) {
-    tokio::spawn(async move {
-        match state.store.requeue_running_evaluations().await {
-            Ok(n) if n > 0 => tracing::info!(n, "evaluations interrupted by a restart queued again"),
-            Ok(_) => {}
-            Err(e) => tracing::warn!("requeueing evaluations: {e}"),
-        }
-        for _ in 0..workers.max(1) {
-            tokio::spawn(worker(state.clone()));
-        }
-    });
+/// The running workers of one process.
+pub struct Workers {
+    stop: tokio::sync::watch::Sender<bool>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
-async fn worker(state: AppState) {
-    loop {
-        match state.store.claim_evaluation().await {
-            Ok(Some(job)) => {
+impl Workers {
+    /// Stop claiming; a job running now is put back in the queue for the next claimer.
+    pub async fn stop(self) {
+        let _ = self.stop.send(true);
+        for t in self.tasks {
+            let _ = t.await;
+        }
+    }
+}
+
+/// This process's name in `claimed_by`: host, process id and a random part (a restarted
+/// process is another claimer).
+fn claimer_name() -> String {
+    let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "host".into());
+    format!("{host}:{}:{}", std::process::id(), hex::encode(rand::random::<[u8; 4]>()))
+}
+
+/// Start the workers: requeue what a crash left behind (only jobs whose lease ran out:
+/// other replicas' running jobs stay theirs), then run up to `workers` jobs at once (the
+/// store's claim order keeps tenants fair). `workers` 0: none.
+pub fn spawn_workers(state: AppState, workers: usize, lease: Duration) -> Workers {
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let mut tasks = Vec::new();
+    if workers > 0 {
+        let name = claimer_name();
+        tracing::info!(claimer = %name, workers, "evaluation workers");
+        let st = state.clone();
+        tasks.push(tokio::spawn(async move {
+            match st.store.requeue_expired_evaluations().await {
+                Ok(n) if n > 0 => tracing::info!(n, "evaluations whose worker is gone queued again"),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("requeueing evaluations: {e}"),
+            }
+        }));
+        for _ in 0..workers {
+            tasks.push(tokio::spawn(worker(state.clone(), name.clone(), lease, stopped.clone())));
+        }
+    }
+    Workers { stop, tasks }
+}
+
+async fn worker(state: AppState, name: String, lease: Duration, mut stop: tokio::sync::watch::Receiver<bool>) {
+    // A dropped sender (the workers' owner gone) stops them too.
+    while !*stop.borrow() && stop.has_changed().is_ok() {
+        match state.store.claim_evaluation(&name, lease).await {
+            Ok(Some(claim)) => {
                 // More may be queued: let an idle worker look too (one wake-up per post).
                 state.jobs.notify_one();
-                let id = job.id.clone();
-                let stored = match run(&state, &job).await {
-                    Ok(Some(json)) => state.store.finish_evaluation(&id, Ok(&json)).await,
-                    Ok(None) => {
-                        tracing::info!(%id, "evaluation cancelled while running");
-                        Ok(())
-                    }
-                    Err(reason) => state.store.finish_evaluation(&id, Err(&reason)).await,
-                };
-                if let Err(e) = stored {
-                    tracing::warn!(%id, "storing the evaluation's outcome: {e}");
-                }
+                run_claimed(&state, &claim, lease, &mut stop).await;
             }
             Ok(None) => {
+                // Other replicas queue jobs without waking this one: look again now and then.
                 tokio::select! {
                     _ = state.jobs.notified() => {}
                     _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+                    _ = stop.changed() => {}
                 }
             }
             Err(e) => {
                 tracing::warn!("claiming an evaluation: {e}");
-                tokio::time::sleep(Duration::from_secs(2)).await;
+                tokio::select! {
+                    _ = tokio::time::sleep(Duration::from_secs(2)) => {}
+                    _ = stop.changed() => {}
+                }
+            }
+        }
+    }
+}
+
+/// Run one claimed job, renewing its lease every third of it; the job stops when the claim
+/// is lost (cancelled or taken over) or the worker is told to stop (the job goes back to the
+/// queue).
+async fn run_claimed(state: &AppState, claim: &ClaimedJob, lease: Duration, stop: &mut tokio::sync::watch::Receiver<bool>) {
+    let id = &claim.job.id;
+    let renew = async {
+        let mut tick = tokio::time::interval(lease / 3);
+        tick.tick().await;
+        loop {
+            tick.tick().await;
+            match state.store.renew_evaluation_lease(id, claim.claim_seq, lease).await {
+                Ok(true) => {}
+                Ok(false) => return,
+                // The lease holds a while yet: try again at the next tick.
+                Err(e) => tracing::warn!(%id, "renewing the evaluation's lease: {e}"),
+            }
+        }
+    };
+    tokio::select! {
+        outcome = run(state, claim) => {
+            let ran = !matches!(outcome, Ok(None));
+            let stored = match outcome {
+                Ok(Some(json)) => state.store.finish_evaluation(id, claim.claim_seq, Ok(&json)).await,
+                Ok(None) => {
+                    tracing::info!(%id, "evaluation cancelled while running");
+                    Ok(())
+                }
+                Err(reason) => state.store.finish_evaluation(id, claim.claim_seq, Err(&reason)).await,
+            };
+            match stored {
+                Ok(()) if ran => {
+                    state.metrics.evaluations_finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                }
+                Ok(()) => {}
+                Err(e) => tracing::warn!(%id, "storing the evaluation's outcome: {e}"),
+            }
+        }
+        _ = renew => tracing::info!(%id, "evaluation no longer this worker's (cancelled or taken over)"),
+        _ = stop.changed() => {
+            match state.store.release_evaluation(id, claim.claim_seq).await {
+                Ok(_) => tracing::info!(%id, "evaluation put back in the queue at shutdown"),
+                Err(e) => tracing::warn!(%id, "releasing the evaluation at shutdown (its lease runs out instead): {e}"),
             }
         }
     }
 }
 
 /// The job's result JSON, `Ok(None)` when it was cancelled (checked between sessions).
-async fn run(state: &AppState, job: &EvaluationRec) -> Result<Option<String>, String> {
+async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, String> {
+    let job: &EvaluationRec = &claim.job;
     let req: EvaluationRequest = serde_json::from_str(&job.request_json).map_err(|e| format!("stored request is corrupt: {e}"))?;
     let mut runs = Vec::new();
     let mut skipped = Vec::new();
@@ -98,7 +177,7 @@ async fn run(state: &AppState, job: &EvaluationRec) -> Result<Option<String>, St
             Err(e) => skipped.push(Skipped { session_id: sid.clone(), reason: e.to_string() }),
         }
         let done = ((i + 1) * req.systems.len() * req.strategies.len()) as i64;
-        match state.store.evaluation_progress(&job.id, done).await {
+        match state.store.evaluation_progress(&job.id, claim.claim_seq, done).await {
             Ok(true) => {}
             Ok(false) => return Ok(None),
             Err(e) => tracing::warn!("evaluation progress: {e}"),

@@ -1,8 +1,9 @@
 //! Krok's REST server: tenants and API keys, walkers, sessions, log upload, live batches,
-//! push endpoints and tracks, over one SQLite database.
+//! push endpoints and tracks, over one SQLite database or a PostgreSQL database that several
+//! replicas share.
 //!
 //! [`app`] builds the router (for tests and embedding); [`start`] binds and runs it;
-//! [`serve`] runs until SIGINT/SIGTERM.
+//! [`serve`] runs until SIGINT/SIGTERM; [`start_worker`]/[`work`] run evaluation jobs only.
 
 pub mod auth;
 pub mod budget;
@@ -29,8 +30,7 @@ use state::Cache;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use store::sqlite::SqliteStore;
-use store::{Store, StoreError};
+use store::{Backend, Store, StoreError};
 
 /// Name of the tenant the first admin key belongs to.
 pub const ADMIN_TENANT: &str = "admin";
@@ -38,7 +38,8 @@ pub const ADMIN_TENANT: &str = "admin";
 #[derive(Debug, Clone)]
 pub struct Config {
     pub addr: String,
-    /// `sqlite://path/to/krok.db`.
+    /// `sqlite://path/to/krok.db` (the default) or `postgres://user@host/db` (several
+    /// replicas may share it).
     pub database_url: String,
     /// The admin key to accept (stored hashed on first sight); generated when none exists.
     pub admin_key: Option<String>,
@@ -85,8 +86,12 @@ pub struct Config {
     /// in proportion); a batch past either is refused with 422.
     pub max_live_session_bytes: i64,
     pub max_session_steps: i64,
-    /// Evaluation jobs run at once (at least 1).
+    /// Evaluation jobs this process runs at once; 0: none (another replica or `krok worker`
+    /// runs them).
     pub evaluation_workers: usize,
+    /// How long a claimed job stays this process's without a renewal; renewed every third of
+    /// it while the job runs. A crashed replica's job is taken over once it runs out.
+    pub evaluation_lease: std::time::Duration,
     /// Runs (sessions × systems × strategies) one tenant may have queued or running; a job
     /// past it is refused with 429.
     pub max_queued_runs_per_tenant: i64,
@@ -120,6 +125,7 @@ impl Default for Config {
             max_live_session_bytes: 256 << 20,
             max_session_steps: 1_000_000,
             evaluation_workers: 2,
+            evaluation_lease: std::time::Duration::from_secs(30),
             max_queued_runs_per_tenant: 20_000,
             metrics_key: None,
         }
@@ -150,7 +156,7 @@ pub struct Running {
     pub addr: SocketAddr,
     /// The admin key made at this start, if one was (it is shown only now).
     pub generated_admin_key: Option<String>,
-    pub store: Arc<SqliteStore>,
+    pub store: Arc<dyn Store>,
     /// What the handlers share (the demo seed computes its session's track with it).
     pub state: AppState,
     shutdown: tokio::sync::oneshot::Sender<()>,
@@ -170,7 +176,7 @@ impl Running {
 /// Make sure an admin key exists: the configured one, or a generated one (returned). A
 /// configured key retires every other bootstrap key (the previous `KROK_ADMIN_KEY` or the
 /// generated one); keys made through the API stay.
-async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Option<String>, StoreError> {
+async fn bootstrap(store: &dyn Store, admin_key: Option<&str>) -> Result<Option<String>, StoreError> {
     let tenant = match store.tenant_by_name(ADMIN_TENANT).await? {
         Some(t) => t,
         None => store.create_tenant(ADMIN_TENANT).await?,
@@ -203,16 +209,18 @@ async fn bootstrap(store: &SqliteStore, admin_key: Option<&str>) -> Result<Optio
     Ok(Some(k))
 }
 
-/// Open the database, migrate, bind and serve in the background.
-pub async fn start(config: Config) -> Result<Running, ServerError> {
+fn check(config: &Config) -> Result<(), ServerError> {
+    if Backend::of(&config.database_url).is_none() {
+        return Err(ServerError::Config("the database URL must start with sqlite:, postgres:// or postgresql://".into()));
+    }
     if !(config.max_session_span_s.is_finite() && config.max_session_span_s > 0.0) {
         return Err(ServerError::Config("the maximum session span must be a positive number of seconds".into()));
     }
     if config.header_read_timeout.is_zero() || config.body_read_timeout.is_zero() {
         return Err(ServerError::Config("the header and body read timeouts must be above zero".into()));
     }
-    if config.evaluation_workers == 0 {
-        return Err(ServerError::Config("at least one evaluation worker is needed".into()));
+    if config.evaluation_lease < std::time::Duration::from_secs(1) {
+        return Err(ServerError::Config("the evaluation lease must be at least a second".into()));
     }
     if config.max_queued_runs_per_tenant < 1 {
         return Err(ServerError::Config("the queued-runs limit must be at least 1".into()));
@@ -223,23 +231,22 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     if let Some(u) = &config.tile_url {
         dashboard::check_tile_url(u).map_err(ServerError::Config)?;
     }
-    let store = Arc::new(SqliteStore::open(&config.database_url).await?);
-    let generated_admin_key = bootstrap(&store, config.admin_key.as_deref()).await?;
-    // A kill -9 mid-upload leaves its spool file; nothing else can still be using it.
+    Ok(())
+}
+
+/// What the handlers and job workers share, over `store`; the sender ends the open event
+/// streams.
+fn state(config: &Config, store: Arc<dyn Store>) -> (AppState, tokio::sync::watch::Sender<bool>) {
     let spool_dir = config.spool_dir.clone().unwrap_or_else(std::env::temp_dir);
     let spool_prefix = spool_prefix(&config.database_url);
-    let stale = routes::logs::remove_stale_spool(&spool_dir, &spool_prefix);
-    if stale > 0 {
-        tracing::info!(files = stale, dir = %spool_dir.display(), "removed upload spool files left by a crash");
-    }
     let (closing_tx, closing) = tokio::sync::watch::channel(false);
     let state = AppState {
-        store: store.clone() as Arc<dyn Store>,
+        store,
         key_cache: Arc::new(Cache::new(10_000)),
         sessions: Arc::new(Cache::new(config.session_cache_bytes)),
         tracks: Arc::new(Cache::new(config.track_cache_bytes)),
         metrics: Arc::default(),
-        spool_dir: spool_dir.clone(),
+        spool_dir,
         spool_prefix: Arc::from(spool_prefix.as_str()),
         upload_limit: config.upload_limit,
         max_expanded: config.max_expanded,
@@ -258,7 +265,22 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
         tile_url: config.tile_url.as_deref().map(Arc::from),
         closing,
     };
-    jobs::spawn_worker(state.clone(), config.evaluation_workers);
+    (state, closing_tx)
+}
+
+/// Open the database, migrate, bind and serve in the background.
+pub async fn start(config: Config) -> Result<Running, ServerError> {
+    check(&config)?;
+    let store = store::open(&config.database_url).await?;
+    let generated_admin_key = bootstrap(store.as_ref(), config.admin_key.as_deref()).await?;
+    let (state, closing_tx) = state(&config, store.clone());
+    // A kill -9 mid-upload leaves its spool file; nothing else can still be using it (each
+    // replica of a shared database needs its own spool directory).
+    let stale = routes::logs::remove_stale_spool(&state.spool_dir, &state.spool_prefix);
+    if stale > 0 {
+        tracing::info!(files = stale, dir = %state.spool_dir.display(), "removed upload spool files left by a crash");
+    }
+    let workers = jobs::spawn_workers(state.clone(), config.evaluation_workers, config.evaluation_lease);
     let listener = conn::Listener(
         tokio::net::TcpListener::bind(&config.addr)
             .await
@@ -270,15 +292,54 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     let limits = conn::Limits::new(config.header_read_timeout, config.body_read_timeout, config.max_connections, state.metrics.connections_open.clone());
     tracing::info!(max_connections = limits.max, "connection limit");
     let task = tokio::spawn(async move {
-        conn::serve(listener, router, limits, async move {
+        let r = conn::serve(listener, router, limits, async move {
             let _ = rx.await;
             // End the open event streams, or graceful shutdown would wait for them.
             let _ = closing_tx.send(true);
         })
-        .await
+        .await;
+        workers.stop().await;
+        r
     });
     tracing::info!(%addr, "krok server listening");
     Ok(Running { addr, generated_admin_key, store, state, shutdown: tx, task })
+}
+
+/// A process running evaluation jobs only (`krok worker`).
+pub struct RunningWorker {
+    pub store: Arc<dyn Store>,
+    pub state: AppState,
+    workers: jobs::Workers,
+}
+
+impl RunningWorker {
+    /// Stop claiming; a job running now is left to its lease (another replica takes it over
+    /// once the lease runs out), then close the database.
+    pub async fn stop(self) {
+        self.workers.stop().await;
+        self.store.close().await;
+    }
+}
+
+/// Open the database and run `config.evaluation_workers` job workers (at least one), no
+/// HTTP listener.
+pub async fn start_worker(config: Config) -> Result<RunningWorker, ServerError> {
+    check(&config)?;
+    let store = store::open(&config.database_url).await?;
+    let (state, _closing) = state(&config, store.clone());
+    let workers = jobs::spawn_workers(state.clone(), config.evaluation_workers.max(1), config.evaluation_lease);
+    tracing::info!(workers = config.evaluation_workers.max(1), "krok worker running evaluation jobs");
+    Ok(RunningWorker { store, state, workers })
+}
+
+/// Run jobs until SIGINT or SIGTERM.
+pub async fn work(config: Config) -> Result<(), ServerError> {
+    let running = start_worker(config).await?;
+    println!("krok: worker running evaluation jobs");
+    shutdown_signal().await;
+    tracing::info!("shutting down");
+    running.stop().await;
+    Ok(())
 }
 
 /// Serve until SIGINT or SIGTERM, then shut down gracefully.

@@ -13,6 +13,8 @@ pub struct Metrics {
     pub upload_bytes: AtomicU64,
     pub tracks_computed: AtomicU64,
     pub track_cache_hits: AtomicU64,
+    /// Evaluation jobs this process ran to their end (done or failed).
+    pub evaluations_finished: AtomicU64,
     /// Connections open now (the accept loop counts them).
     pub connections_open: Arc<AtomicUsize>,
 }
@@ -43,6 +45,7 @@ impl Metrics {
             ("krok_upload_bytes_total", "Bytes of uploaded logs.", &self.upload_bytes),
             ("krok_tracks_computed_total", "Tracks computed by the engine.", &self.tracks_computed),
             ("krok_track_cache_hits_total", "Track requests served from the cache.", &self.track_cache_hits),
+            ("krok_evaluations_finished_total", "Evaluation jobs this process ran to their end (done or failed).", &self.evaluations_finished),
         ];
         for (name, help, c) in counters {
             let _ = writeln!(s, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Relaxed));

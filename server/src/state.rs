@@ -10,10 +10,15 @@ use std::hash::Hash;
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
+/// How long a key read from the database is trusted without reading it again.
+pub const KEY_CACHE_TTL: std::time::Duration = std::time::Duration::from_secs(5);
+
 #[derive(Clone)]
 pub struct AppState {
     pub store: Arc<dyn Store>,
-    pub key_cache: Arc<Cache<Vec<u8>, KeyGrant>>,
+    /// Grants by key hash, with when they were read: used for [`KEY_CACHE_TTL`] only, so a
+    /// key revoked through another replica stops working here within it.
+    pub key_cache: Arc<Cache<Vec<u8>, (KeyGrant, std::time::Instant)>>,
     /// Parsed sessions by (session id, rev): a new rev is new data, so entries never go stale.
     /// Bounded by bytes (`Config::session_cache_mib`).
     pub sessions: Arc<Cache<(String, i64), Arc<Session>>>,

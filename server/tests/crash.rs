@@ -1,56 +1,15 @@
 //! Crash safety: `krok serve` is killed with SIGKILL while phones stream batches; after a
-//! restart on the same database every batch that got a 200 is there and SQLite is intact.
+//! restart on the same database every batch that got a 200 is there (and SQLite's file is
+//! intact; on PostgreSQL the same test runs on its database).
 
 mod common;
 
 use common::ADMIN_KEY;
+use common::process::spawn_serve;
 use reqwest::Client;
 use serde_json::{Value, json};
-use std::io::{BufRead, BufReader};
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// The `krok` binary: $KROK_BIN, or target/<profile>/krok (built if missing).
-fn krok_bin() -> PathBuf {
-    if let Some(p) = std::env::var_os("KROK_BIN") {
-        return p.into();
-    }
-    // This test binary is target/<profile>/deps/crash-…; krok is two levels up.
-    let exe = std::env::current_exe().expect("test exe");
-    let dir = exe.parent().and_then(|d| d.parent()).expect("target dir").to_path_buf();
-    let bin = dir.join("krok");
-    let release = dir.file_name().is_some_and(|n| n == "release");
-    let mut cmd = Command::new(env!("CARGO"));
-    cmd.args(["build", "-q", "-p", "krok"]).current_dir(common::repo_root());
-    if release {
-        cmd.arg("--release");
-    }
-    assert!(cmd.status().expect("cargo build -p krok").success(), "building krok failed");
-    bin
-}
-
-fn spawn(db: &str) -> (Child, String) {
-    let mut child = Command::new(krok_bin())
-        .args(["serve", "--addr", "127.0.0.1:0", "--db", db])
-        .env("KROK_ADMIN_KEY", ADMIN_KEY)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("krok serve starts");
-    let out = child.stdout.take().expect("stdout");
-    let mut lines = BufReader::new(out).lines();
-    let addr = loop {
-        let line = lines.next().expect("krok serve printed its address").expect("utf-8");
-        if let Some(a) = line.strip_prefix("krok: listening on ") {
-            break a.trim().to_string();
-        }
-    };
-    // Keep draining stdout so the child never blocks on a full pipe.
-    std::thread::spawn(move || for _ in lines {});
-    (child, addr)
-}
 
 async fn ok(r: reqwest::Response) -> Value {
     let s = r.status();
@@ -62,8 +21,9 @@ async fn ok(r: reqwest::Response) -> Value {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn kill_9_loses_no_acknowledged_batch() {
     let dir = tempfile::tempdir().unwrap();
-    let db = format!("sqlite://{}", dir.path().join("krok.db").display());
-    let (mut child, base) = spawn(&db);
+    let db = common::database_url(dir.path());
+    let _db = common::DbGuard::new(dir.path());
+    let (mut child, base) = spawn_serve(&db, &[]);
     let http = Client::new();
 
     let t = ok(http.post(format!("{base}/v1/tenants")).bearer_auth(ADMIN_KEY).json(&json!({"name": "crash"})).send().await.unwrap()).await;
@@ -105,7 +65,7 @@ async fn kill_9_loses_no_acknowledged_batch() {
     let acked = acked.lock().unwrap().clone();
     assert!(acked.len() > 50, "only {} batches acknowledged before the kill", acked.len());
 
-    let (mut child, base) = spawn(&db);
+    let (mut child, base) = spawn_serve(&db, &[]);
     for (sid, seq) in &acked {
         let body = json!({"seq": seq});
         let r = ok(http.post(format!("{base}/v1/sessions/{sid}/batches")).bearer_auth(&key).json(&body).send().await.unwrap()).await;
@@ -117,9 +77,11 @@ async fn kill_9_loses_no_acknowledged_batch() {
         // Two steps per batch; a batch stored but whose 200 was lost in the kill counts too.
         assert!(s["steps_total"].as_i64().unwrap() >= 2 * n, "{s}");
     }
-    let store = krok_server::store::sqlite::SqliteStore::open(&db).await.unwrap();
-    assert_eq!(store.integrity_check().await.unwrap(), "ok");
-    store.close().await;
+    if !common::on_postgres() {
+        let store = krok_server::store::sqlite::SqliteStore::open(&db).await.unwrap();
+        assert_eq!(store.integrity_check().await.unwrap(), "ok");
+        krok_server::store::Store::close(&store).await;
+    }
     child.kill().unwrap();
     child.wait().unwrap();
     eprintln!("{} acknowledged batches survived kill -9", acked.len());

@@ -80,21 +80,20 @@ async fn evaluations_are_tenant_scoped_and_validated() {
 #[tokio::test]
 async fn a_job_interrupted_by_a_crash_runs_after_restart() {
     krok_testdata::data_or_skip!();
-    use krok_server::store::Store;
     let mut srv = TestServer::start().await;
     let key = srv.tenant("crash").await;
     let a = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
-    // Stop the server, then leave a job `running` in its database, as a server killed in the
-    // middle of the job would.
+    // Stop the server, then leave a job `running` in its database with its lease run out,
+    // as a server killed in the middle of the job would.
     srv.running.take().unwrap().stop().await.unwrap();
-    let url = format!("sqlite://{}", srv.dir.path().join("krok.db").display());
-    let store = krok_server::store::sqlite::SqliteStore::open(&url).await.unwrap();
+    let store = krok_server::store::open(&common::database_url(srv.dir.path())).await.unwrap();
     let tenant = store.tenant_by_name("crash").await.unwrap().unwrap();
     let req = json!({"sessions": [a], "strategies": ["pdr"], "systems": ["b"]}).to_string();
     let rec = store.create_evaluation(&tenant.id, &req, 1).await.unwrap();
-    let claimed = store.claim_evaluation().await.unwrap().unwrap();
-    assert_eq!((claimed.id.as_str(), claimed.status.as_str()), (rec.id.as_str(), "running"));
+    let claimed = store.claim_evaluation("killed", std::time::Duration::from_millis(1)).await.unwrap().unwrap();
+    assert_eq!((claimed.job.id.as_str(), claimed.job.status.as_str()), (rec.id.as_str(), "running"));
     store.close().await;
+    tokio::time::sleep(std::time::Duration::from_millis(5)).await;
     let srv = TestServer::start_in(srv.dir).await;
     let v = srv.evaluation_finished(&key, &rec.id).await;
     assert_eq!(v["status"], "done", "{v}");

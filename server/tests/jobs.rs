@@ -3,8 +3,8 @@
 
 mod common;
 use common::{ADMIN_KEY, TestServer, ok_json, problem};
-use krok_server::store::sqlite::SqliteStore;
-use krok_server::store::{Store, StoreError};
+use krok_server::store::{ClaimedJob, Store, StoreError};
+use std::sync::Arc;
 use reqwest::Method;
 use serde_json::{Value, json};
 use std::time::Duration;
@@ -34,13 +34,36 @@ fn big_job(sid: &str) -> Value {
     json!({"sessions": vec![sid; 500], "strategies": ["pdr", "checkpoints", "fused", "fused+checkpoints"], "systems": ["a", "b"]})
 }
 
-async fn open_store(dir: &std::path::Path) -> SqliteStore {
-    SqliteStore::open(&format!("sqlite://{}", dir.join("krok.db").display())).await.unwrap()
+async fn open_store(dir: &std::path::Path) -> Arc<dyn Store> {
+    krok_server::store::open(&common::database_url(dir)).await.unwrap()
+}
+
+const LEASE: Duration = Duration::from_secs(30);
+
+/// The claim numbers of `ids`, read from the database (claims are numbered in order).
+async fn claim_seqs(dir: &std::path::Path, ids: &[&String]) -> Vec<i64> {
+    let url = common::database_url(dir);
+    let mut order = Vec::new();
+    if common::on_postgres() {
+        let pool = sqlx::PgPool::connect(&url).await.unwrap();
+        for id in ids {
+            order.push(sqlx::query_scalar::<_, i64>("SELECT claim_seq FROM evaluations WHERE id = $1").bind(id).fetch_one(&pool).await.unwrap());
+        }
+        pool.close().await;
+    } else {
+        let pool = sqlx::SqlitePool::connect(&url).await.unwrap();
+        for id in ids {
+            order.push(sqlx::query_scalar::<_, i64>("SELECT claim_seq FROM evaluations WHERE id = ?").bind(id).fetch_one(&pool).await.unwrap());
+        }
+        pool.close().await;
+    }
+    order
 }
 
 #[tokio::test]
 async fn claims_take_turns_between_tenants() {
     let dir = tempfile::tempdir().unwrap();
+    let _db = common::DbGuard::new(dir.path());
     let store = open_store(dir.path()).await;
     let [a, b, c] = [store.create_tenant("a").await.unwrap(), store.create_tenant("b").await.unwrap(), store.create_tenant("c").await.unwrap()];
     let job = |t: &str, n: i64| {
@@ -48,7 +71,19 @@ async fn claims_take_turns_between_tenants() {
         let store = &store;
         async move { store.create_evaluation(&t, "{}", n).await.unwrap().id }
     };
-    let claim = || async { store.claim_evaluation().await.unwrap().map(|r| r.id) };
+    let claims = std::sync::Mutex::new(std::collections::HashMap::<String, i64>::new());
+    let claim = || async {
+        store.claim_evaluation("test", LEASE).await.unwrap().map(|c: ClaimedJob| {
+            claims.lock().unwrap().insert(c.job.id.clone(), c.claim_seq);
+            c.job.id
+        })
+    };
+    let seq = |id: &str| claims.lock().unwrap()[id];
+    let finish = |id: String| {
+        let store = &store;
+        let s = seq(&id);
+        async move { store.finish_evaluation(&id, s, Ok("{}")).await.unwrap() }
+    };
     // Tenant a queues three jobs before b and c queue one each.
     let a1 = job(&a.id, 8000).await;
     let a2 = job(&a.id, 8000).await;
@@ -64,38 +99,63 @@ async fn claims_take_turns_between_tenants() {
     assert_eq!(claim().await, Some(a2.clone()));
     // A tenant without a running job goes before one with two.
     let b2 = job(&b.id, 1).await;
-    store.finish_evaluation(&b1, Ok("{}")).await.unwrap();
+    finish(b1.clone()).await;
     assert_eq!(claim().await, Some(b2.clone()));
     assert_eq!(claim().await, Some(a3.clone()));
     assert_eq!(claim().await, None);
     for id in [&a1, &a2, &a3, &b2, &c1] {
-        store.finish_evaluation(id, Ok("{}")).await.unwrap();
+        finish(id.clone()).await;
     }
     // Among idle tenants the one served least recently goes first, even with a younger job.
     let b3 = job(&b.id, 1).await;
     let c2 = job(&c.id, 1).await;
     assert_eq!(claim().await, Some(c2.clone()));
     assert_eq!(claim().await, Some(b3.clone()));
-    store.finish_evaluation(&b3, Ok("{}")).await.unwrap();
+    finish(b3.clone()).await;
     // Cancelled: a queued job is never claimed, a running one keeps `cancelled` through its
     // worker's progress and finish; a finished job cannot be cancelled; tenants are apart.
     let q = job(&a.id, 5).await;
     assert_eq!(store.cancel_evaluation(&a.id, &q).await.unwrap().status, "cancelled");
-    assert!(store.evaluation_progress(&c2, 1).await.unwrap(), "a running job is wanted");
+    assert!(store.evaluation_progress(&c2, seq(&c2), 1).await.unwrap(), "a running job is wanted");
     assert_eq!(store.cancel_evaluation(&c.id, &c2).await.unwrap().status, "cancelled");
-    assert!(!store.evaluation_progress(&c2, 1).await.unwrap(), "a cancelled job is no longer wanted");
-    store.finish_evaluation(&c2, Ok("{}")).await.unwrap();
+    assert!(!store.evaluation_progress(&c2, seq(&c2), 1).await.unwrap(), "a cancelled job is no longer wanted");
+    assert!(!store.renew_evaluation_lease(&c2, seq(&c2), LEASE).await.unwrap(), "nor is its lease renewed");
+    finish(c2.clone()).await;
     assert_eq!(store.get_evaluation(&c.id, &c2).await.unwrap().status, "cancelled");
     assert_eq!(claim().await, None);
     assert!(matches!(store.cancel_evaluation(&b.id, &b3).await, Err(StoreError::Conflict(_))));
     assert!(matches!(store.cancel_evaluation(&b.id, &q).await, Err(StoreError::NotFound(_))));
     assert_eq!(store.queued_runs(&a.id).await.unwrap(), 0);
-    // A crash's running jobs are queued again; cancelled ones stay cancelled.
+    // A job another worker holds under a live lease stays its own at a (re)start; one whose
+    // lease ran out (its worker crashed) is queued again; cancelled ones stay cancelled.
     let r = job(&a.id, 1).await;
     assert_eq!(claim().await, Some(r.clone()));
-    assert_eq!(store.requeue_running_evaluations().await.unwrap(), 1);
+    assert!(store.renew_evaluation_lease(&r, seq(&r), LEASE).await.unwrap());
+    assert_eq!(store.requeue_expired_evaluations().await.unwrap(), 0);
+    assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "running");
+    assert!(store.renew_evaluation_lease(&r, seq(&r), Duration::from_millis(1)).await.unwrap());
+    tokio::time::sleep(Duration::from_millis(10)).await;
+    assert_eq!(store.requeue_expired_evaluations().await.unwrap(), 1);
     assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "queued");
     assert_eq!(store.get_evaluation(&a.id, &q).await.unwrap().status, "cancelled");
+    // Taken over: a claim whose lease ran out is claimable again (no restart needed), and
+    // the old claim can no longer write progress, renew, or finish the job.
+    let old = store.claim_evaluation("crashed", Duration::from_millis(1)).await.unwrap().unwrap();
+    assert_eq!(old.job.id, r);
+    tokio::time::sleep(Duration::from_millis(10)).await;
+    let new = store.claim_evaluation("alive", LEASE).await.unwrap().unwrap();
+    assert_eq!(new.job.id, r);
+    assert!(new.claim_seq > old.claim_seq);
+    assert!(!store.evaluation_progress(&r, old.claim_seq, 1).await.unwrap());
+    assert!(!store.renew_evaluation_lease(&r, old.claim_seq, LEASE).await.unwrap());
+    store.finish_evaluation(&r, old.claim_seq, Err("the old claim")).await.unwrap();
+    assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "running");
+    // A worker shutting down puts its job back at once.
+    assert!(store.release_evaluation(&r, new.claim_seq).await.unwrap());
+    assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "queued");
+    let again = store.claim_evaluation("alive", LEASE).await.unwrap().unwrap();
+    store.finish_evaluation(&r, again.claim_seq, Ok("{}")).await.unwrap();
+    assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "done");
     store.close().await;
 }
 
@@ -131,11 +191,7 @@ async fn a_small_job_does_not_wait_behind_a_big_tenant() {
     // for polling to tell).
     let mut srv = srv;
     srv.running.take().unwrap().stop().await.unwrap();
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", srv.dir.path().join("krok.db").display())).await.unwrap();
-    let mut order = Vec::new();
-    for id in [&a1, &a2, &b1] {
-        order.push(sqlx::query_scalar::<_, i64>("SELECT claim_seq FROM evaluations WHERE id = ?").bind(id).fetch_one(&pool).await.unwrap());
-    }
+    let order = claim_seqs(srv.dir.path(), &[&a1, &a2, &b1]).await;
     assert!(order[0] < order[2] && order[2] < order[1], "claims a1, a2, b1 in the order {order:?}");
 }
 

@@ -149,7 +149,7 @@ async fn failed_authentications_are_rate_limited_per_address() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = Config { auth_fail_burst: 5, auth_fail_per_s: 0.5, ..config(dir.path()) };
     let running = krok_server::start(cfg).await.unwrap();
-    let srv = TestServer { base: format!("http://{}", running.addr), running: Some(running), dir, http: reqwest::Client::new() };
+    let srv = TestServer::over(running, dir);
     let key = srv.tenant("limited").await;
     // Used once, so it is known (cached) before the guessing starts.
     assert_eq!(status(&srv, Method::GET, "/v1/walkers", &key).await, 200);

@@ -14,7 +14,7 @@ use std::time::{Duration, Instant};
 
 async fn start(c: Config, dir: tempfile::TempDir) -> TestServer {
     let running = krok_server::start(c).await.unwrap();
-    TestServer { base: format!("http://{}", running.addr), running: Some(running), dir, http: reqwest::Client::new() }
+    TestServer::over(running, dir)
 }
 
 fn gz(data: &[u8]) -> Vec<u8> {

@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 async fn event_streams_are_capped_per_tenant() {
     let dir = tempfile::tempdir().unwrap();
     let running = krok_server::start(Config { max_event_streams_per_tenant: 2, ..config(dir.path()) }).await.unwrap();
-    let srv = TestServer { base: format!("http://{}", running.addr), running: Some(running), dir, http: reqwest::Client::new() };
+    let srv = TestServer::over(running, dir);
     let a = srv.tenant("streams-a").await;
     let b = srv.tenant("streams-b").await;
     let sa = srv.session(&a, json!({"device": "d"})).await;

@@ -225,7 +225,9 @@ async fn read_spool(s: Spooled) -> Result<Vec<u8>, ApiError> {
 async fn spool(st: &AppState, body: Body) -> Result<Spooled, ApiError> {
     // Named so the next start can tell (and remove) what a crash left behind.
     let tmp = tempfile::Builder::new()
-        .prefix(&*st.spool_prefix)
+        // The process id after the database's prefix: replicas sharing the directory leave
+        // each other's files alone at start (see `remove_stale_spool`).
+        .prefix(&format!("{}{}-", st.spool_prefix, std::process::id()))
         .tempfile_in(&st.spool_dir)
         .map_err(|e| ApiError::Internal(format!("spool file: {e}")))?;
     let mut file = tokio::fs::File::from_std(tmp.reopen().map_err(|e| ApiError::Internal(e.to_string()))?);
@@ -336,17 +338,39 @@ pub fn content_disposition(name: &str) -> String {
 }
 
 /// Remove the spool files a crash left (a killed upload's partial body) from `dir`; how
-/// many went. Only files with this database's `prefix` are touched.
+/// many went. Only files with this database's `prefix` are touched, and of those only the
+/// ones whose process is gone: another replica on the same database and directory may be
+/// spooling uploads right now.
 pub fn remove_stale_spool(dir: &std::path::Path, prefix: &str) -> usize {
     let Ok(entries) = std::fs::read_dir(dir) else { return 0 };
     let mut n = 0;
     for e in entries.flatten() {
-        let ours = e.file_name().to_str().is_some_and(|f| f.starts_with(prefix));
-        if ours && e.file_type().is_ok_and(|t| t.is_file()) && std::fs::remove_file(e.path()).is_ok() {
+        let name = e.file_name();
+        let Some(rest) = name.to_str().and_then(|f| f.strip_prefix(prefix)) else { continue };
+        let owner: Option<u32> = rest.split_once('-').and_then(|(pid, _)| pid.parse().ok());
+        if owner.is_some_and(process_alive) {
+            continue;
+        }
+        if e.file_type().is_ok_and(|t| t.is_file()) && std::fs::remove_file(e.path()).is_ok() {
             n += 1;
         }
     }
     n
+}
+
+/// Whether process `pid` exists (this one included).
+fn process_alive(pid: u32) -> bool {
+    if pid == std::process::id() {
+        return true;
+    }
+    let Ok(pid) = libc::pid_t::try_from(pid) else { return false };
+    if pid <= 0 {
+        return false;
+    }
+    // Signal 0 checks only; EPERM: it exists under another user.
+    // SAFETY: kill with signal 0 sends nothing and touches no memory.
+    let r = unsafe { libc::kill(pid, 0) };
+    r == 0 || std::io::Error::last_os_error().raw_os_error() == Some(libc::EPERM)
 }
 
 #[cfg(test)]

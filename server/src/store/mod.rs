@@ -1,10 +1,15 @@
-//! Storage behind a small trait; [`sqlite::SqliteStore`] is the one implementation.
+//! Storage behind a small trait: [`sqlite::SqliteStore`] (one machine, the default) or
+//! [`postgres::PgStore`] (several replicas on one database); [`open`] picks by URL.
 
 mod floor_plans;
+pub mod postgres;
+mod postgres_jobs;
 pub mod sqlite;
 
 use crate::model::*;
 use async_trait::async_trait;
+use std::sync::Arc;
+use std::time::Duration;
 
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
@@ -13,7 +18,11 @@ pub enum StoreError {
     #[error("{0}")]
     Conflict(String),
     #[error("database: {0}")]
-    Db(#[from] sqlx::Error),
+    Db(sqlx::Error),
+    /// Text the database cannot hold (PostgreSQL refuses U+0000 in text): bad input, not a
+    /// server fault.
+    #[error("{0}")]
+    Unstorable(String),
     #[error("migrations: {0}")]
     Migrate(#[from] sqlx::migrate::MigrateError),
     /// A batch would stretch its session over the longest span allowed; the session's
@@ -23,6 +32,57 @@ pub enum StoreError {
     /// A live session would hold more batch bytes or steps than [`BatchLimits`] allow.
     #[error("the batch would make the session hold {have} {what}, more than the {max} allowed; start a new session")]
     SessionFull { what: &'static str, have: i64, max: i64 },
+}
+
+impl From<sqlx::Error> for StoreError {
+    fn from(e: sqlx::Error) -> Self {
+        // 22021 character_not_in_repertoire, 22P05 untranslatable_character: what PostgreSQL
+        // answers for a NUL character in a text value.
+        if let sqlx::Error::Database(d) = &e {
+            if matches!(d.code().as_deref(), Some("22021" | "22P05")) {
+                return StoreError::Unstorable("text with a NUL character (U+0000) cannot be stored".into());
+            }
+        }
+        StoreError::Db(e)
+    }
+}
+
+/// Which backend a database URL names.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Backend {
+    Sqlite,
+    Postgres,
+}
+
+impl Backend {
+    /// `sqlite:…` or `postgres://…`/`postgresql://…`; anything else is not a database URL.
+    pub fn of(url: &str) -> Option<Backend> {
+        let scheme = url.split_once(':')?.0.to_ascii_lowercase();
+        match scheme.as_str() {
+            "sqlite" => Some(Backend::Sqlite),
+            "postgres" | "postgresql" => Some(Backend::Postgres),
+            _ => None,
+        }
+    }
+}
+
+/// Open (and migrate) the database at `url` with the backend its scheme names.
+pub async fn open(url: &str) -> Result<Arc<dyn Store>> {
+    match Backend::of(url) {
+        Some(Backend::Sqlite) => Ok(Arc::new(sqlite::SqliteStore::open(url).await?)),
+        Some(Backend::Postgres) => Ok(Arc::new(postgres::PgStore::open(url).await?)),
+        None => Err(StoreError::Db(sqlx::Error::Configuration(
+            format!("unsupported database URL scheme `{}`: use sqlite://path or postgres://user@host/db", url.split_once(':').map_or("", |(s, _)| s)).into(),
+        ))),
+    }
+}
+
+/// A running job as its worker holds it: `claim_seq` is this claim's own number, so a
+/// worker whose lease ran out (and whose job another replica took over) can no longer write.
+#[derive(Debug, Clone)]
+pub struct ClaimedJob {
+    pub job: EvaluationRec,
+    pub claim_seq: i64,
 }
 
 /// What one live session may grow to.
@@ -102,22 +162,34 @@ pub trait Store: Send + Sync + 'static {
     async fn create_evaluation(&self, tenant_id: &str, request_json: &str, total: i64) -> Result<EvaluationRec>;
     async fn get_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec>;
     async fn list_evaluations(&self, tenant_id: &str) -> Result<Vec<EvaluationRec>>;
-    /// The next queued job, now marked running: the oldest job of the tenant with the fewest
-    /// running jobs, least recently served first, so one tenant's big queue does not hold
-    /// another's small job (a tenant gets a second worker only when no other tenant waits).
-    async fn claim_evaluation(&self) -> Result<Option<EvaluationRec>>;
-    /// Record a running job's progress; `Ok(false)`: it is no longer running (cancelled).
-    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<bool>;
-    /// `Ok(result)` → done, `Err(reason)` → failed; a job no longer running (cancelled) stays.
-    async fn finish_evaluation(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()>;
+    /// The next queued job, now running for `worker` until `lease` from now: the oldest job
+    /// of the tenant with the fewest running jobs, least recently served first, so one
+    /// tenant's big queue does not hold another's small job (a tenant gets a second worker
+    /// only when no other tenant waits). A running job whose lease ran out (its replica died)
+    /// is queued again first, so it is claimable like any other.
+    async fn claim_evaluation(&self, worker: &str, lease: Duration) -> Result<Option<ClaimedJob>>;
+    /// Extend a claim's lease to `lease` from now; `Ok(false)`: the claim is no longer the
+    /// job's (cancelled, finished, or taken over after the lease ran out).
+    async fn renew_evaluation_lease(&self, id: &str, claim_seq: i64, lease: Duration) -> Result<bool>;
+    /// Record a running job's progress; `Ok(false)`: the claim is no longer the job's.
+    async fn evaluation_progress(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool>;
+    /// `Ok(result)` → done, `Err(reason)` → failed; a job no longer held by this claim
+    /// (cancelled, taken over) stays as it is.
+    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()>;
     /// Mark a queued or running job cancelled; a finished one is [`StoreError::Conflict`].
     async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec>;
     /// Runs (whole totals) of the tenant's queued and running jobs.
     async fn queued_runs(&self, tenant_id: &str) -> Result<i64>;
-    /// Jobs a crash left running go back to the queue.
-    async fn requeue_running_evaluations(&self) -> Result<u64>;
+    /// Put a running job of this claim back in the queue (its worker is shutting down).
+    async fn release_evaluation(&self, id: &str, claim_seq: i64) -> Result<bool>;
+    /// Running jobs whose lease ran out (their replica crashed or hung) go back to the queue;
+    /// jobs other replicas hold stay.
+    async fn requeue_expired_evaluations(&self) -> Result<u64>;
 
     /// A site's radio map (engine `RadioMap` JSON), replacing any earlier one.
     async fn put_radio_map(&self, tenant_id: &str, site: &str, json: &str, fingerprints: i64) -> Result<()>;
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>>;
+
+    /// Close the connections (waits for the ones in use).
+    async fn close(&self);
 }

@@ -1,13 +1,17 @@
 //! SQLite storage: WAL, a busy timeout, and a single writer connection so concurrent
 //! writers queue in the pool instead of failing with SQLITE_BUSY.
 
-use super::{BatchLimits, Result, Store, StoreError};
+use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
 use sqlx::Row;
 use std::str::FromStr;
 use std::time::Duration;
+
+fn ms(d: Duration) -> i64 {
+    i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
+}
 
 pub struct SqliteStore {
     /// One connection: every write goes through it, in order.
@@ -42,7 +46,7 @@ impl SqliteStore {
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
         let writer = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
-        sqlx::migrate!("../migrations").run(&writer).await?;
+        sqlx::migrate!("../migrations/sqlite").run(&writer).await?;
         let readers = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
         Ok(SqliteStore { writer, readers })
     }
@@ -51,10 +55,6 @@ impl SqliteStore {
         Ok(sqlx::query("PRAGMA integrity_check").fetch_one(&self.readers).await?.try_get::<String, _>(0)?)
     }
 
-    pub async fn close(&self) {
-        self.writer.close().await;
-        self.readers.close().await;
-    }
 }
 
 fn is_unique_violation(e: &sqlx::Error) -> bool {
@@ -659,14 +659,23 @@ impl Store for SqliteStore {
     async fn list_evaluations(&self, tenant_id: &str) -> Result<Vec<EvaluationRec>> {
         self.list_evaluations_impl(tenant_id).await
     }
-    async fn claim_evaluation(&self) -> Result<Option<EvaluationRec>> {
-        self.claim_evaluation_impl().await
+    async fn claim_evaluation(&self, worker: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
+        self.claim_evaluation_impl(worker, lease).await
     }
-    async fn evaluation_progress(&self, id: &str, done: i64) -> Result<bool> {
-        self.evaluation_progress_impl(id, done).await
+    async fn renew_evaluation_lease(&self, id: &str, claim_seq: i64, lease: Duration) -> Result<bool> {
+        let r = sqlx::query("UPDATE evaluations SET lease_until_ms = ? WHERE id = ? AND claim_seq = ? AND status = 'running'")
+            .bind(now_ms().saturating_add(ms(lease)))
+            .bind(id)
+            .bind(claim_seq)
+            .execute(&self.writer)
+            .await?;
+        Ok(r.rows_affected() > 0)
     }
-    async fn finish_evaluation(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()> {
-        self.finish_evaluation_impl(id, outcome).await
+    async fn evaluation_progress(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool> {
+        self.evaluation_progress_impl(id, claim_seq, done).await
+    }
+    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
+        self.finish_evaluation_impl(id, claim_seq, outcome).await
     }
     async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
         self.cancel_evaluation_impl(tenant_id, id).await
@@ -674,8 +683,20 @@ impl Store for SqliteStore {
     async fn queued_runs(&self, tenant_id: &str) -> Result<i64> {
         self.queued_runs_impl(tenant_id).await
     }
-    async fn requeue_running_evaluations(&self) -> Result<u64> {
-        self.requeue_running_evaluations_impl().await
+    async fn release_evaluation(&self, id: &str, claim_seq: i64) -> Result<bool> {
+        let r = sqlx::query(
+            "UPDATE evaluations SET status = 'queued', done = 0, updated_ms = ?, claimed_by = NULL, lease_until_ms = NULL \
+             WHERE id = ? AND claim_seq = ? AND status = 'running'",
+        )
+        .bind(now_ms())
+        .bind(id)
+        .bind(claim_seq)
+        .execute(&self.writer)
+        .await?;
+        Ok(r.rows_affected() > 0)
+    }
+    async fn requeue_expired_evaluations(&self) -> Result<u64> {
+        self.requeue_expired_evaluations_impl().await
     }
     async fn put_radio_map(&self, tenant_id: &str, site: &str, json: &str, fingerprints: i64) -> Result<()> {
         sqlx::query(
@@ -694,6 +715,10 @@ impl Store for SqliteStore {
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>> {
         let row = sqlx::query("SELECT json FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
         Ok(row.map(|r| r.try_get("json")).transpose()?)
+    }
+    async fn close(&self) {
+        self.writer.close().await;
+        self.readers.close().await;
     }
 }
 
@@ -752,9 +777,11 @@ impl SqliteStore {
         rows.iter().map(evaluation_row).collect()
     }
 
-    pub(super) async fn claim_evaluation_impl(&self) -> Result<Option<EvaluationRec>> {
+    pub(super) async fn claim_evaluation_impl(&self, worker: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
         // One writer connection: select-then-update cannot race another claimer.
         let mut tx = self.writer.begin().await?;
+        let now = now_ms();
+        sqlx::query(REQUEUE_EXPIRED).bind(now).bind(now).execute(&mut *tx).await?;
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(
             "SELECT {EVAL_COLS} FROM evaluations e WHERE e.status = 'queued' \
                AND e.rowid = (SELECT q.rowid FROM evaluations q WHERE q.tenant_id = e.tenant_id AND q.status = 'queued' \
@@ -771,32 +798,47 @@ impl SqliteStore {
             return Ok(None);
         };
         let mut rec = evaluation_row(&row)?;
-        sqlx::query("UPDATE evaluations SET status = 'running', updated_ms = ?, claim_seq = (SELECT COALESCE(MAX(claim_seq), 0) + 1 FROM evaluations) WHERE id = ?")
-            .bind(now_ms())
-            .bind(&rec.id)
-            .execute(&mut *tx)
-            .await?;
+        let claim_seq: i64 = sqlx::query(
+            "UPDATE evaluations SET status = 'running', updated_ms = ?, claimed_by = ?, lease_until_ms = ?, \
+             claim_seq = (SELECT COALESCE(MAX(claim_seq), 0) + 1 FROM evaluations) WHERE id = ? RETURNING claim_seq",
+        )
+        .bind(now)
+        .bind(worker)
+        .bind(now.saturating_add(ms(lease)))
+        .bind(&rec.id)
+        .fetch_one(&mut *tx)
+        .await?
+        .try_get(0)?;
         tx.commit().await?;
         rec.status = "running".into();
-        Ok(Some(rec))
+        Ok(Some(ClaimedJob { job: rec, claim_seq }))
     }
 
-    pub(super) async fn evaluation_progress_impl(&self, id: &str, done: i64) -> Result<bool> {
-        let r = sqlx::query("UPDATE evaluations SET done = ?, updated_ms = ? WHERE id = ? AND status = 'running'")
+    pub(super) async fn evaluation_progress_impl(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool> {
+        let r = sqlx::query("UPDATE evaluations SET done = ?, updated_ms = ? WHERE id = ? AND claim_seq = ? AND status = 'running'")
             .bind(done)
             .bind(now_ms())
             .bind(id)
+            .bind(claim_seq)
             .execute(&self.writer)
             .await?;
         Ok(r.rows_affected() > 0)
     }
 
-    pub(super) async fn finish_evaluation_impl(&self, id: &str, outcome: std::result::Result<&str, &str>) -> Result<()> {
+    pub(super) async fn finish_evaluation_impl(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
         let q = match outcome {
-            Ok(result) => sqlx::query("UPDATE evaluations SET status = 'done', done = total, result_json = ?, updated_ms = ? WHERE id = ? AND status = 'running'").bind(result),
-            Err(reason) => sqlx::query("UPDATE evaluations SET status = 'failed', error = ?, updated_ms = ? WHERE id = ? AND status = 'running'").bind(reason),
+            Ok(result) => sqlx::query(
+                "UPDATE evaluations SET status = 'done', done = total, result_json = ?, updated_ms = ?, lease_until_ms = NULL \
+                 WHERE id = ? AND claim_seq = ? AND status = 'running'",
+            )
+            .bind(result),
+            Err(reason) => sqlx::query(
+                "UPDATE evaluations SET status = 'failed', error = ?, updated_ms = ?, lease_until_ms = NULL \
+                 WHERE id = ? AND claim_seq = ? AND status = 'running'",
+            )
+            .bind(reason),
         };
-        q.bind(now_ms()).bind(id).execute(&self.writer).await?;
+        q.bind(now_ms()).bind(id).bind(claim_seq).execute(&self.writer).await?;
         Ok(())
     }
 
@@ -824,8 +866,14 @@ impl SqliteStore {
         Ok(row.try_get("n")?)
     }
 
-    pub(super) async fn requeue_running_evaluations_impl(&self) -> Result<u64> {
-        let r = sqlx::query("UPDATE evaluations SET status = 'queued', done = 0, updated_ms = ? WHERE status = 'running'").bind(now_ms()).execute(&self.writer).await?;
+    pub(super) async fn requeue_expired_evaluations_impl(&self) -> Result<u64> {
+        let now = now_ms();
+        let r = sqlx::query(REQUEUE_EXPIRED).bind(now).bind(now).execute(&self.writer).await?;
         Ok(r.rows_affected())
     }
 }
+
+/// Running jobs whose lease ran out (or that have none: claimed before leases) back to the
+/// queue; binds: now, now.
+const REQUEUE_EXPIRED: &str = "UPDATE evaluations SET status = 'queued', done = 0, updated_ms = ?, claimed_by = NULL, lease_until_ms = NULL \
+     WHERE status = 'running' AND (lease_until_ms IS NULL OR lease_until_ms < ?)";

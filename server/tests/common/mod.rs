@@ -1,5 +1,14 @@
 //! Test support: a real server on 127.0.0.1:0 over a temporary database, and a client.
+//! The database is SQLite in the test's temp dir, or, with `KROK_TEST_POSTGRES` set to a
+//! PostgreSQL URL (a role that may create databases), a fresh PostgreSQL database named
+//! after the temp dir, so a restart on the same dir finds the same data.
 #![allow(dead_code)]
+
+pub mod database;
+pub mod process;
+
+#[allow(unused_imports)]
+pub use database::{DbGuard, database_url, on_postgres};
 
 use krok_server::{Config, Running};
 use reqwest::{Client, Method, RequestBuilder, Response};
@@ -13,12 +22,14 @@ pub struct TestServer {
     pub base: String,
     pub dir: tempfile::TempDir,
     pub http: Client,
+    /// Drops the PostgreSQL database at the end (the first server on the dir holds it).
+    pub db: Option<DbGuard>,
 }
 
 pub fn config(dir: &Path) -> Config {
     Config {
         addr: "127.0.0.1:0".into(),
-        database_url: format!("sqlite://{}", dir.join("krok.db").display()),
+        database_url: database_url(dir),
         admin_key: Some(ADMIN_KEY.into()),
         upload_limit: 32 << 20,
         spool_dir: Some(dir.to_path_buf()),
@@ -41,8 +52,14 @@ impl TestServer {
     /// Start on `dir` with the test config changed by `f`.
     pub async fn start_with(dir: tempfile::TempDir, f: impl FnOnce(Config) -> Config) -> TestServer {
         let running = krok_server::start(f(config(dir.path()))).await.expect("server starts");
+        Self::over(running, dir)
+    }
+
+    /// A TestServer over a server started by the test itself on `dir`'s database.
+    pub fn over(running: Running, dir: tempfile::TempDir) -> TestServer {
         let base = format!("http://{}", running.addr);
-        TestServer { running: Some(running), base, dir, http: Client::new() }
+        let db = DbGuard::new(dir.path());
+        TestServer { running: Some(running), base, dir, http: Client::new(), db }
     }
 
     /// Stop gracefully and start again on the same database.
@@ -50,7 +67,10 @@ impl TestServer {
         if let Some(r) = self.running.take() {
             r.stop().await.expect("stops");
         }
-        Self::start_in(self.dir).await
+        let db = self.db.take();
+        let mut s = Self::start_in(self.dir).await;
+        s.db = s.db.take().or(db);
+        s
     }
 
     pub fn req(&self, m: Method, path: &str, key: Option<&str>) -> RequestBuilder {

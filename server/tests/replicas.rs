@@ -1,0 +1,198 @@
+//! Two replicas on one PostgreSQL database (skipped without `KROK_TEST_POSTGRES`): keys,
+//! live batches, uploads and evaluation jobs work across them; a revoked key stops working
+//! on the other replica within the key cache's lifetime; a job whose replica is killed with
+//! SIGKILL is finished by the other.
+
+mod common;
+
+use common::*;
+use reqwest::Method;
+use serde_json::{Value, json};
+use std::sync::atomic::Ordering::Relaxed;
+use std::time::{Duration, Instant};
+
+fn skipped() -> bool {
+    if on_postgres() {
+        return false;
+    }
+    eprintln!("skipped: two replicas need a shared database (set KROK_TEST_POSTGRES)");
+    true
+}
+
+const T0: f64 = 1_700_000_000.0;
+
+/// A minute's walk as `n` live batches (steps, compass, a checkpoint at each end so a job can
+/// score it).
+fn walk_batches(n: usize) -> Vec<Value> {
+    let mut out: Vec<Value> = (0..n).map(|i| json!({"seq": i + 1, "steps": [], "azimuth": [], "checkpoints": []})).collect();
+    let slot = |t: f64| (((t - T0) / 60.0 * n as f64).floor() as usize).min(n - 1);
+    for k in 1..=110 {
+        let t = T0 + k as f64 * 0.523;
+        out[slot(t)]["steps"].as_array_mut().unwrap().push(json!({"t": t, "length_m": 0.7}));
+    }
+    for k in 0..1200 {
+        let t = T0 + k as f64 * 0.05;
+        let az = if k < 600 { 40.0 } else { 40.0 + (k - 600) as f64 * 0.15 };
+        out[slot(t)]["azimuth"].as_array_mut().unwrap().push(json!({"t": t, "azimuth_deg": az}));
+    }
+    out[0]["checkpoints"].as_array_mut().unwrap().push(json!({"t": T0, "lat": 49.2, "lon": 16.6, "floor": 0}));
+    out[n - 1]["checkpoints"].as_array_mut().unwrap().push(json!({"t": T0 + 58.0, "lat": 49.2003, "lon": 16.6006, "floor": 0}));
+    out
+}
+
+async fn text(srv_base: &str, path: &str, key: &str) -> (u16, String) {
+    let r = reqwest::Client::new().get(format!("{srv_base}{path}")).bearer_auth(key).send().await.unwrap();
+    (r.status().as_u16(), r.text().await.unwrap())
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_replicas_share_keys_sessions_uploads_and_jobs() {
+    if skipped() {
+        return;
+    }
+    let a = TestServer::start_with(tempfile::tempdir().unwrap(), |c| krok_server::Config { evaluation_workers: 1, ..c }).await;
+    let b_running = krok_server::start(krok_server::Config { evaluation_workers: 1, ..config(a.dir.path()) }).await.unwrap();
+    let b_base = format!("http://{}", b_running.addr);
+    let b = TestServer { running: Some(b_running), base: b_base, dir: tempfile::tempdir().unwrap(), http: reqwest::Client::new(), db: None };
+
+    // A key made on A works on B.
+    let key = a.tenant("shared").await;
+    ok_json(b.get("/v1/walkers", &key).await, 200).await;
+
+    // Batches posted alternately to A and B make one session, replays are no-ops on either,
+    // and both give the same track.
+    let sid = a.session(&key, json!({"device": "phone"})).await;
+    let url = format!("/v1/sessions/{sid}/batches");
+    let bs = walk_batches(10);
+    for (i, batch) in bs.iter().enumerate() {
+        let (here, there) = if i % 2 == 0 { (&a, &b) } else { (&b, &a) };
+        let ack = ok_json(here.post_json(&url, &key, batch.clone()).await, 200).await;
+        assert_eq!(ack["duplicate"], false, "{ack}");
+        let replay = ok_json(there.post_json(&url, &key, batch.clone()).await, 200).await;
+        assert_eq!(replay["duplicate"], true, "{replay}");
+    }
+    let sa = ok_json(a.get(&format!("/v1/sessions/{sid}"), &key).await, 200).await;
+    assert_eq!((sa["steps_total"].as_i64(), sa["source"].as_str()), (Some(110), Some("live")), "{sa}");
+    let ta = text(&a.base, &format!("/v1/sessions/{sid}/track?format=json"), &key).await;
+    let tb = text(&b.base, &format!("/v1/sessions/{sid}/track?format=json"), &key).await;
+    assert_eq!(ta.0, 200, "{}", ta.1);
+    assert_eq!(ta, tb, "the track differs between the replicas");
+
+    // An upload to A is read back on B, byte for byte, with the same track.
+    let up = a.session(&key, json!({"device": "pixel", "start_lat": 49.2, "start_lon": 16.6})).await;
+    let log = native_zip("w", 1_700_000_000_000_000_000, 40, 120, &[]);
+    let r = a.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(log.clone()).send().await.unwrap();
+    ok_json(r, 200).await;
+    let r = b.get(&format!("/v1/sessions/{up}/log"), &key).await;
+    assert_eq!(r.status(), 200);
+    assert_eq!(r.bytes().await.unwrap().to_vec(), log);
+    let ta = text(&a.base, &format!("/v1/sessions/{up}/track?format=json"), &key).await;
+    let tb = text(&b.base, &format!("/v1/sessions/{up}/track?format=json"), &key).await;
+    assert_eq!(ta.0, 200, "{}", ta.1);
+    assert_eq!(ta, tb);
+
+    // An evaluation queued on A is run once, by one of the two, and seen done on both.
+    let job = ok_json(a.post_json("/v1/evaluations", &key, json!({"sessions": [sid], "strategies": ["pdr"], "systems": ["a"]})).await, 202).await;
+    let id = job["id"].as_str().unwrap();
+    let v = b.evaluation_finished(&key, id).await;
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(a.evaluation_finished(&key, id).await, v);
+    let ran = |s: &TestServer| s.running.as_ref().unwrap().state.metrics.evaluations_finished.load(Relaxed);
+    assert_eq!(ran(&a) + ran(&b), 1, "the job ran once over both replicas");
+
+    // A key revoked on A stops working on B within the key cache's lifetime (B has it
+    // cached: it was just used there).
+    let t: Value = ok_json(a.get("/v1/keys", ADMIN_KEY).await, 200).await;
+    let tenant_id = t["items"].as_array().unwrap().iter().find(|k| !k["admin"].as_bool().unwrap()).unwrap()["tenant_id"].clone();
+    let k2: Value = ok_json(a.post_json("/v1/keys", ADMIN_KEY, json!({"tenant_id": tenant_id})).await, 201).await;
+    let (k2_id, k2) = (k2["id"].as_str().unwrap().to_string(), k2["key"].as_str().unwrap().to_string());
+    ok_json(b.get("/v1/walkers", &k2).await, 200).await;
+    let r = a.req(Method::DELETE, &format!("/v1/keys/{k2_id}"), Some(ADMIN_KEY)).send().await.unwrap();
+    assert!(r.status().is_success(), "{}", r.status());
+    let revoked = Instant::now();
+    problem(a.get("/v1/walkers", &k2).await, 401).await;
+    loop {
+        let s = b.get("/v1/walkers", &k2).await.status().as_u16();
+        if s == 401 {
+            break;
+        }
+        assert_eq!(s, 200);
+        assert!(revoked.elapsed() < krok_server::state::KEY_CACHE_TTL + Duration::from_secs(1), "B still takes the revoked key after {:?}", revoked.elapsed());
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    eprintln!("the revoked key stopped working on B after {:?}", revoked.elapsed());
+    // The other key is untouched.
+    ok_json(b.get("/v1/walkers", &key).await, 200).await;
+}
+
+async fn status(base: &str, key: &str, id: &str) -> Value {
+    let r = reqwest::Client::new().get(format!("{base}/v1/evaluations/{id}")).bearer_auth(key).send().await.unwrap();
+    ok_json(r, 200).await
+}
+
+async fn metric(base: &str, name: &str) -> u64 {
+    let t = reqwest::get(format!("{base}/metrics")).await.unwrap().text().await.unwrap();
+    t.lines().find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse().ok())).unwrap_or_else(|| panic!("{name} not in /metrics"))
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_job_of_a_killed_replica_finishes_on_the_other() {
+    if skipped() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let db = database_url(dir.path());
+    let _db = DbGuard::new(dir.path());
+    // A short lease, so the other replica takes the job over within seconds.
+    let lease = ["--evaluation-lease-s", "2", "--evaluation-workers", "1"];
+    let (mut a, a_base) = process::spawn_serve(&db, &lease);
+    let http = reqwest::Client::new();
+    let post = |base: &str, path: &str, key: &str, body: Value| http.post(format!("{base}{path}")).bearer_auth(key.to_string()).json(&body).send();
+    let t = ok_json(post(&a_base, "/v1/tenants", ADMIN_KEY, json!({"name": "lab"})).await.unwrap(), 201).await;
+    let k = ok_json(post(&a_base, "/v1/keys", ADMIN_KEY, json!({"tenant_id": t["id"]})).await.unwrap(), 201).await;
+    let key = k["key"].as_str().unwrap().to_string();
+    let s = ok_json(post(&a_base, "/v1/sessions", &key, json!({"device": "phone"})).await.unwrap(), 201).await;
+    let sid = s["id"].as_str().unwrap().to_string();
+    for b in walk_batches(4) {
+        ok_json(post(&a_base, &format!("/v1/sessions/{sid}/batches"), &key, b).await.unwrap(), 200).await;
+    }
+    // A job long enough to be killed in the middle of (the session over and over).
+    let strategies = ["pdr", "checkpoints"];
+    let n = 500 * strategies.len();
+    let job = ok_json(post(&a_base, "/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": strategies, "systems": ["a"]})).await.unwrap(), 202).await;
+    let id = job["id"].as_str().unwrap().to_string();
+    let started = Instant::now();
+    let at_kill = loop {
+        let v = status(&a_base, &key, &id).await;
+        if v["status"] == "running" && v["done"].as_i64().unwrap() > 0 {
+            break v;
+        }
+        assert!(v["status"] == "queued" || v["status"] == "running", "{v}");
+        assert!(started.elapsed() < Duration::from_secs(30), "the job never ran on A: {v}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    };
+    // B joins, then A dies mid-job.
+    let (mut b, b_base) = process::spawn_serve(&db, &lease);
+    let before = status(&b_base, &key, &id).await;
+    assert_eq!(before["status"], "running", "A was still running the job: {before}");
+    a.kill().expect("SIGKILL");
+    a.wait().unwrap();
+    let killed = Instant::now();
+    eprintln!("A killed at {} of {n} runs ({:?} into the job)", before["done"], started.elapsed());
+    assert!(at_kill["done"].as_i64().unwrap() < n as i64);
+    let v = loop {
+        let v = status(&b_base, &key, &id).await;
+        if v["status"] != "running" && v["status"] != "queued" {
+            break v;
+        }
+        assert!(killed.elapsed() < Duration::from_secs(120), "the job did not finish on B: {v}");
+        tokio::time::sleep(Duration::from_millis(200)).await;
+    };
+    assert_eq!(v["status"], "done", "{v}");
+    assert_eq!(v["done"].as_i64(), Some(n as i64));
+    assert_eq!(v["runs"].as_array().map(Vec::len), Some(n), "every run is in the result");
+    assert_eq!(metric(&b_base, "krok_evaluations_finished_total").await, 1, "B ran the job to its end");
+    eprintln!("B finished the job {:?} after the kill", killed.elapsed());
+    b.kill().unwrap();
+    b.wait().unwrap();
+}
