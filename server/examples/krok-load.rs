@@ -4,7 +4,8 @@
 //! cargo run --release -p krok-server --example krok-load -- [PHONES] [SECONDS]
 //!
 //! Starts its own server (temp database) in-process unless KROK_URL and KROK_KEY (an admin
-//! key) point at a running one.
+//! key) point at a running one. KROK_URL may list several replicas of one database, comma
+//! separated: the phones are spread over them in turn.
 
 use reqwest::Client;
 use serde_json::{Value, json};
@@ -46,8 +47,8 @@ async fn main() {
     let secs: u64 = args.get(2).and_then(|a| a.parse().ok()).unwrap_or(10);
 
     let _dir;
-    let (base, admin) = match (std::env::var("KROK_URL"), std::env::var("KROK_KEY")) {
-        (Ok(u), Ok(k)) => (u, k),
+    let (bases, admin): (Vec<String>, String) = match (std::env::var("KROK_URL"), std::env::var("KROK_KEY")) {
+        (Ok(u), Ok(k)) => (u.split(',').map(|b| b.trim().to_string()).filter(|b| !b.is_empty()).collect(), k),
         _ => {
             let dir = tempfile::tempdir().expect("temp dir");
             let cfg = krok_server::Config {
@@ -60,9 +61,10 @@ async fn main() {
             let base = format!("http://{}", running.addr);
             std::mem::forget(running); // runs until the process ends
             _dir = dir;
-            (base, ADMIN.to_string())
+            (vec![base], ADMIN.to_string())
         }
     };
+    let base = bases.first().expect("KROK_URL lists no server").clone();
     let http = Client::builder().pool_max_idle_per_host(phones * 2).build().expect("client");
     let t = ok(http.post(format!("{base}/v1/tenants")).bearer_auth(&admin).json(&json!({"name": format!("load-{}", std::process::id())})).send().await.unwrap()).await;
     let k = ok(http.post(format!("{base}/v1/keys")).bearer_auth(&admin).json(&json!({"tenant_id": t["id"]})).send().await.unwrap()).await;
@@ -74,12 +76,12 @@ async fn main() {
         sessions.push(s["id"].as_str().unwrap().to_string());
     }
 
-    println!("{phones} phones posting live batches for {secs} s to {base}");
+    println!("{phones} phones posting live batches for {secs} s to {}", bases.join(", "));
     let start = Instant::now();
     let deadline = start + Duration::from_secs(secs);
     let mut tasks = Vec::new();
-    for sid in sessions {
-        let (http, base, key) = (http.clone(), base.clone(), key.clone());
+    for (i, sid) in sessions.into_iter().enumerate() {
+        let (http, base, key) = (http.clone(), bases[i % bases.len()].clone(), key.clone());
         tasks.push(tokio::spawn(async move {
             let mut lat = Vec::new();
             let mut seq = 0u64;

@@ -126,3 +126,20 @@ async fn spool_files_left_by_a_crash_are_removed_at_start() {
     // Uploads still work.
     problem(srv.get(&format!("/v1/sessions/{sid}/log"), &key).await, 409).await;
 }
+
+#[tokio::test]
+async fn a_nul_character_is_bad_input_never_a_server_error() {
+    // PostgreSQL cannot store U+0000 in text (SQLite can): there it is a 422, on either
+    // backend never a 500.
+    let srv = TestServer::start().await;
+    let r = srv.post_json("/v1/tenants", ADMIN_KEY, json!({"name": "nul\u{0}name"})).await;
+    if common::on_postgres() {
+        let p = problem(r, 422).await;
+        assert!(p["detail"].as_str().unwrap().contains("NUL"), "{p}");
+    } else {
+        assert_eq!(r.status(), 201);
+    }
+    let key = srv.tenant("nul").await;
+    let r = srv.post_json("/v1/sessions", &key, json!({"device": "a\u{0}b"})).await;
+    assert!(r.status() == 201 || r.status() == 422, "{}", r.status());
+}
