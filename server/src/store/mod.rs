@@ -38,10 +38,10 @@ impl From<sqlx::Error> for StoreError {
     fn from(e: sqlx::Error) -> Self {
         // 22021 character_not_in_repertoire, 22P05 untranslatable_character: what PostgreSQL
         // answers for a NUL character in a text value.
-        if let sqlx::Error::Database(d) = &e {
-            if matches!(d.code().as_deref(), Some("22021" | "22P05")) {
-                return StoreError::Unstorable("text with a NUL character (U+0000) cannot be stored".into());
-            }
+        if let sqlx::Error::Database(d) = &e
+            && matches!(d.code().as_deref(), Some("22021" | "22P05"))
+        {
+            return StoreError::Unstorable("text with a NUL character (U+0000) cannot be stored".into());
         }
         StoreError::Db(e)
     }

@@ -447,10 +447,10 @@ impl Store for PgStore {
             return Ok(BatchOutcome { duplicate: true, steps_total: src.try_get("steps_total")? });
         }
         let (cur_lo, cur_hi): (Option<f64>, Option<f64>) = (src.try_get("t_min")?, src.try_get("t_max")?);
-        if let (Some((lo, hi)), Some(cl), Some(ch)) = (b.range, cur_lo, cur_hi) {
-            if hi.max(ch) - lo.min(cl) > max_span_s {
-                return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
-            }
+        if let (Some((lo, hi)), Some(cl), Some(ch)) = (b.range, cur_lo, cur_hi)
+            && hi.max(ch) - lo.min(cl) > max_span_s
+        {
+            return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
         }
         let bytes = src.try_get::<i64, _>("batch_bytes")? + b.body.len() as i64;
         if bytes > limits.max_bytes {
