@@ -138,20 +138,19 @@ async fn run_claimed(state: &AppState, claim: &ClaimedJob, lease: Duration, stop
     };
     tokio::select! {
         outcome = run(state, claim) => {
-            let ran = !matches!(outcome, Ok(None));
             let stored = match outcome {
                 Ok(Some(json)) => state.store.finish_evaluation(id, claim.claim_seq, Ok(&json)).await,
                 Ok(None) => {
                     tracing::info!(%id, "evaluation cancelled while running");
-                    Ok(())
+                    Ok(false)
                 }
                 Err(reason) => state.store.finish_evaluation(id, claim.claim_seq, Err(&reason)).await,
             };
             match stored {
-                Ok(()) if ran => {
+                Ok(true) => {
                     state.metrics.evaluations_finished.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                 }
-                Ok(()) => {}
+                Ok(false) => {}
                 Err(e) => tracing::warn!(%id, "storing the evaluation's outcome: {e}"),
             }
         }

@@ -82,7 +82,7 @@ async fn claims_take_turns_between_tenants() {
     let finish = |id: String| {
         let store = &store;
         let s = seq(&id);
-        async move { store.finish_evaluation(&id, s, Ok("{}")).await.unwrap() }
+        async move { assert!(store.finish_evaluation(&id, s, Ok("{}")).await.unwrap(), "{id} was finished by its claim") }
     };
     // Tenant a queues three jobs before b and c queue one each.
     let a1 = job(&a.id, 8000).await;
@@ -120,7 +120,7 @@ async fn claims_take_turns_between_tenants() {
     assert_eq!(store.cancel_evaluation(&c.id, &c2).await.unwrap().status, "cancelled");
     assert!(!store.evaluation_progress(&c2, seq(&c2), 1).await.unwrap(), "a cancelled job is no longer wanted");
     assert!(!store.renew_evaluation_lease(&c2, seq(&c2), LEASE).await.unwrap(), "nor is its lease renewed");
-    finish(c2.clone()).await;
+    assert!(!store.finish_evaluation(&c2, seq(&c2), Ok("{}")).await.unwrap());
     assert_eq!(store.get_evaluation(&c.id, &c2).await.unwrap().status, "cancelled");
     assert_eq!(claim().await, None);
     assert!(matches!(store.cancel_evaluation(&b.id, &b3).await, Err(StoreError::Conflict(_))));
@@ -148,13 +148,13 @@ async fn claims_take_turns_between_tenants() {
     assert!(new.claim_seq > old.claim_seq);
     assert!(!store.evaluation_progress(&r, old.claim_seq, 1).await.unwrap());
     assert!(!store.renew_evaluation_lease(&r, old.claim_seq, LEASE).await.unwrap());
-    store.finish_evaluation(&r, old.claim_seq, Err("the old claim")).await.unwrap();
+    assert!(!store.finish_evaluation(&r, old.claim_seq, Err("the old claim")).await.unwrap());
     assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "running");
     // A worker shutting down puts its job back at once.
     assert!(store.release_evaluation(&r, new.claim_seq).await.unwrap());
     assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "queued");
     let again = store.claim_evaluation("alive", LEASE).await.unwrap().unwrap();
-    store.finish_evaluation(&r, again.claim_seq, Ok("{}")).await.unwrap();
+    assert!(store.finish_evaluation(&r, again.claim_seq, Ok("{}")).await.unwrap());
     assert_eq!(store.get_evaluation(&a.id, &r).await.unwrap().status, "done");
     store.close().await;
 }

@@ -1,7 +1,7 @@
 //! Two replicas on one PostgreSQL database (skipped without `KROK_TEST_POSTGRES`): keys,
 //! live batches, uploads and evaluation jobs work across them; a revoked key stops working
 //! on the other replica within the key cache's lifetime; a job whose replica is killed with
-//! SIGKILL is finished by the other.
+//! SIGKILL is finished by another process (`krok worker`), not by a `--no-jobs` replica.
 
 mod common;
 
@@ -143,9 +143,11 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     let dir = tempfile::tempdir().unwrap();
     let db = database_url(dir.path());
     let _db = DbGuard::new(dir.path());
-    // A short lease, so the other replica takes the job over within seconds.
+    // A runs jobs, C serves HTTP only (--no-jobs); short leases, so a job is taken over
+    // within seconds.
     let lease = ["--evaluation-lease-s", "2", "--evaluation-workers", "1"];
     let (mut a, a_base) = process::spawn_serve(&db, &lease);
+    let (mut c, c_base) = process::spawn_serve(&db, &["--no-jobs"]);
     let http = reqwest::Client::new();
     let post = |base: &str, path: &str, key: &str, body: Value| http.post(format!("{base}{path}")).bearer_auth(key.to_string()).json(&body).send();
     let t = ok_json(post(&a_base, "/v1/tenants", ADMIN_KEY, json!({"name": "lab"})).await.unwrap(), 201).await;
@@ -156,43 +158,51 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     for b in walk_batches(4) {
         ok_json(post(&a_base, &format!("/v1/sessions/{sid}/batches"), &key, b).await.unwrap(), 200).await;
     }
-    // A job long enough to be killed in the middle of (the session over and over).
+    // A job long enough to be killed in the middle of (the session over and over), posted
+    // to C: only A runs jobs.
     let strategies = ["pdr", "checkpoints"];
     let n = 500 * strategies.len();
-    let job = ok_json(post(&a_base, "/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": strategies, "systems": ["a"]})).await.unwrap(), 202).await;
+    let job = ok_json(post(&c_base, "/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": strategies, "systems": ["a"]})).await.unwrap(), 202).await;
     let id = job["id"].as_str().unwrap().to_string();
     let started = Instant::now();
-    let at_kill = loop {
-        let v = status(&a_base, &key, &id).await;
+    loop {
+        let v = status(&c_base, &key, &id).await;
         if v["status"] == "running" && v["done"].as_i64().unwrap() > 0 {
-            break v;
+            break;
         }
         assert!(v["status"] == "queued" || v["status"] == "running", "{v}");
         assert!(started.elapsed() < Duration::from_secs(30), "the job never ran on A: {v}");
         tokio::time::sleep(Duration::from_millis(50)).await;
-    };
-    // B joins, then A dies mid-job.
-    let (mut b, b_base) = process::spawn_serve(&db, &lease);
-    let before = status(&b_base, &key, &id).await;
-    assert_eq!(before["status"], "running", "A was still running the job: {before}");
+    }
     a.kill().expect("SIGKILL");
     a.wait().unwrap();
     let killed = Instant::now();
-    eprintln!("A killed at {} of {n} runs ({:?} into the job)", before["done"], started.elapsed());
+    let at_kill = status(&c_base, &key, &id).await;
+    assert_eq!(at_kill["status"], "running", "A was killed in the middle of the job: {at_kill}");
     assert!(at_kill["done"].as_i64().unwrap() < n as i64);
+    eprintln!("A killed at {} of {n} runs ({:?} into the job)", at_kill["done"], started.elapsed());
+    // Past A's lease the job waits: C runs none.
+    tokio::time::sleep(Duration::from_secs(3)).await;
+    let waiting = status(&c_base, &key, &id).await;
+    assert!(waiting["status"] == "running" || waiting["status"] == "queued", "{waiting}");
+    assert_eq!(metric(&c_base, "krok_evaluations_finished_total").await, 0);
+    // A `krok worker` on the same database takes the job over and finishes it.
+    let mut b = process::spawn_worker(&db, &lease);
     let v = loop {
-        let v = status(&b_base, &key, &id).await;
+        let v = status(&c_base, &key, &id).await;
         if v["status"] != "running" && v["status"] != "queued" {
             break v;
         }
-        assert!(killed.elapsed() < Duration::from_secs(120), "the job did not finish on B: {v}");
+        assert!(killed.elapsed() < Duration::from_secs(120), "the job did not finish on the worker: {v}");
         tokio::time::sleep(Duration::from_millis(200)).await;
     };
     assert_eq!(v["status"], "done", "{v}");
     assert_eq!(v["done"].as_i64(), Some(n as i64));
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(n), "every run is in the result");
-    assert_eq!(metric(&b_base, "krok_evaluations_finished_total").await, 1, "B ran the job to its end");
-    eprintln!("B finished the job {:?} after the kill", killed.elapsed());
-    b.kill().unwrap();
-    b.wait().unwrap();
+    assert_eq!(metric(&c_base, "krok_evaluations_finished_total").await, 0, "C ran no job");
+    eprintln!("the worker finished the job {:?} after the kill", killed.elapsed());
+    for p in [&mut b, &mut c] {
+        p.kill().unwrap();
+        p.wait().unwrap();
+    }
 }

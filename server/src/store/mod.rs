@@ -174,8 +174,8 @@ pub trait Store: Send + Sync + 'static {
     /// Record a running job's progress; `Ok(false)`: the claim is no longer the job's.
     async fn evaluation_progress(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool>;
     /// `Ok(result)` → done, `Err(reason)` → failed; a job no longer held by this claim
-    /// (cancelled, taken over) stays as it is.
-    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()>;
+    /// (cancelled, taken over) stays as it is (`Ok(false)`).
+    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<bool>;
     /// Mark a queued or running job cancelled; a finished one is [`StoreError::Conflict`].
     async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec>;
     /// Runs (whole totals) of the tenant's queued and running jobs.

@@ -683,7 +683,7 @@ impl Store for PgStore {
     async fn evaluation_progress(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool> {
         self.evaluation_progress_impl(id, claim_seq, done).await
     }
-    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
+    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<bool> {
         self.finish_evaluation_impl(id, claim_seq, outcome).await
     }
     async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {

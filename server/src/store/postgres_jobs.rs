@@ -141,7 +141,7 @@ impl PgStore {
         Ok(r.rows_affected() > 0)
     }
 
-    pub(super) async fn finish_evaluation_impl(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
+    pub(super) async fn finish_evaluation_impl(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<bool> {
         let q = match outcome {
             Ok(result) => sqlx::query(
                 "UPDATE evaluations SET status = 'done', done = total, result_json = $1, updated_ms = $2, lease_until_ms = NULL \
@@ -154,8 +154,7 @@ impl PgStore {
             )
             .bind(reason),
         };
-        q.bind(now_ms()).bind(id).bind(claim_seq).execute(&self.pool).await?;
-        Ok(())
+        Ok(q.bind(now_ms()).bind(id).bind(claim_seq).execute(&self.pool).await?.rows_affected() > 0)
     }
 
     pub(super) async fn cancel_evaluation_impl(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {

@@ -674,7 +674,7 @@ impl Store for SqliteStore {
     async fn evaluation_progress(&self, id: &str, claim_seq: i64, done: i64) -> Result<bool> {
         self.evaluation_progress_impl(id, claim_seq, done).await
     }
-    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
+    async fn finish_evaluation(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<bool> {
         self.finish_evaluation_impl(id, claim_seq, outcome).await
     }
     async fn cancel_evaluation(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
@@ -825,7 +825,7 @@ impl SqliteStore {
         Ok(r.rows_affected() > 0)
     }
 
-    pub(super) async fn finish_evaluation_impl(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<()> {
+    pub(super) async fn finish_evaluation_impl(&self, id: &str, claim_seq: i64, outcome: std::result::Result<&str, &str>) -> Result<bool> {
         let q = match outcome {
             Ok(result) => sqlx::query(
                 "UPDATE evaluations SET status = 'done', done = total, result_json = ?, updated_ms = ?, lease_until_ms = NULL \
@@ -838,8 +838,7 @@ impl SqliteStore {
             )
             .bind(reason),
         };
-        q.bind(now_ms()).bind(id).bind(claim_seq).execute(&self.writer).await?;
-        Ok(())
+        Ok(q.bind(now_ms()).bind(id).bind(claim_seq).execute(&self.writer).await?.rows_affected() > 0)
     }
 
     pub(super) async fn cancel_evaluation_impl(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
