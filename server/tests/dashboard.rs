@@ -171,6 +171,7 @@ async fn tile_url_reaches_the_page_and_its_csp() {
     assert_eq!(c["tile_url"], Value::Null);
 
     let dir = tempfile::tempdir().unwrap();
+    let _db = common::DbGuard::new(dir.path());
     let mut cfg = config(dir.path());
     cfg.tile_url = Some("https://tiles.example.org/{z}/{x}/{y}.png".into());
     let running = krok_server::start(cfg).await.expect("starts");

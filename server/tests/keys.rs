@@ -104,6 +104,7 @@ fn config_with(dir: &std::path::Path, admin_key: Option<&str>) -> Config {
 #[tokio::test]
 async fn a_new_admin_key_at_start_retires_the_previous_bootstrap_key() {
     let dir = tempfile::tempdir().unwrap();
+    let _db = common::DbGuard::new(dir.path());
     let http = reqwest::Client::new();
     let get = |base: String, key: String| {
         let http = http.clone();

@@ -53,6 +53,7 @@ async fn event_streams_are_capped_per_tenant() {
 async fn a_stalled_request_head_is_closed_after_the_header_read_timeout() {
     use std::io::{Read, Write};
     let dir = tempfile::tempdir().unwrap();
+    let _db = common::DbGuard::new(dir.path());
     let running = krok_server::start(Config { header_read_timeout: Duration::from_secs(1), ..config(dir.path()) }).await.unwrap();
     let base = format!("http://{}", running.addr);
     let addr = running.addr;
