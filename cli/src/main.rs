@@ -9,6 +9,7 @@ mod logfile;
 mod parallel;
 mod radiomap_cmd;
 mod serve_cmd;
+mod worker_cmd;
 mod simulate_cmd;
 mod track_cmd;
 
@@ -41,6 +42,8 @@ enum Command {
     Serve(serve_cmd::ServeArgs),
     /// Copy a SQLite database consistently while the server runs (VACUUM INTO).
     Backup(backup_cmd::BackupArgs),
+    /// Run evaluation jobs only (no HTTP), on the database `krok serve` replicas share.
+    Worker(worker_cmd::WorkerArgs),
 }
 
 fn main() -> ExitCode {
@@ -56,6 +59,7 @@ fn main() -> ExitCode {
         Command::Radiomap(a) => radiomap_cmd::run(&a),
         Command::Serve(a) => serve_cmd::run(&a),
         Command::Backup(a) => backup_cmd::run(&a),
+        Command::Worker(a) => worker_cmd::run(&a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

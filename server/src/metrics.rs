@@ -17,6 +17,8 @@ pub struct Metrics {
     pub tracks_from_table: AtomicU64,
     /// Tracks written to the `tracks` table.
     pub tracks_stored: AtomicU64,
+    /// Evaluation jobs this process ran to their end (done or failed).
+    pub evaluations_finished: AtomicU64,
     /// Connections open now (the accept loop counts them).
     pub connections_open: Arc<AtomicUsize>,
 }
@@ -49,6 +51,7 @@ impl Metrics {
             ("krok_track_cache_hits_total", "Track requests served from the cache.", &self.track_cache_hits),
             ("krok_tracks_from_table_total", "Tracks served from the tracks table without recomputing.", &self.tracks_from_table),
             ("krok_tracks_stored_total", "Tracks computed and written to the tracks table.", &self.tracks_stored),
+            ("krok_evaluations_finished_total", "Evaluation jobs this process ran to their end (done or failed).", &self.evaluations_finished),
         ];
         for (name, help, c) in counters {
             let _ = writeln!(s, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", c.load(Relaxed));

@@ -8,6 +8,10 @@ use serde_json::json;
 
 #[tokio::test]
 async fn a_backup_taken_while_serving_opens_as_the_same_data() {
+    if common::on_postgres() {
+        println!("krok backup copies SQLite files (PostgreSQL: pg_dump): skipped on PostgreSQL");
+        return;
+    }
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     let sid = srv.session(&key, json!({"device": "pixel", "site": "fel"})).await;

@@ -150,14 +150,25 @@ async fn rows_of_another_engine_version_are_recomputed() {
     let before = text(&srv, &format!("/v1/sessions/{sid}/track?format=csv"), &key).await;
     let dir = srv.dir.path().to_path_buf();
     let srv = srv.restart().await;
-    // As if an older server had written the row.
-    let pool = sqlx::SqlitePool::connect(&format!("sqlite://{}", dir.join("krok.db").display())).await.expect("db");
-    let n = sqlx::query("UPDATE tracks SET engine_version = '0.0.1-old'").execute(&pool).await.expect("update").rows_affected();
+    // As if an older server had written the row (the same SQL on either backend).
+    let url = common::database_url(&dir);
+    let (set, get) = ("UPDATE tracks SET engine_version = '0.0.1-old'", "SELECT engine_version FROM tracks");
+    let n = if common::on_postgres() {
+        let pool = sqlx::PgPool::connect(&url).await.expect("db");
+        sqlx::query(set).execute(&pool).await.expect("update").rows_affected()
+    } else {
+        let pool = sqlx::SqlitePool::connect(&url).await.expect("db");
+        sqlx::query(set).execute(&pool).await.expect("update").rows_affected()
+    };
     assert_eq!(n, 1);
     let v = ok_json(srv.get("/v1/tracks?site=hq", &key).await, 200).await;
     assert_eq!(ids(&v), vec![sid.clone()]);
     tracks_until(&srv, &key, "site=hq", |v| v["items"][0]["stale"] == false).await;
-    let version: String = sqlx::query_scalar("SELECT engine_version FROM tracks").fetch_one(&pool).await.expect("row");
+    let version: String = if common::on_postgres() {
+        sqlx::query_scalar(get).fetch_one(&sqlx::PgPool::connect(&url).await.expect("db")).await.expect("row")
+    } else {
+        sqlx::query_scalar(get).fetch_one(&sqlx::SqlitePool::connect(&url).await.expect("db")).await.expect("row")
+    };
     assert_ne!(version, "0.0.1-old");
     assert!(metric(&srv, "krok_tracks_computed_total").await >= 1, "the row was recomputed");
     assert_eq!(text(&srv, &format!("/v1/sessions/{sid}/track?format=csv"), &key).await, before);

@@ -1,4 +1,4 @@
-//! SQLite queries for stored tracks (table `tracks`, migration 0012). Plain SQL: an upsert
+//! SQLite queries for stored tracks (table `tracks`, migrations sqlite 0013 and postgres 0003). Plain SQL: an upsert
 //! guarded by the session's rev, and selects joined to `sessions` for tenant and place.
 
 use super::Result;
