@@ -1,6 +1,7 @@
 //! Storage behind a small trait; [`sqlite::SqliteStore`] is the one implementation.
 
 mod floor_plans;
+mod group_commit;
 pub mod sqlite;
 
 use crate::model::*;

@@ -1,6 +1,8 @@
 //! SQLite storage: WAL, a busy timeout, and a single writer connection so concurrent
-//! writers queue in the pool instead of failing with SQLITE_BUSY.
+//! writers queue in the pool instead of failing with SQLITE_BUSY. Live batches are
+//! group-committed ([`super::group_commit`]).
 
+use super::group_commit::GroupCommit;
 use super::{BatchLimits, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
@@ -13,6 +15,8 @@ pub struct SqliteStore {
     /// One connection: every write goes through it, in order.
     writer: SqlitePool,
     readers: SqlitePool,
+    /// Live batches: many per transaction, on the writer connection.
+    batches: GroupCommit,
 }
 
 pub fn new_id(prefix: &str) -> String {
@@ -36,15 +40,19 @@ impl SqliteStore {
         let opts = SqliteConnectOptions::from_str(url)?
             .create_if_missing(true)
             .journal_mode(SqliteJournalMode::Wal)
-            // NORMAL in WAL mode survives a killed process (only a power cut can lose the
-            // last transactions).
-            .synchronous(SqliteSynchronous::Normal)
+            // FULL: a commit is fsynced before it returns, so an acknowledged write survives
+            // a power cut too (NORMAL survives only a killed process). Group commit keeps
+            // the fsyncs few.
+            .synchronous(SqliteSynchronous::Full)
             .busy_timeout(Duration::from_secs(10))
             .foreign_keys(true);
-        let writer = SqlitePoolOptions::new().max_connections(1).connect_with(opts.clone()).await?;
+        // No ping before each acquire: a local SQLite connection cannot have gone away, and
+        // the ping is a round trip to the connection's thread on every query.
+        let writer = SqlitePoolOptions::new().max_connections(1).test_before_acquire(false).connect_with(opts.clone()).await?;
         sqlx::migrate!("../migrations").run(&writer).await?;
-        let readers = SqlitePoolOptions::new().max_connections(4).connect_with(opts.read_only(true)).await?;
-        Ok(SqliteStore { writer, readers })
+        let readers = SqlitePoolOptions::new().max_connections(4).test_before_acquire(false).connect_with(opts.read_only(true)).await?;
+        let batches = GroupCommit::spawn(writer.clone());
+        Ok(SqliteStore { writer, readers, batches })
     }
 
     pub async fn integrity_check(&self) -> Result<String> {
@@ -461,68 +469,7 @@ impl Store for SqliteStore {
     }
 
     async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, limits: BatchLimits) -> Result<BatchOutcome> {
-        let max_span_s = limits.max_span_s;
-        let mut tx = self.writer.begin().await?;
-        let src = sqlx::query("SELECT source, steps_total, t_min, t_max, batch_bytes FROM sessions WHERE tenant_id = ? AND id = ?")
-            .bind(tenant_id)
-            .bind(session_id)
-            .fetch_optional(&mut *tx)
-            .await?
-            .ok_or(StoreError::NotFound("session"))?;
-        if src.try_get::<String, _>("source")? == "upload" {
-            return Err(StoreError::Conflict("the session holds an uploaded log; live batches go to a new session".into()));
-        }
-        let dup = sqlx::query("SELECT 1 FROM batches WHERE session_id = ? AND seq = ?").bind(session_id).bind(b.seq).fetch_optional(&mut *tx).await?;
-        if dup.is_some() {
-            return Ok(BatchOutcome { duplicate: true, steps_total: src.try_get("steps_total")? });
-        }
-        // Checked here, in the one writer's transaction, so two batches at once cannot both
-        // stretch the session.
-        let (cur_lo, cur_hi): (Option<f64>, Option<f64>) = (src.try_get("t_min")?, src.try_get("t_max")?);
-        if let (Some((lo, hi)), Some(cl), Some(ch)) = (b.range, cur_lo, cur_hi) {
-            if hi.max(ch) - lo.min(cl) > max_span_s {
-                return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
-            }
-        }
-        // Memory to rebuild the session grows with these, so they are capped by configuration.
-        let bytes = src.try_get::<i64, _>("batch_bytes")? + b.body.len() as i64;
-        if bytes > limits.max_bytes {
-            return Err(StoreError::SessionFull { what: "bytes of batches", have: bytes, max: limits.max_bytes });
-        }
-        let steps = src.try_get::<i64, _>("steps_total")? + b.steps;
-        if steps > limits.max_steps {
-            return Err(StoreError::SessionFull { what: "steps", have: steps, max: limits.max_steps });
-        }
-        sqlx::query("INSERT INTO batches (session_id, seq, body, steps, received_ms, t_min, t_max) VALUES (?, ?, ?, ?, ?, ?, ?)")
-            .bind(session_id)
-            .bind(b.seq)
-            .bind(b.body)
-            .bind(b.steps)
-            .bind(now_ms())
-            .bind(b.range.map(|r| r.0))
-            .bind(b.range.map(|r| r.1))
-            .execute(&mut *tx)
-            .await?;
-        let total: i64 = sqlx::query(
-            "UPDATE sessions SET source = 'live', rev = rev + 1, steps_total = steps_total + ?, batch_bytes = batch_bytes + ?, \
-             t_min = CASE WHEN ? IS NULL THEN t_min ELSE MIN(COALESCE(t_min, ?), ?) END, \
-             t_max = CASE WHEN ? IS NULL THEN t_max ELSE MAX(COALESCE(t_max, ?), ?) END \
-             WHERE id = ? RETURNING steps_total",
-        )
-        .bind(b.steps)
-        .bind(b.body.len() as i64)
-        .bind(b.range.map(|r| r.0))
-        .bind(b.range.map(|r| r.0))
-        .bind(b.range.map(|r| r.0))
-        .bind(b.range.map(|r| r.1))
-        .bind(b.range.map(|r| r.1))
-        .bind(b.range.map(|r| r.1))
-        .bind(session_id)
-        .fetch_one(&mut *tx)
-        .await?
-        .try_get(0)?;
-        tx.commit().await?;
-        Ok(BatchOutcome { duplicate: false, steps_total: total })
+        self.batches.put(tenant_id, session_id, b, limits).await
     }
 
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()> {

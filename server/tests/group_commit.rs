@@ -1,0 +1,76 @@
+//! Group commit: batches posted at once share transactions, yet each gets its own answer —
+//! a refused batch (session full, no such session) or a replay leaves the others stored,
+//! the counters add up, and everything acknowledged is still there after a restart.
+
+mod common;
+
+use common::*;
+use futures_util::future::join_all;
+use serde_json::{Value, json};
+
+fn batch(seq: u64) -> Value {
+    let t = 1_700_000_000.0 + seq as f64;
+    json!({"seq": seq, "steps": [{"t": t}, {"t": t + 0.5}], "azimuth": [{"t": t, "azimuth_deg": 90.0}]})
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn concurrent_batches_each_get_their_own_answer() {
+    let dir = tempfile::tempdir().unwrap();
+    // 20 steps per session: the 11th two-step batch is refused.
+    let srv = TestServer::start_with(dir, |c| krok_server::Config { max_session_steps: 20, ..c }).await;
+    let key = srv.tenant("group").await;
+    let full = srv.session(&key, json!({"device": "full"})).await;
+    let twice = srv.session(&key, json!({"device": "twice"})).await;
+
+    let mut posts = Vec::new();
+    // 40 distinct batches to a session that takes 10,
+    for seq in 0..40u64 {
+        posts.push(("full", seq, srv.post_json(&format!("/v1/sessions/{full}/batches"), &key, batch(seq))));
+    }
+    // each of 20 batches twice to another,
+    for seq in 0..20u64 {
+        for _ in 0..2 {
+            posts.push(("twice", seq, srv.post_json(&format!("/v1/sessions/{twice}/batches"), &key, batch(seq))));
+        }
+    }
+    // and 10 to a session that does not exist, all at once.
+    for seq in 0..10u64 {
+        posts.push(("none", seq, srv.post_json("/v1/sessions/ses_000000000000000000000000/batches", &key, batch(seq))));
+    }
+    let (what, futs): (Vec<_>, Vec<_>) = posts.into_iter().map(|(w, s, f)| ((w, s), f)).unzip();
+    let answers = join_all(futs).await;
+
+    let (mut full_ok, mut full_refused, mut fresh, mut replays, mut missing) = (0, 0, vec![0; 20], 0, 0);
+    for ((w, seq), r) in what.into_iter().zip(answers) {
+        let status = r.status().as_u16();
+        let body: Value = r.json().await.unwrap();
+        match (w, status) {
+            ("full", 200) => full_ok += 1,
+            ("full", 422) => {
+                assert!(body["detail"].as_str().unwrap().contains("steps"), "{body}");
+                full_refused += 1
+            }
+            ("twice", 200) if body["duplicate"] == false => fresh[seq as usize] += 1,
+            ("twice", 200) => replays += 1,
+            ("none", 404) => missing += 1,
+            _ => panic!("{w} seq {seq}: {status} {body}"),
+        }
+    }
+    assert_eq!((full_ok, full_refused, replays, missing), (10, 30, 20, 10));
+    assert!(fresh.iter().all(|&n| n == 1), "each seq stored once: {fresh:?}");
+
+    let check = |srv: &TestServer, key: String| {
+        let (full, twice) = (full.clone(), twice.clone());
+        let get = move |id: String| srv.get(&format!("/v1/sessions/{id}"), &key);
+        async move {
+            let f: Value = ok_json(get(full).await, 200).await;
+            let t: Value = ok_json(get(twice).await, 200).await;
+            // One revision per stored batch, none for a replay or a refusal.
+            assert_eq!((f["steps_total"].as_i64(), f["rev"].as_i64()), (Some(20), Some(10)), "{f}");
+            assert_eq!((t["steps_total"].as_i64(), t["rev"].as_i64()), (Some(40), Some(20)), "{t}");
+        }
+    };
+    check(&srv, key.clone()).await;
+    let srv = srv.restart().await;
+    check(&srv, key.clone()).await;
+}
