@@ -1,5 +1,7 @@
 //! Crash safety: `krok serve` is killed with SIGKILL while phones stream batches; after a
 //! restart on the same database every batch that got a 200 is there and SQLite is intact.
+//! (A killed process, not a power cut: what `synchronous=FULL` adds over NORMAL, the fsync
+//! of each commit, only matters when the OS goes down too, which a test cannot do here.)
 
 mod common;
 
@@ -75,10 +77,11 @@ async fn kill_9_loses_no_acknowledged_batch() {
         sessions.push(s["id"].as_str().unwrap().to_string());
     }
 
-    // 8 phones (two per session, interleaving seqs) post until the server dies.
+    // 16 phones (four per session, interleaving seqs) post until the server dies: enough at
+    // once that batches share group commits (many acknowledged per transaction).
     let acked: Arc<Mutex<Vec<(String, u64)>>> = Arc::default();
     let mut tasks = Vec::new();
-    for p in 0..8u64 {
+    for p in 0..16u64 {
         let (http, base, key, acked) = (http.clone(), base.clone(), key.clone(), acked.clone());
         let sid = sessions[(p % 4) as usize].clone();
         tasks.push(tokio::spawn(async move {
@@ -92,7 +95,7 @@ async fn kill_9_loses_no_acknowledged_batch() {
                     Ok(r) => panic!("unexpected status {}", r.status()),
                     Err(_) => break, // the server is gone
                 }
-                seq += 2;
+                seq += 4;
             }
         }));
     }

@@ -6,6 +6,7 @@ mod common;
 
 use common::*;
 use futures_util::future::join_all;
+use reqwest::Method;
 use serde_json::{Value, json};
 
 fn batch(seq: u64) -> Value {
@@ -16,29 +17,29 @@ fn batch(seq: u64) -> Value {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn concurrent_batches_each_get_their_own_answer() {
     let dir = tempfile::tempdir().unwrap();
-    // 20 steps per session: the 11th two-step batch is refused.
-    let srv = TestServer::start_with(dir, |c| krok_server::Config { max_session_steps: 20, ..c }).await;
+    // 40 steps per session: the 21st two-step batch is refused.
+    let srv = TestServer::start_with(dir, |c| krok_server::Config { max_session_steps: 40, ..c }).await;
     let key = srv.tenant("group").await;
     let full = srv.session(&key, json!({"device": "full"})).await;
     let twice = srv.session(&key, json!({"device": "twice"})).await;
 
     let mut posts = Vec::new();
-    // 40 distinct batches to a session that takes 10,
+    // 40 distinct batches to a session that takes 20,
     for seq in 0..40u64 {
-        posts.push(("full", seq, srv.post_json(&format!("/v1/sessions/{full}/batches"), &key, batch(seq))));
+        posts.push(("full", seq, post(&srv, &key, &full, seq)));
     }
     // each of 20 batches twice to another,
     for seq in 0..20u64 {
         for _ in 0..2 {
-            posts.push(("twice", seq, srv.post_json(&format!("/v1/sessions/{twice}/batches"), &key, batch(seq))));
+            posts.push(("twice", seq, post(&srv, &key, &twice, seq)));
         }
     }
     // and 10 to a session that does not exist, all at once.
     for seq in 0..10u64 {
-        posts.push(("none", seq, srv.post_json("/v1/sessions/ses_000000000000000000000000/batches", &key, batch(seq))));
+        posts.push(("none", seq, post(&srv, &key, "ses_000000000000000000000000", seq)));
     }
     let (what, futs): (Vec<_>, Vec<_>) = posts.into_iter().map(|(w, s, f)| ((w, s), f)).unzip();
-    let answers = join_all(futs).await;
+    let answers: Vec<_> = join_all(futs).await.into_iter().map(|r| r.expect("request")).collect();
 
     let (mut full_ok, mut full_refused, mut fresh, mut replays, mut missing) = (0, 0, vec![0; 20], 0, 0);
     for ((w, seq), r) in what.into_iter().zip(answers) {
@@ -56,21 +57,22 @@ async fn concurrent_batches_each_get_their_own_answer() {
             _ => panic!("{w} seq {seq}: {status} {body}"),
         }
     }
-    assert_eq!((full_ok, full_refused, replays, missing), (10, 30, 20, 10));
+    assert_eq!((full_ok, full_refused, replays, missing), (20, 20, 20, 10));
     assert!(fresh.iter().all(|&n| n == 1), "each seq stored once: {fresh:?}");
 
-    let check = |srv: &TestServer, key: String| {
-        let (full, twice) = (full.clone(), twice.clone());
-        let get = move |id: String| srv.get(&format!("/v1/sessions/{id}"), &key);
-        async move {
-            let f: Value = ok_json(get(full).await, 200).await;
-            let t: Value = ok_json(get(twice).await, 200).await;
-            // One revision per stored batch, none for a replay or a refusal.
-            assert_eq!((f["steps_total"].as_i64(), f["rev"].as_i64()), (Some(20), Some(10)), "{f}");
-            assert_eq!((t["steps_total"].as_i64(), t["rev"].as_i64()), (Some(40), Some(20)), "{t}");
-        }
-    };
-    check(&srv, key.clone()).await;
+    check(&srv, &key, &full, &twice).await;
     let srv = srv.restart().await;
-    check(&srv, key.clone()).await;
+    check(&srv, &key, &full, &twice).await;
+}
+
+fn post(srv: &TestServer, key: &str, session: &str, seq: u64) -> impl std::future::Future<Output = reqwest::Result<reqwest::Response>> + use<> {
+    srv.req(Method::POST, &format!("/v1/sessions/{session}/batches"), Some(key)).json(&batch(seq)).send()
+}
+
+async fn check(srv: &TestServer, key: &str, full: &str, twice: &str) {
+    let f: Value = ok_json(srv.get(&format!("/v1/sessions/{full}"), key).await, 200).await;
+    let t: Value = ok_json(srv.get(&format!("/v1/sessions/{twice}"), key).await, 200).await;
+    // One revision per stored batch, none for a replay or a refusal.
+    assert_eq!((f["steps_total"].as_i64(), f["rev"].as_i64()), (Some(40), Some(20)), "{f}");
+    assert_eq!((t["steps_total"].as_i64(), t["rev"].as_i64()), (Some(40), Some(20)), "{t}");
 }
