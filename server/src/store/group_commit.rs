@@ -196,22 +196,6 @@ fn bind_param<'q>(q: SqliteQuery<'q>, j: &'q Job, k: usize, now: i64, idx: i64) 
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn placeholders_are_bound_in_order() {
-        let (sql, order) = positional(ONE_OF_CHUNK);
-        assert!(!sql.contains('{') && !sql.contains('}'), "{sql}");
-        assert_eq!(sql.matches('?').count(), order.len());
-        // Every placeholder is one `bind_param` knows, and each is used.
-        assert!(order.iter().all(|k| (1..=PARAMS).contains(k)), "{order:?}");
-        assert!((1..=PARAMS).all(|k| order.contains(&k)));
-        assert_eq!(chunk_sql(3).matches('?').count(), 3 * order.len());
-    }
-}
-
 /// The session's state and whether the seq is stored, in one statement.
 const READ_SQL: &str = "SELECT source, steps_total, t_min, t_max, batch_bytes, \
      EXISTS (SELECT 1 FROM batches WHERE session_id = ?2 AND seq = ?3) AS dup \
@@ -293,10 +277,10 @@ fn admit(row: &SqliteRow, j: &Job) -> Result<Option<BatchOutcome>> {
     }
     let max_span_s = j.limits.max_span_s;
     let (cur_lo, cur_hi): (Option<f64>, Option<f64>) = (row.try_get("t_min")?, row.try_get("t_max")?);
-    if let (Some((lo, hi)), Some(cl), Some(ch)) = (j.range, cur_lo, cur_hi) {
-        if hi.max(ch) - lo.min(cl) > max_span_s {
-            return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
-        }
+    if let (Some((lo, hi)), Some(cl), Some(ch)) = (j.range, cur_lo, cur_hi)
+        && hi.max(ch) - lo.min(cl) > max_span_s
+    {
+        return Err(StoreError::SpanTooLong { lo: cl, hi: ch, max_span_s });
     }
     // Memory to rebuild the session grows with these, so they are capped by configuration.
     let bytes = row.try_get::<i64, _>("batch_bytes")? + j.body.len() as i64;
@@ -308,4 +292,20 @@ fn admit(row: &SqliteRow, j: &Job) -> Result<Option<BatchOutcome>> {
         return Err(StoreError::SessionFull { what: "steps", have: steps, max: j.limits.max_steps });
     }
     Ok(None)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn placeholders_are_bound_in_order() {
+        let (sql, order) = positional(ONE_OF_CHUNK);
+        assert!(!sql.contains('{') && !sql.contains('}'), "{sql}");
+        assert_eq!(sql.matches('?').count(), order.len());
+        // Every placeholder is one `bind_param` knows, and each is used.
+        assert!(order.iter().all(|k| (1..=PARAMS).contains(k)), "{order:?}");
+        assert!((1..=PARAMS).all(|k| order.contains(&k)));
+        assert_eq!(chunk_sql(3).matches('?').count(), 3 * order.len());
+    }
 }
