@@ -2,6 +2,7 @@
 //! [`postgres::PgStore`] (several replicas on one database); [`open`] picks by URL.
 
 mod floor_plans;
+mod group_commit;
 mod tracks;
 pub mod postgres;
 mod postgres_jobs;
