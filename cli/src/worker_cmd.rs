@@ -41,6 +41,10 @@ pub struct JobArgs {
     /// it); a crashed process's job is taken over by another once it runs out.
     #[arg(long, env = "KROK_EVALUATION_LEASE_S", default_value_t = 30, value_parser = clap::value_parser!(u64).range(1..))]
     pub evaluation_lease_s: u64,
+    /// Seconds between background recomputations of a growing live session's stored track
+    /// (at most; a request for the track always gets it up to date).
+    #[arg(long, env = "KROK_LIVE_TRACK_REFRESH_S", default_value_t = 15)]
+    pub live_track_refresh_s: u64,
 }
 
 impl JobArgs {
@@ -55,6 +59,7 @@ impl JobArgs {
             aid_cache_bytes: self.aid_cache_mib << 20,
             evaluation_workers: self.evaluation_workers as usize,
             evaluation_lease: std::time::Duration::from_secs(self.evaluation_lease_s),
+            live_track_refresh: std::time::Duration::from_secs(self.live_track_refresh_s),
             ..c
         }
     }

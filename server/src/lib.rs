@@ -95,6 +95,10 @@ pub struct Config {
     /// How long a claimed job stays this process's without a renewal; renewed every third of
     /// it while the job runs. A crashed replica's job is taken over once it runs out.
     pub evaluation_lease: std::time::Duration,
+    /// How often at most the background refresh recomputes a growing live session's stored
+    /// track (a request for the track always gets it up to date): each recomputation is the
+    /// whole session, so this bounds the CPU that many phones streaming at once cost.
+    pub live_track_refresh: std::time::Duration,
     /// Runs (sessions × systems × strategies) one tenant may have queued or running; a job
     /// past it is refused with 429.
     pub max_queued_runs_per_tenant: i64,
@@ -130,6 +134,7 @@ impl Default for Config {
             max_session_steps: 1_000_000,
             evaluation_workers: 2,
             evaluation_lease: std::time::Duration::from_secs(30),
+            live_track_refresh: std::time::Duration::from_secs(15),
             max_queued_runs_per_tenant: 20_000,
             metrics_key: None,
         }
@@ -252,6 +257,7 @@ fn state(config: &Config, store: Arc<dyn Store>) -> (AppState, tokio::sync::watc
         aids: Arc::new(state::AidCache::new(config.aid_cache_bytes)),
         served: Arc::new(Cache::new(config.track_cache_bytes)),
         track_jobs: Arc::new(tokio::sync::Notify::new()),
+        live_track_refresh: config.live_track_refresh,
         metrics: Arc::default(),
         spool_dir,
         spool_prefix: Arc::from(spool_prefix.as_str()),

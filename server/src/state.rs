@@ -31,6 +31,9 @@ pub struct AppState {
     pub served: Arc<Cache<crate::stored_tracks::ServedKey, Arc<crate::stored_tracks::Served>>>,
     /// Wakes the loop that refreshes stored tracks when a session's data changed.
     pub track_jobs: Arc<tokio::sync::Notify>,
+    /// How often at most a growing live session's stored track is recomputed in the
+    /// background (`Config::live_track_refresh`).
+    pub live_track_refresh: std::time::Duration,
     pub metrics: Arc<Metrics>,
     /// Where uploads are spooled before parsing.
     pub spool_dir: PathBuf,

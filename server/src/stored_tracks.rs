@@ -293,7 +293,8 @@ const PASS: usize = 32;
 /// (refreshed, or recorded as making no track).
 async fn refresh_some(state: &AppState) -> usize {
     let version = engine_version();
-    let todo = match state.store.tracks_to_refresh(&version, PASS as i64).await {
+    let grown_before = now_ms() - state.live_track_refresh.as_millis() as i64;
+    let todo = match state.store.tracks_to_refresh(&version, grown_before, PASS as i64).await {
         Ok(t) => t,
         Err(e) => {
             tracing::warn!("finding stale tracks: {e}");

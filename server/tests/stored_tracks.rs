@@ -143,6 +143,27 @@ async fn new_batches_make_the_row_stale_and_it_is_refreshed_in_the_background() 
 }
 
 #[tokio::test]
+async fn a_growing_live_session_is_refreshed_in_the_background_at_most_every_interval() {
+    let dir = tempfile::tempdir().expect("dir");
+    let srv = TestServer::start_with(dir, |c| krok_server::Config { live_track_refresh: Duration::from_secs(3600), ..c }).await;
+    let key = srv.tenant("interval").await;
+    let sid = live(&srv, &key, json!({"site": "hq"}), O).await;
+    // The first row is made at once (no row yet is not "growing").
+    tracks_until(&srv, &key, "site=hq", |v| v["items"][0]["points_total"] == 21).await;
+    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch(2, 15.0, 10, O)).await, 200).await;
+    // Past the debounce, the loop has looked and left the row as it was: stale, one rev behind.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let v = ok_json(srv.get("/v1/tracks?site=hq", &key).await, 200).await;
+    let it = &v["items"][0];
+    assert_eq!((it["points_total"].clone(), it["stale"].clone()), (json!(21), json!(true)), "{it}");
+    // A request for the track is always up to date, and stores what it computed.
+    let j = ok_json(srv.get(&format!("/v1/sessions/{sid}/track?format=json"), &key).await, 200).await;
+    assert_eq!(j["track"]["points"].as_array().expect("points").len(), 31);
+    let v = ok_json(srv.get("/v1/tracks?site=hq", &key).await, 200).await;
+    assert_eq!((v["items"][0]["points_total"].clone(), v["items"][0]["stale"].clone()), (json!(31), json!(false)));
+}
+
+#[tokio::test]
 async fn rows_of_another_engine_version_are_recomputed() {
     let srv = TestServer::start().await;
     let key = srv.tenant("engine").await;

@@ -202,9 +202,11 @@ pub trait Store: Send + Sync + 'static {
     /// Store (or replace) a track, only if the session is still at `t.rev` (`Ok(false)`: it
     /// changed, nothing stored); a default row replaces the strategy's other default row.
     async fn put_track(&self, t: &TrackRow) -> Result<bool>;
-    /// Sessions with data whose default `pdr` track is missing or stale (older rev, other
-    /// engine version, marked stale): (tenant id, session id), at most `limit`.
-    async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>>;
+    /// Sessions with data whose default `pdr` track is missing or stale (other engine
+    /// version, marked stale, or an older rev computed at or before `grown_before_ms`: a live
+    /// session's row is refreshed at most that often while it grows): (tenant id, session
+    /// id), at most `limit`.
+    async fn tracks_to_refresh(&self, engine_version: &str, grown_before_ms: i64, limit: i64) -> Result<Vec<(String, String)>>;
     /// Mark stale the stored tracks of the tenant's sessions at `site` and/or of `walker_id`
     /// (`None`: any).
     async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64>;

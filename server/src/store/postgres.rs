@@ -753,8 +753,8 @@ impl Store for PgStore {
         super::postgres_tracks::put(&self.pool, t).await
     }
 
-    async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>> {
-        super::postgres_tracks::to_refresh(&self.pool, engine_version, limit).await
+    async fn tracks_to_refresh(&self, engine_version: &str, grown_before_ms: i64, limit: i64) -> Result<Vec<(String, String)>> {
+        super::postgres_tracks::to_refresh(&self.pool, engine_version, grown_before_ms, limit).await
     }
 
     async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64> {

@@ -95,14 +95,15 @@ pub async fn put(writer: &PgPool, t: &TrackRow) -> Result<bool> {
 
 /// Sessions with data whose default `pdr` track is missing, older than the session, made by
 /// another engine version or marked stale: (tenant id, session id), oldest change first.
-pub async fn to_refresh(readers: &PgPool, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>> {
+pub async fn to_refresh(readers: &PgPool, engine_version: &str, grown_before_ms: i64, limit: i64) -> Result<Vec<(String, String)>> {
     let rows = sqlx::query(
         "SELECT s.tenant_id, s.id FROM sessions s LEFT JOIN tracks t ON t.session_id = s.id AND t.strategy = 'pdr' AND t.is_default \
-         WHERE s.source != 'none' AND (t.session_id IS NULL OR t.rev < s.rev OR t.engine_version != $1 OR t.stale) \
+         WHERE s.source != 'none' AND (t.session_id IS NULL OR (t.rev < s.rev AND t.computed_ms <= $3) OR t.engine_version != $1 OR t.stale) \
          ORDER BY s.seq LIMIT $2",
     )
     .bind(engine_version)
     .bind(limit)
+    .bind(grown_before_ms)
     .fetch_all(readers)
     .await?;
     rows.iter().map(|r| Ok((r.try_get("tenant_id")?, r.try_get("id")?))).collect()

@@ -695,8 +695,8 @@ impl Store for SqliteStore {
         super::tracks::put(&self.writer, t).await
     }
 
-    async fn tracks_to_refresh(&self, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>> {
-        super::tracks::to_refresh(&self.readers, engine_version, limit).await
+    async fn tracks_to_refresh(&self, engine_version: &str, grown_before_ms: i64, limit: i64) -> Result<Vec<(String, String)>> {
+        super::tracks::to_refresh(&self.readers, engine_version, grown_before_ms, limit).await
     }
 
     async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64> {

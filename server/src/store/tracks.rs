@@ -94,14 +94,16 @@ pub async fn put(writer: &SqlitePool, t: &TrackRow) -> Result<bool> {
     Ok(stored)
 }
 
-/// Sessions with data whose default `pdr` track is missing, older than the session, made by
-/// another engine version or marked stale: (tenant id, session id), oldest change first.
-pub async fn to_refresh(readers: &SqlitePool, engine_version: &str, limit: i64) -> Result<Vec<(String, String)>> {
+/// Sessions with data whose default `pdr` track is missing, made by another engine version,
+/// marked stale, or older than the session and computed at or before `grown_before_ms`:
+/// (tenant id, session id), oldest session first.
+pub async fn to_refresh(readers: &SqlitePool, engine_version: &str, grown_before_ms: i64, limit: i64) -> Result<Vec<(String, String)>> {
     let rows = sqlx::query(
         "SELECT s.tenant_id, s.id FROM sessions s LEFT JOIN tracks t ON t.session_id = s.id AND t.strategy = 'pdr' AND t.is_default = 1 \
-         WHERE s.source != 'none' AND (t.session_id IS NULL OR t.rev < s.rev OR t.engine_version != ? OR t.stale = 1) \
+         WHERE s.source != 'none' AND (t.session_id IS NULL OR (t.rev < s.rev AND t.computed_ms <= ?) OR t.engine_version != ? OR t.stale = 1) \
          ORDER BY s.seq LIMIT ?",
     )
+    .bind(grown_before_ms)
     .bind(engine_version)
     .bind(limit)
     .fetch_all(readers)

@@ -35,6 +35,8 @@ pub fn config(dir: &Path) -> Config {
         spool_dir: Some(dir.to_path_buf()),
         demo: false,
         tile_url: None,
+        // Tests watch the background refresh follow every batch.
+        live_track_refresh: std::time::Duration::ZERO,
         ..Config::default()
     }
 }
