@@ -13,6 +13,10 @@ pub struct JobArgs {
     /// and workers may share it).
     #[arg(long, visible_alias = "database-url", env = "KROK_DATABASE_URL", default_value = "sqlite://krok.db")]
     pub db: String,
+    /// Connections to PostgreSQL this process holds at most (about the requests it serves at
+    /// once; mind the server's max_connections over all replicas). SQLite: unused.
+    #[arg(long, env = "KROK_DB_MAX_CONNECTIONS", default_value_t = krok_server::store::PG_MAX_CONNECTIONS, value_parser = clap::value_parser!(u32).range(2..=1000))]
+    pub db_max_connections: u32,
     /// Longest span of one session, hours: a live batch that would stretch a session further
     /// is refused (422), an uploaded log's records outside it are skipped and counted.
     #[arg(long, env = "KROK_MAX_SESSION_SPAN_HOURS", default_value_t = 168.0)]
@@ -44,6 +48,7 @@ impl JobArgs {
     pub fn apply(&self, c: krok_server::Config) -> krok_server::Config {
         krok_server::Config {
             database_url: self.db.clone(),
+            db_max_connections: self.db_max_connections,
             max_session_span_s: self.max_session_span_hours * 3600.0,
             memory_budget: self.memory_budget_mib.max(1) << 20,
             memory_wait: std::time::Duration::from_secs(self.memory_wait_s),

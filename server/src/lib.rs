@@ -41,6 +41,8 @@ pub struct Config {
     /// `sqlite://path/to/krok.db` (the default) or `postgres://user@host/db` (several
     /// replicas may share it).
     pub database_url: String,
+    /// Connections to PostgreSQL this process holds at most (SQLite: unused).
+    pub db_max_connections: u32,
     /// The admin key to accept (stored hashed on first sight); generated when none exists.
     pub admin_key: Option<String>,
     pub upload_limit: u64,
@@ -104,6 +106,7 @@ impl Default for Config {
         Config {
             addr: "127.0.0.1:8080".into(),
             database_url: "sqlite://krok.db".into(),
+            db_max_connections: store::PG_MAX_CONNECTIONS,
             admin_key: None,
             upload_limit: 256 << 20,
             spool_dir: None,
@@ -271,7 +274,7 @@ fn state(config: &Config, store: Arc<dyn Store>) -> (AppState, tokio::sync::watc
 /// Open the database, migrate, bind and serve in the background.
 pub async fn start(config: Config) -> Result<Running, ServerError> {
     check(&config)?;
-    let store = store::open(&config.database_url).await?;
+    let store = store::open_with(&config.database_url, config.db_max_connections).await?;
     let generated_admin_key = bootstrap(store.as_ref(), config.admin_key.as_deref()).await?;
     let (state, closing_tx) = state(&config, store.clone());
     // A kill -9 mid-upload leaves its spool file; nothing else can still be using it (each
@@ -325,7 +328,7 @@ impl RunningWorker {
 /// HTTP listener.
 pub async fn start_worker(config: Config) -> Result<RunningWorker, ServerError> {
     check(&config)?;
-    let store = store::open(&config.database_url).await?;
+    let store = store::open_with(&config.database_url, config.db_max_connections).await?;
     let (state, _closing) = state(&config, store.clone());
     let workers = jobs::spawn_workers(state.clone(), config.evaluation_workers.max(1), config.evaluation_lease);
     tracing::info!(workers = config.evaluation_workers.max(1), "krok worker running evaluation jobs");

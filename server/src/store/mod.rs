@@ -66,11 +66,21 @@ impl Backend {
     }
 }
 
+/// Connections a PostgreSQL store keeps at most, by default: about one per request a busy
+/// replica serves at once (fewer make concurrent batch POSTs queue for a connection).
+pub const PG_MAX_CONNECTIONS: u32 = 32;
+
 /// Open (and migrate) the database at `url` with the backend its scheme names.
 pub async fn open(url: &str) -> Result<Arc<dyn Store>> {
+    open_with(url, PG_MAX_CONNECTIONS).await
+}
+
+/// As [`open`], a PostgreSQL store holding at most `pg_max_connections` connections (SQLite
+/// has its own one writer and four readers).
+pub async fn open_with(url: &str, pg_max_connections: u32) -> Result<Arc<dyn Store>> {
     match Backend::of(url) {
         Some(Backend::Sqlite) => Ok(Arc::new(sqlite::SqliteStore::open(url).await?)),
-        Some(Backend::Postgres) => Ok(Arc::new(postgres::PgStore::open(url).await?)),
+        Some(Backend::Postgres) => Ok(Arc::new(postgres::PgStore::open(url, pg_max_connections.max(2)).await?)),
         None => Err(StoreError::Db(sqlx::Error::Configuration(
             format!("unsupported database URL scheme `{}`: use sqlite://path or postgres://user@host/db", url.split_once(':').map_or("", |(s, _)| s)).into(),
         ))),

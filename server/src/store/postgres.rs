@@ -17,13 +17,14 @@ pub struct PgStore {
 }
 
 impl PgStore {
-    /// Connect to and migrate the database at `url` (`postgres://user@host/db`); the
+    /// Connect to and migrate the database at `url` (`postgres://user@host/db`), holding at
+    /// most `max_connections` connections; the
     /// database must exist. Replicas starting at once migrate one at a time (sqlx holds an
     /// advisory lock while migrating).
-    pub async fn open(url: &str) -> Result<Self> {
+    pub async fn open(url: &str, max_connections: u32) -> Result<Self> {
         let opts = PgConnectOptions::from_str(url)?.application_name("krok");
         let pool = PgPoolOptions::new()
-            .max_connections(16)
+            .max_connections(max_connections)
             .acquire_timeout(Duration::from_secs(10))
             // Idle connections go, so a replica at rest holds few of the server's slots.
             .idle_timeout(Duration::from_secs(60))
