@@ -146,8 +146,10 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     // A runs jobs, C serves HTTP only (--no-jobs); short leases, so a job is taken over
     // within seconds.
     let lease = ["--evaluation-lease-s", "2", "--evaluation-workers", "1"];
-    let (mut a, a_base) = process::spawn_serve(&db, &lease);
-    let (mut c, c_base) = process::spawn_serve(&db, &["--no-jobs"]);
+    let (a, a_base) = process::spawn_serve(&db, &lease);
+    let mut a = process::KillOnDrop(a);
+    let (c, c_base) = process::spawn_serve(&db, &["--no-jobs"]);
+    let _c = process::KillOnDrop(c);
     let http = reqwest::Client::new();
     let post = |base: &str, path: &str, key: &str, body: Value| http.post(format!("{base}{path}")).bearer_auth(key.to_string()).json(&body).send();
     let t = ok_json(post(&a_base, "/v1/tenants", ADMIN_KEY, json!({"name": "lab"})).await.unwrap(), 201).await;
@@ -174,8 +176,8 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
         assert!(started.elapsed() < Duration::from_secs(30), "the job never ran on A: {v}");
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    a.kill().expect("SIGKILL");
-    a.wait().unwrap();
+    a.0.kill().expect("SIGKILL");
+    a.0.wait().unwrap();
     let killed = Instant::now();
     let at_kill = status(&c_base, &key, &id).await;
     assert_eq!(at_kill["status"], "running", "A was killed in the middle of the job: {at_kill}");
@@ -187,7 +189,7 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     assert!(waiting["status"] == "running" || waiting["status"] == "queued", "{waiting}");
     assert_eq!(metric(&c_base, "krok_evaluations_finished_total").await, 0);
     // A `krok worker` on the same database takes the job over and finishes it.
-    let mut b = process::spawn_worker(&db, &lease);
+    let _b = process::KillOnDrop(process::spawn_worker(&db, &lease));
     let v = loop {
         let v = status(&c_base, &key, &id).await;
         if v["status"] != "running" && v["status"] != "queued" {
@@ -201,8 +203,4 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(n), "every run is in the result");
     assert_eq!(metric(&c_base, "krok_evaluations_finished_total").await, 0, "C ran no job");
     eprintln!("the worker finished the job {:?} after the kill", killed.elapsed());
-    for p in [&mut b, &mut c] {
-        p.kill().unwrap();
-        p.wait().unwrap();
-    }
 }

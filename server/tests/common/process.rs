@@ -67,3 +67,14 @@ pub fn spawn_worker(db: &str, extra: &[&str]) -> Child {
     std::thread::spawn(move || for _ in lines {});
     child
 }
+
+/// A child killed (SIGKILL) and reaped when this goes, so a failing test leaves no server
+/// running.
+pub struct KillOnDrop(pub Child);
+
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
