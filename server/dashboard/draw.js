@@ -59,6 +59,13 @@ function bounds(groups) {
   return Number.isFinite(b[0]) ? b : [0, 0, 10, 10];
 }
 
+// A floor plan's rings and lines, under what is drawn after it.
+function drawPlan(svg, plan) {
+  const g = el("g", { class: "plan" }, svg);
+  for (const r of plan.rings) el("path", { d: path(r, true), class: "plan-ring" }, g);
+  for (const l of plan.lines) el("path", { d: path(l, false), class: "plan-line" }, g);
+}
+
 function niceStep(span) {
   const raw = span / 10, p = 10 ** Math.floor(Math.log10(raw));
   return [1, 2, 5, 10].map((m) => m * p).find((s) => s >= raw);
@@ -89,9 +96,7 @@ export function drawMap(svg, { track, checkpoints, gnss, plan, tiles, overlays =
     }
   }
   if (plan) {
-    const g = el("g", { class: "plan" }, svg);
-    for (const r of plan.rings) el("path", { d: path(r, true), class: "plan-ring" }, g);
-    for (const l of plan.lines) el("path", { d: path(l, false), class: "plan-line" }, g);
+    drawPlan(svg, plan);
   } else {
     const g = el("g", { class: "grid" }, svg);
     const s = niceStep(Math.max(x1 - x0, y1 - y0));
@@ -228,9 +233,7 @@ export function drawSite(svg, { plan, tracks }) {
   svg.dataset.fit = box;
   svg.setAttribute("preserveAspectRatio", "xMidYMid meet");
   if (plan) {
-    const g = el("g", { class: "plan" }, svg);
-    for (const r of plan.rings) el("path", { d: path(r, true), class: "plan-ring" }, g);
-    for (const l of plan.lines) el("path", { d: path(l, false), class: "plan-line" }, g);
+    drawPlan(svg, plan);
   } else {
     // A grid well beyond the fitted box, so panning does not leave it at once.
     const g = el("g", { class: "grid" }, svg);
