@@ -68,12 +68,12 @@ fn run_with(l: &Log, o: &CorrectOptions, map: Option<&RadioMap>) -> (f64, f64, c
 /// cross-validation says its fixes would be 20–35 m off and it gives none; wifi = pdr and
 /// fused = gnss on every trial).
 const IPIN_PDR: [f64; 5] = [3.22, 3.78, 1.61, 4.73, 4.80];
-const IPIN_GNSS: [f64; 5] = [1.24, 1.84, 1.31, 5.42, 3.58];
+const IPIN_GNSS: [f64; 5] = [1.76, 1.88, 1.54, 2.18, 4.07];
 const IPIN_WIFI: [f64; 5] = IPIN_PDR;
 const IPIN_FUSED: [f64; 5] = IPIN_GNSS;
 const IPIN_RAW: [f64; 5] = [3.10, 6.90, 10.60, 16.18, 7.62];
 /// `fused` with the live (forward-only) filter.
-const IPIN_FUSED_LIVE: [f64; 5] = [1.58, 2.16, 1.66, 4.94, 3.60];
+const IPIN_FUSED_LIVE: [f64; 5] = [1.88, 2.33, 1.60, 3.57, 4.15];
 
 #[test]
 fn ipin_trials_scores_per_strategy() {

@@ -17,6 +17,11 @@
 //! as far (innovation-based adaptive estimation; GNSS bias only: on WiFi it cost IPIN
 //! 0.14 m). Indoor GNSS that claims 8 m while scattering 20 m then weighs as 20 m. Fixes
 //! the gate refused do not count, so a multipath jump cannot widen its own gate.
+//! A GNSS fix's claimed error is taken as error that may persist, not as fresh noise each
+//! second: indoors a receiver is off by much the same metres for minutes (IPIN: fixes
+//! claiming 15 m sit ~10 m off one way for the whole basement), so the GNSS bias may be as
+//! large as the fixes claim (`gnss_bias_from_claim`), and a minute of 1 Hz fixes weighs as
+//! about one fix, not sixty.
 //! Uploaded sessions are smoothed backwards (RTS); live ones are not.
 
 use crate::track::TrackPoint;
@@ -48,6 +53,9 @@ pub struct EkfParams {
     /// GNSS bias: standard deviation per axis (m) and correlation time (s).
     pub gnss_bias_sd_m: f64,
     pub gnss_bias_tau_s: f64,
+    /// The GNSS bias's variance is at least this times the newest fix's claimed variance
+    /// (0: the fixed `gnss_bias_sd_m` alone). 1 = a fix's claimed error may be all bias.
+    pub gnss_bias_from_claim: f64,
     /// WiFi bias: standard deviation per axis (m) and correlation time (s).
     pub wifi_bias_sd_m: f64,
     pub wifi_bias_tau_s: f64,
@@ -65,6 +73,7 @@ impl Default for EkfParams {
             scale_band: (0.6, 1.5),
             gnss_bias_sd_m: 3.0,
             gnss_bias_tau_s: 60.0,
+            gnss_bias_from_claim: 1.0,
             wifi_bias_sd_m: 3.0,
             wifi_bias_tau_s: 120.0,
         }
@@ -264,6 +273,8 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
     let mut estimates = Vec::with_capacity(n);
     let mut gates = GateState::default();
     let mut scatter = Scatter::default();
+    // The newest GNSS fix's claimed variance per axis times `gnss_bias_from_claim`.
+    let mut claimed_bias_m2 = 0.0f64;
     let mut h_pos = Mat2x6::zeros();
     h_pos[(0, 0)] = 1.0;
     h_pos[(1, 1)] = 1.0;
@@ -294,7 +305,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             f[(5, 5)] = phi;
             // A source that scatters more than its prior bias allows may be that far off
             // for a while too: its bias may wander as far as its fixes scatter.
-            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0));
+            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0)).max(claimed_bias_m2);
             qk[(4, 4)] = (1.0 - phi * phi) * gb2k;
             qk[(5, 5)] = (1.0 - phi * phi) * gb2k;
             x[4] *= phi;
@@ -308,6 +319,16 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             x[7] *= psi;
             pm = f * pm * f.transpose() + qk;
         }
+        // GNSS fixes at this point may be off by as much as they claim, and may stay so:
+        // the bias is at least that uncertain before they are taken in (part of the
+        // prediction, so the RTS pass sees it).
+        let claim = buckets[k].iter().filter(|&&m| meas[m].source == 0).map(|&m| claimed_m2(&meas[m])).reduce(f64::max);
+        if let Some(c) = claim.filter(|_| p.gnss_bias_from_claim > 0.0) {
+            claimed_bias_m2 = p.gnss_bias_from_claim * c;
+            for i in [4, 5] {
+                pm[(i, i)] = pm[(i, i)].max(claimed_bias_m2);
+            }
+        }
         if smooth {
             xp.push(x);
             pp.push(pm);
@@ -315,7 +336,7 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
         }
         for &m in &buckets[k] {
             let z = &meas[m];
-            let claimed = z.sd_m.max(0.05).powi(2);
+            let claimed = claimed_m2(z);
             let r = Matrix2::from_diagonal_element(scatter.variance(z.source, claimed));
             let h = match z.source {
                 0 => h_gnss,
@@ -366,6 +387,11 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
         }
     }
     Fusion { estimates, accepted, gated, effective_sd_m }
+}
+
+/// A measurement's claimed variance per axis, m².
+fn claimed_m2(z: &Measurement) -> f64 {
+    z.sd_m.max(0.05).powi(2)
 }
 
 fn estimate(t: f64, x: &Vec6, p: &Mat6) -> Estimate {
