@@ -4,6 +4,7 @@
 use crate::error::ApiError;
 use crate::model::{SessionRec, SessionSummary, Source};
 use crate::state::AppState;
+use crate::track_cache::{TrackEntry, TrackKey};
 use krok_engine::ingest::{self, IngestOptions, LogInput};
 use krok_engine::live::{self, Batch};
 use krok_engine::pipeline::{self, Start, TrackOptions, TrackOutput};
@@ -104,7 +105,34 @@ pub fn default_system(s: &Session) -> System {
     if s.accel.len() >= 2 || s.accel_uncal.len() >= 2 { System::B } else { System::A }
 }
 
-pub async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Result<TrackOptions, ApiError> {
+/// What a session's tracks are made with besides its data: the walker's step model and
+/// height (its calibration changes them), the start, the place (which aids apply); read once
+/// per request and passed down, with its hash.
+pub struct MadeWith {
+    /// With system B; the system is a key of its own ([`MadeWith::options`]).
+    opts: TrackOptions,
+    /// FNV-1a of the options' JSON with the site and floor: stable across builds and
+    /// processes (unlike `std`'s hasher), so it keys the memory cache and the stored rows alike.
+    pub hash: String,
+}
+
+impl MadeWith {
+    pub fn options(&self, system: System) -> TrackOptions {
+        TrackOptions { system, ..self.opts.clone() }
+    }
+}
+
+pub async fn made_with(state: &AppState, rec: &SessionRec) -> Result<MadeWith, ApiError> {
+    let opts = track_options(state, rec, System::B).await?;
+    let json = serde_json::to_string(&(&opts, &rec.site, &rec.floor)).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in json.bytes() {
+        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+    }
+    Ok(MadeWith { opts, hash: format!("{h:016x}") })
+}
+
+async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Result<TrackOptions, ApiError> {
     let mut opts = TrackOptions { system, ..Default::default() };
     if let (Some(lat), Some(lon)) = (rec.start_lat, rec.start_lon) {
         opts.start = Start::Geodetic { lat, lon };
@@ -129,14 +157,15 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result
     if state.store.get_walker(&rec.tenant_id, wid).await.is_err() {
         return Ok(false);
     }
-    let (ses, pdr, gnss) = corrected(state, rec, None, Strategy::Gnss).await?;
+    let with = made_with(state, rec).await?;
+    let (ses, pdr, gnss) = corrected_with(state, rec, None, Strategy::Gnss, &with).await?;
     let mut found = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
         Some(c) => Some((c, "checkpoints")),
         None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
     };
     // Else what the site's radio map and floor plan made of the walk.
     if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) {
-        if let Ok((_, _, fused)) = corrected(state, rec, None, Strategy::Fused).await {
+        if let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, &with).await {
             let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
             if moved {
                 found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));
@@ -153,8 +182,8 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result
         return Ok(false);
     }
     state.store.put_walker_calibration(&rec.tenant_id, wid, &rec.id, source, scale, cal.true_distance_m).await?;
-    // The walker's other sessions' cached and stored tracks were made with the old scale.
-    state.tracks.clear();
+    // The walker's other sessions' stored tracks were made with the old scale (their cached
+    // ones are keyed by the options, so they are not served again).
     crate::stored_tracks::walker_changed(state, &rec.tenant_id, wid).await?;
     Ok(true)
 }
@@ -168,7 +197,18 @@ pub async fn corrected(
     system: Option<System>,
     strategy: Strategy,
 ) -> Result<(Arc<Session>, Arc<TrackOutput>, Corrected), ApiError> {
-    let (ses, out) = track(state, rec, system).await?;
+    corrected_with(state, rec, system, strategy, &made_with(state, rec).await?).await
+}
+
+/// As [`corrected`], with the options already read.
+pub async fn corrected_with(
+    state: &AppState,
+    rec: &SessionRec,
+    system: Option<System>,
+    strategy: Strategy,
+    with: &MadeWith,
+) -> Result<(Arc<Session>, Arc<TrackOutput>, Corrected), ApiError> {
+    let (ses, out) = track_with(state, rec, system, with).await?;
     let map = if strategy.uses_wifi() { radio_map(state, rec).await? } else { None };
     let plan = if strategy.uses_plan() { floor_plan(state, rec).await? } else { None };
     let (s2, o2) = (ses.clone(), out.clone());
@@ -227,21 +267,27 @@ pub async fn radio_map(state: &AppState, rec: &SessionRec) -> Result<Option<Arc<
 
 /// The session and its track (cached per revision and system).
 pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -> Result<(Arc<Session>, Arc<TrackOutput>), ApiError> {
+    track_with(state, rec, system, &made_with(state, rec).await?).await
+}
+
+/// As [`track`], with the options already read.
+pub async fn track_with(state: &AppState, rec: &SessionRec, system: Option<System>, with: &MadeWith) -> Result<(Arc<Session>, Arc<TrackOutput>), ApiError> {
     let ses = session(state, rec).await?;
     let system = system.unwrap_or_else(|| default_system(&ses));
     // The options (walker profile and calibration) are part of the key: another replica may
     // have changed them, and its cache clearing does not reach this one.
-    let opts = track_options(state, rec, system).await?;
-    let key = (rec.id.clone(), rec.rev, format!("{system}:{:016x}", options_hash(&opts)));
-    if let Some(t) = state.tracks.get(&key) {
+    let key = TrackKey::Pdr(rec.id.clone(), rec.rev, system.to_string(), with.hash.clone());
+    if let Some(t) = state.tracks.pdr(&key) {
         state.metrics.track_cache_hits.fetch_add(1, Relaxed);
         return Ok((ses, t));
     }
     let s2 = ses.clone();
+    let opts = with.options(system);
     let out = blocking(move || pipeline::track(&s2, &opts)).await?.map_err(track_error)?;
     state.metrics.tracks_computed.fetch_add(1, Relaxed);
     let out = Arc::new(out);
-    state.tracks.put_weighted(key, out.clone(), out.approx_bytes());
+    let weight = out.approx_bytes();
+    state.tracks.put_weighted(key, TrackEntry::Pdr(out.clone()), weight);
     // The default track is what the listing summarises; stored now, so listing stays cheap.
     if system == default_system(&ses) {
         let summary = summarize(state, rec, &ses, &out.track).await;
@@ -250,13 +296,6 @@ pub async fn track(state: &AppState, rec: &SessionRec, system: Option<System>) -
         }
     }
     Ok((ses, out))
-}
-
-fn options_hash(opts: &TrackOptions) -> u64 {
-    use std::hash::{Hash, Hasher};
-    let mut h = std::collections::hash_map::DefaultHasher::new();
-    format!("{opts:?}").hash(&mut h);
-    h.finish()
 }
 
 /// The listing's summary of a session's track (and, where it has checkpoints, its errors).

@@ -230,12 +230,14 @@ async fn session_runs_when_memory_frees(state: &AppState, tenant: &str, sid: &st
 
 async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &EvaluationRequest) -> Result<Vec<Run>, ApiError> {
     let rec = state.store.get_session(tenant, sid).await?;
+    // Read once for all the session's runs.
+    let with = compute::made_with(state, &rec).await?;
     let mut out = Vec::new();
     for &system in &req.systems {
         for strategy in &req.strategies {
             let s: Strategy = strategy.parse().map_err(|e: String| ApiError::invalid_field("strategies", e))?;
             // The same (cached) track and correction as `GET …/track?strategy=`.
-            let (ses, pdr, c) = compute::corrected(state, &rec, Some(system), s).await?;
+            let (ses, pdr, c) = compute::corrected_with(state, &rec, Some(system), s, &with).await?;
             let ev = eval::evaluate(&c.track, &ses.checkpoints).map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
             let step_count = eval::step_count(&pdr.diagnostics.step_times, &ses.true_steps);
             out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: Some(ev), step_count, fold: None });

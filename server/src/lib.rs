@@ -23,6 +23,7 @@ pub mod state;
 pub mod store;
 pub mod stored_tracks;
 pub mod times;
+pub mod track_cache;
 
 pub use routes::{app, openapi};
 pub use state::AppState;
@@ -258,7 +259,6 @@ fn state(config: &Config, store: Arc<dyn Store>) -> (AppState, tokio::sync::watc
         sessions: Arc::new(Cache::new(config.session_cache_bytes)),
         tracks: Arc::new(Cache::new(config.track_cache_bytes)),
         aids: Arc::new(state::AidCache::new(config.aid_cache_bytes)),
-        served: Arc::new(Cache::new(config.track_cache_bytes)),
         track_jobs: Arc::new(tokio::sync::Notify::new()),
         live_track_refresh: config.live_track_refresh,
         metrics: Arc::default(),

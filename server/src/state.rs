@@ -4,7 +4,6 @@ use crate::metrics::Metrics;
 use crate::model::KeyGrant;
 use crate::store::Store;
 use krok_engine::Session;
-use krok_engine::pipeline::TrackOutput;
 use std::collections::{HashMap, VecDeque};
 use std::hash::Hash;
 use std::path::PathBuf;
@@ -22,13 +21,12 @@ pub struct AppState {
     /// Parsed sessions by (session id, rev): a new rev is new data, so entries never go stale.
     /// Bounded by bytes (`Config::session_cache_mib`).
     pub sessions: Arc<Cache<(String, i64), Arc<Session>>>,
-    /// Tracks by (session id, rev, system, options hash), bounded by bytes.
-    pub tracks: Arc<Cache<(String, i64, String), Arc<TrackOutput>>>,
+    /// Engine tracks and served tracks (corrected, with reports; behind them the `tracks`
+    /// table) by session, rev, system, strategy and options hash, bounded by bytes together
+    /// (`Config::track_cache_bytes`).
+    pub tracks: Arc<crate::track_cache::TrackCache>,
     /// Parsed floor plans and radio maps by version.
     pub aids: Arc<AidCache>,
-    /// Served tracks and reports by (session id, rev, system or "" for the default,
-    /// strategy, options hash), bounded by bytes; behind them the `tracks` table.
-    pub served: Arc<Cache<crate::stored_tracks::ServedKey, Arc<crate::stored_tracks::Served>>>,
     /// Wakes the loop that refreshes stored tracks when a session's data changed.
     pub track_jobs: Arc<tokio::sync::Notify>,
     /// How often at most a growing live session's stored track is recomputed in the

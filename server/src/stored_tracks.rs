@@ -5,11 +5,12 @@
 //! loop keeps every session's default PDR track fresh, so new batches, a new engine version
 //! or a changed aid recompute it without a request, and queries across sessions read it.
 
-use crate::compute;
+use crate::compute::{self, MadeWith};
 use crate::error::ApiError;
 use crate::model::{SessionRec, TrackRow, now_ms};
 use crate::routes::tracks::{AidUsed, WallsUsed};
 use crate::state::AppState;
+use crate::track_cache::{TrackEntry, TrackKey};
 use krok_engine::correct::{CorrectionNote, Strategy};
 use krok_engine::{System, Track, eval};
 use serde::{Deserialize, Serialize};
@@ -68,38 +69,27 @@ pub struct StoredPoint {
     pub heading_deg: f64,
 }
 
-/// What a track was made with besides the session's data: the walker's step model and
-/// height (its calibration changes them), the start, the place (which aids apply). FNV-1a
-/// of their JSON: stable across builds, unlike `std`'s hasher.
-pub async fn options_hash(state: &AppState, rec: &SessionRec) -> Result<String, ApiError> {
-    // The system is a key column of its own.
-    let opts = compute::track_options(state, rec, System::B).await?;
-    let json = serde_json::to_string(&(opts, &rec.site, &rec.floor)).map_err(|e| ApiError::Internal(e.to_string()))?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in json.bytes() {
-        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-    }
-    Ok(format!("{h:016x}"))
-}
-
 /// The session's track of `system` (`None`: its default) corrected by `strategy`, with its
 /// report: from memory, the table, or computed (and stored).
 pub async fn served(state: &AppState, rec: &SessionRec, system: Option<System>, strategy: Strategy) -> Result<Arc<Served>, ApiError> {
-    served_from(state, rec, system, strategy, true).await
+    let with = compute::made_with(state, rec).await?;
+    served_from(state, rec, &with, system, strategy, true).await
 }
 
-/// As [`served`]; the refresh loop skips the memory cache, which may hold what the table
-/// does not (a write that failed, a row marked stale under an unchanged key).
-async fn served_from(state: &AppState, rec: &SessionRec, system: Option<System>, strategy: Strategy, use_cache: bool) -> Result<Arc<Served>, ApiError> {
-    let hash = options_hash(state, rec).await?;
+/// As [`served`], with the options read once by the caller; the refresh loop skips the
+/// memory cache, which may hold what the table does not (a write that failed, a row marked
+/// stale under an unchanged key).
+async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system: Option<System>, strategy: Strategy, use_cache: bool) -> Result<Arc<Served>, ApiError> {
+    let hash = with.hash.clone();
     let (sys, strat) = (system.map(|s| s.to_string()), strategy.to_string());
-    let key = (rec.id.clone(), rec.rev, sys.clone().unwrap_or_default(), strat.clone(), hash.clone());
-    if let Some(s) = state.served.get(&key).filter(|_| use_cache) {
+    let key = TrackKey::Served((rec.id.clone(), rec.rev, sys.clone().unwrap_or_default(), strat.clone(), hash.clone()));
+    if let Some(s) = state.tracks.served(&key).filter(|_| use_cache) {
         state.metrics.track_cache_hits.fetch_add(1, Relaxed);
         return Ok(s);
     }
     let version = engine_version();
-    if let Some(row) = state.store.get_track(&rec.id, sys.as_deref(), &strat).await? {
+    let row = state.store.get_track(&rec.id, sys.as_deref(), &strat).await?;
+    if let Some(row) = row {
         let fresh = row.rev == rec.rev && row.engine_version == version && !row.stale && row.options_hash == hash;
         match row.output_gz {
             Some(gz) if fresh => match compute::blocking(move || decode::<Served>(&gz)).await? {
@@ -108,7 +98,8 @@ async fn served_from(state: &AppState, rec: &SessionRec, system: Option<System>,
                     state.metrics.tracks_from_table.fetch_add(1, Relaxed);
                     tracing::debug!(session = %rec.id, system = %row.system, strategy = %strat, rev = rec.rev, "track served from the table");
                     let s = Arc::new(s);
-                    state.served.put_weighted(key, s.clone(), s.approx_bytes());
+                    let weight = s.approx_bytes();
+                    state.tracks.put_weighted(key, TrackEntry::Served(s.clone()), weight);
                     return Ok(s);
                 }
                 // Recomputed and written over below.
@@ -120,7 +111,7 @@ async fn served_from(state: &AppState, rec: &SessionRec, system: Option<System>,
             }
         }
     }
-    let (ses, pdr, c) = compute::corrected(state, rec, system, strategy).await?;
+    let (ses, pdr, c) = compute::corrected_with(state, rec, system, strategy, with).await?;
     let is_default = c.track.system == compute::default_system(&ses);
     let evaluation = eval::evaluate(&c.track, &ses.checkpoints).map(|e| to_json(&e)).map_err(|e| e.to_string());
     let served = Served {
@@ -157,7 +148,8 @@ async fn served_from(state: &AppState, rec: &SessionRec, system: Option<System>,
         // Served anyway: the next request computes it again.
         Err(e) => tracing::warn!(session = %rec.id, "track not stored: {e}"),
     }
-    state.served.put_weighted(key, served.clone(), served.approx_bytes());
+    let weight = served.approx_bytes();
+    state.tracks.put_weighted(key, TrackEntry::Served(served.clone()), weight);
     Ok(served)
 }
 
@@ -242,7 +234,7 @@ pub fn data_changed(state: &AppState) {
 /// strategies using them come out differently; marking all is simpler than knowing which).
 pub async fn aids_changed(state: &AppState, tenant_id: &str, site: &str) -> Result<(), ApiError> {
     let n = state.store.mark_tracks_stale(tenant_id, Some(site), None).await?;
-    state.served.clear();
+    state.tracks.clear();
     tracing::debug!(site, n, "stored tracks marked stale");
     data_changed(state);
     Ok(())
@@ -312,8 +304,15 @@ async fn refresh_some(state: &AppState) -> usize {
                 return settled;
             }
         };
+        let with = match compute::made_with(state, &rec).await {
+            Ok(w) => w,
+            Err(e) => {
+                tracing::warn!(session = %sid, "refreshing its track: {e}");
+                return settled;
+            }
+        };
         settled += 1;
-        match served_from(state, &rec, None, Strategy::Pdr, false).await {
+        match served_from(state, &rec, &with, None, Strategy::Pdr, false).await {
             Ok(_) => tracing::info!(session = %sid, rev = rec.rev, "stored track refreshed"),
             // A limit reached for now: retried on the next pass.
             Err(e @ (ApiError::Unavailable { .. } | ApiError::TooManyRequests { .. })) => {
@@ -328,7 +327,7 @@ async fn refresh_some(state: &AppState) -> usize {
                     session_id: sid.clone(),
                     strategy: Strategy::Pdr.to_string(),
                     is_default: true,
-                    options_hash: options_hash(state, &rec).await.unwrap_or_default(),
+                    options_hash: with.hash.clone(),
                     rev: rec.rev,
                     engine_version: version.clone(),
                     computed_ms: now_ms(),

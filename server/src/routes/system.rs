@@ -25,8 +25,7 @@ pub async fn metrics(State(st): State<AppState>, _: MetricsReader) -> impl IntoR
     let gauges = [
         Gauge { name: "krok_parse_memory_bytes", help: "Bytes of the parsing memory budget held now.", value: st.memory.in_use() },
         Gauge { name: "krok_session_cache_bytes", help: "Bytes of parsed sessions cached.", value: st.sessions.weight() as u64 },
-        Gauge { name: "krok_track_cache_bytes", help: "Bytes of tracks cached.", value: st.tracks.weight() as u64 },
-        Gauge { name: "krok_served_track_cache_bytes", help: "Bytes of served tracks (from the tracks table or just stored) cached.", value: st.served.weight() as u64 },
+        Gauge { name: "krok_track_cache_bytes", help: "Bytes of tracks cached (engine tracks and served tracks with their reports; at most --track-cache-mib).", value: st.tracks.weight() as u64 },
     ];
     ([(CONTENT_TYPE, "text/plain; version=0.0.4")], st.metrics.render(&gauges))
 }

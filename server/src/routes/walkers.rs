@@ -154,7 +154,8 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
     let w = st.store.get_walker(&g.tenant_id, &id).await?;
     let rec = st.store.get_session(&g.tenant_id, &req.session_id).await?;
     // The session's PDR track as it stands (with this walker's profile if it is its walker).
-    let (ses, pdr, gnss) = crate::compute::corrected(&st, &rec, None, Strategy::Gnss).await?;
+    let with = crate::compute::made_with(&st, &rec).await?;
+    let (ses, pdr, gnss) = crate::compute::corrected_with(&st, &rec, None, Strategy::Gnss, &with).await?;
     let (cal, source) = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
         Some(c) => (c, "checkpoints"),
         None => (correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).ok_or_else(|| {
@@ -163,7 +164,7 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
     };
     // The track was made with the session's profile (its walker's, or the default), whose
     // lengths carry the walker's height factor; the profile's a and b are for 1.75 m.
-    let opts = crate::compute::track_options(&st, &rec, pdr.track.system).await?;
+    let opts = with.options(pdr.track.system);
     let stature = krok_engine::step_length::height_scale(w.height_m);
     let (a0, b0) = match opts.step_length {
         StepLengthModel::Linear { a, b } => (a, b),
