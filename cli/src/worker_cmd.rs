@@ -1,4 +1,5 @@
-//! `krok worker`: evaluation jobs only, no HTTP listener, on the database the servers use;
+//! `krok worker`: jobs only (evaluations, stored tracks), no API listener (at most
+//! `/metrics` and `/healthz`), on the database the servers use;
 //! and the options it shares with `krok serve`.
 
 use anyhow::{Context, Result};
@@ -74,13 +75,24 @@ impl JobArgs {
 pub struct WorkerArgs {
     #[command(flatten)]
     pub jobs: JobArgs,
+    /// Serve `/metrics` (the job and track counters) and `/healthz` at this address, e.g.
+    /// 127.0.0.1:9100, so a deployment can watch its workers; nothing when unset.
+    #[arg(long, env = "KROK_WORKER_METRICS_ADDR")]
+    pub metrics_addr: Option<String>,
+    /// When set, that `/metrics` needs `Authorization: Bearer <this key>` (else 401).
+    #[arg(long, env = "KROK_METRICS_KEY", hide_env_values = true)]
+    pub metrics_key: Option<String>,
 }
 
 pub fn run(a: &WorkerArgs) -> Result<()> {
     if a.jobs.evaluation_workers == 0 {
         anyhow::bail!("a worker needs --evaluation-workers of at least 1");
     }
-    let config = a.jobs.apply(krok_server::Config::default());
+    let config = krok_server::Config {
+        worker_metrics_addr: a.metrics_addr.clone(),
+        metrics_key: a.metrics_key.clone().filter(|k| !k.is_empty()),
+        ..a.jobs.apply(krok_server::Config::default())
+    };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build().context("starting the async runtime")?;
     rt.block_on(krok_server::work(config))?;
     Ok(())

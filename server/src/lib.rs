@@ -107,6 +107,8 @@ pub struct Config {
     pub max_queued_runs_per_tenant: i64,
     /// When set, `/metrics` needs `Authorization: Bearer <this>`.
     pub metrics_key: Option<String>,
+    /// `krok worker` only: where it serves `/metrics` and `/healthz` (nothing when unset).
+    pub worker_metrics_addr: Option<String>,
 }
 
 impl Default for Config {
@@ -138,6 +140,7 @@ impl Default for Config {
             max_session_steps: 1_000_000,
             evaluation_workers: 2,
             evaluation_lease: std::time::Duration::from_secs(30),
+            worker_metrics_addr: None,
             live_track_refresh: std::time::Duration::from_secs(15),
             max_queued_runs_per_tenant: 20_000,
             metrics_key: None,
@@ -329,6 +332,8 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
 pub struct RunningWorker {
     pub store: Arc<dyn Store>,
     pub state: AppState,
+    /// Where `/metrics` and `/healthz` are served (`Config::worker_metrics_addr`).
+    pub metrics_addr: Option<SocketAddr>,
     workers: jobs::Workers,
     /// Ends the stored-track refresh loop.
     closing: tokio::sync::watch::Sender<bool>,
@@ -350,16 +355,45 @@ pub async fn start_worker(config: Config) -> Result<RunningWorker, ServerError> 
     check(&config)?;
     let store = store::open_with(&config.database_url, config.db_max_connections).await?;
     let (state, closing) = state(&config, store.clone());
+    let metrics_addr = match &config.worker_metrics_addr {
+        Some(a) => Some(serve_worker_metrics(a, state.clone()).await?),
+        None => None,
+    };
     let workers = jobs::spawn_workers(state.clone(), config.evaluation_workers.max(1), config.evaluation_lease);
     stored_tracks::spawn_refresh(state.clone());
     tracing::info!(workers = config.evaluation_workers.max(1), "krok worker running evaluation jobs and keeping stored tracks fresh");
-    Ok(RunningWorker { store, state, workers, closing })
+    Ok(RunningWorker { store, state, metrics_addr, workers, closing })
+}
+
+/// A worker's `/metrics` (its job and track counters; `Config::metrics_key` applies) and
+/// `/healthz`, until it closes.
+async fn serve_worker_metrics(addr: &str, state: AppState) -> Result<SocketAddr, ServerError> {
+    let listener = tokio::net::TcpListener::bind(addr).await.map_err(|source| ServerError::Bind { addr: addr.to_string(), source })?;
+    let bound = listener.local_addr()?;
+    let mut closing = state.closing.clone();
+    let router = axum::Router::new()
+        .route("/healthz", axum::routing::get(routes::system::healthz))
+        .route("/metrics", axum::routing::get(routes::system::metrics))
+        .with_state(state);
+    tokio::spawn(async move {
+        let done = async move {
+            let _ = closing.wait_for(|c| *c).await;
+        };
+        if let Err(e) = axum::serve(listener, router).with_graceful_shutdown(done).await {
+            tracing::warn!("worker metrics endpoint: {e}");
+        }
+    });
+    tracing::info!(addr = %bound, "krok worker serving /metrics and /healthz");
+    Ok(bound)
 }
 
 /// Run jobs until SIGINT or SIGTERM.
 pub async fn work(config: Config) -> Result<(), ServerError> {
     let running = start_worker(config).await?;
     println!("krok: worker running evaluation jobs");
+    if let Some(a) = running.metrics_addr {
+        println!("krok: worker metrics on http://{a}/metrics");
+    }
     shutdown_signal().await;
     tracing::info!("shutting down");
     running.stop().await;
