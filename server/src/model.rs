@@ -168,8 +168,10 @@ pub struct SessionRec {
     /// Bumped on every data change.
     pub rev: i64,
     /// The walk at a glance, from its default track (PDR, the default system); absent until
-    /// a track of the session was computed (an upload computes one). Its `rev` says which
-    /// revision it describes: a live session's may lag behind.
+    /// a track of the session was computed (after an upload, a process running jobs computes
+    /// it within a moment, or a request for the track does). Its `rev` says which revision it
+    /// describes: a live session's may lag behind, and while it differs from the session's
+    /// `rev` the track of the new data is still queued.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub summary: Option<SessionSummary>,
     #[serde(skip)]

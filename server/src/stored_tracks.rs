@@ -7,7 +7,7 @@
 
 use crate::compute::{self, MadeWith};
 use crate::error::ApiError;
-use crate::model::{SessionRec, TrackRow, now_ms};
+use crate::model::{SessionRec, Source, TrackRow, now_ms};
 use crate::routes::tracks::{AidUsed, WallsUsed};
 use crate::state::AppState;
 use crate::track_cache::{TrackEntry, TrackKey};
@@ -89,6 +89,10 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
     }
     let version = engine_version();
     let row = state.store.get_track(&rec.id, sys.as_deref(), &strat).await?;
+    // The first default track of an uploaded log's rev: its walker learns from it first
+    // (once per upload, wherever it is computed: the refresh loop, or a request that came
+    // before it). The session's own track does not use its own calibration, so `with` holds.
+    let first_of_upload = system.is_none() && strategy == Strategy::Pdr && rec.source == Source::Upload && row.as_ref().is_none_or(|r| r.rev != rec.rev);
     if let Some(row) = row {
         let fresh = row.rev == rec.rev && row.engine_version == version && !row.stale && row.options_hash == hash;
         match row.output_gz {
@@ -109,6 +113,12 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
                 let why = if row.error.is_some() && fresh { "no track last time" } else { "stale" };
                 tracing::debug!(session = %rec.id, strategy = %strat, row_rev = row.rev, rev = rec.rev, engine = %row.engine_version, why, "stored track not served");
             }
+        }
+    }
+    if first_of_upload && rec.walker_id.is_some() {
+        // A calibration that cannot be made is only logged: the track is made either way.
+        if let Err(e) = compute::calibrate_walker_from(state, rec).await {
+            tracing::info!(session = %rec.id, "no step-length calibration from this upload: {e}");
         }
     }
     let (ses, pdr, c) = compute::corrected_with(state, rec, system, strategy, with).await?;

@@ -308,3 +308,68 @@ async fn a_walker_profile_change_recomputes_its_sessions_tracks() {
     let v = tracks_until(&srv, &key, &q, |v| east(v).is_some_and(|e| e > before * 1.1) && v["items"][0]["stale"] == false).await;
     assert!(east(&v).expect("a point") > before, "{v}");
 }
+
+/// Upload the small native walk to a new session at site `site`; its id.
+async fn upload_walk(srv: &TestServer, key: &str, site: &str) -> String {
+    let up = srv.session(key, json!({"device": "p", "site": site, "start_lat": 52.0, "start_lon": 4.0})).await;
+    let zip = native_zip("walk", 1_700_000_000_000_000_000, 30, 80, &[]);
+    let r = srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
+    ok_json(r, 200).await;
+    up
+}
+
+#[tokio::test]
+async fn an_upload_is_answered_before_its_track_is_made_and_a_worker_stores_it() {
+    // No jobs here: nothing but a request would compute the track.
+    let srv = TestServer::start_with(tempfile::tempdir().expect("dir"), |c| krok_server::Config { evaluation_workers: 0, ..c }).await;
+    let key = srv.tenant("queued").await;
+    let up = upload_walk(&srv, &key, "lab").await;
+    // Longer than the refresh loop's debounce: had anything here computed it, it would have.
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    assert_eq!(metric(&srv, "krok_tracks_computed_total").await, 0);
+    assert_eq!(metric(&srv, "krok_tracks_stored_total").await, 0);
+    let s = ok_json(srv.get(&format!("/v1/sessions/{up}"), &key).await, 200).await;
+    assert!(s.get("summary").is_none() && s["rev"] == 1, "{s}");
+    assert_eq!(ids(&ok_json(srv.get("/v1/tracks?site=lab", &key).await, 200).await), Vec::<String>::new());
+
+    // A worker on the same database computes and stores it.
+    let dir = srv.dir.path().to_path_buf();
+    let worker = krok_server::start_worker(krok_server::Config {
+        evaluation_workers: 1,
+        worker_metrics_addr: Some("127.0.0.1:0".into()),
+        ..config(&dir)
+    })
+    .await
+    .expect("worker starts");
+    let v = tracks_until(&srv, &key, "site=lab", |v| ids(v) == [up.clone()]).await;
+    assert_eq!((v["items"][0]["points_total"].as_i64(), v["items"][0]["rev"].as_i64()), (Some(31), Some(1)), "{v}");
+    let s = ok_json(srv.get(&format!("/v1/sessions/{up}"), &key).await, 200).await;
+    assert_eq!((s["summary"]["rev"].as_i64(), s["summary"]["steps"].as_i64()), (Some(1), Some(30)), "{s}");
+    // The worker says so on its own /metrics; its /healthz answers.
+    let base = format!("http://{}", worker.metrics_addr.expect("metrics address"));
+    let m = reqwest::get(format!("{base}/metrics")).await.expect("worker metrics").text().await.expect("body");
+    let count = |name: &str| m.lines().find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse::<u64>().ok())).unwrap_or_else(|| panic!("no {name} in {m}"));
+    assert!(count("krok_tracks_computed_total") >= 1 && count("krok_tracks_stored_total") >= 1, "{m}");
+    assert_eq!(reqwest::get(format!("{base}/healthz")).await.expect("healthz").text().await.expect("body"), "ok\n");
+    // This server serves the worker's row, computing nothing.
+    let (status, _) = got(&srv, &format!("/v1/sessions/{up}/track?format=json"), &key).await;
+    assert_eq!(status, 200);
+    assert_eq!(metric(&srv, "krok_tracks_computed_total").await, 0);
+    assert_eq!(metric(&srv, "krok_tracks_from_table_total").await, 1);
+    worker.stop().await;
+}
+
+#[tokio::test]
+async fn where_jobs_run_a_fresh_uploads_track_is_stored_within_a_moment() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("fresh").await;
+    let up = upload_walk(&srv, &key, "hall").await;
+    let answered = std::time::Instant::now();
+    tracks_until(&srv, &key, "site=hall", |v| ids(v) == [up.clone()]).await;
+    let took = answered.elapsed();
+    eprintln!("upload answered → its track in the table after {took:?}");
+    // The refresh loop's idle pass is every 5 s: within that is the upload waking it.
+    assert!(took < Duration::from_secs(3), "{took:?}");
+    // A request meanwhile would have computed it on demand; none came.
+    assert_eq!(metric(&srv, "krok_tracks_from_table_total").await, 0);
+}

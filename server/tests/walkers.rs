@@ -117,7 +117,16 @@ async fn upload(srv: &TestServer, key: &str, wid: &str, name: &str) -> String {
     let sid = srv.session(key, json!({"walker_id": wid})).await;
     let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(common::real(&format!("ipin2023/logs/{name}"))).send().await.unwrap();
     ok_json(r, 200).await;
-    sid
+    // The upload is answered before its track is made: the background loop calibrates the
+    // walker, then stores the track (so the row's being there means the calibration is too).
+    for _ in 0..300 {
+        let v = ok_json(srv.get(&format!("/v1/tracks?walker={wid}"), key).await, 200).await;
+        if v["items"].as_array().unwrap().iter().any(|i| i["session_id"] == sid.as_str()) {
+            return sid;
+        }
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+    panic!("the upload's track was not stored within 30 s");
 }
 
 async fn mean_error(srv: &TestServer, key: &str, sid: &str) -> f64 {

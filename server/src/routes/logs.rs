@@ -56,7 +56,7 @@ pub struct UploadQuery {
             (Vec<u8> = "text/plain"),
         )),
     responses(
-        (status = 200, description = "Parsed and stored: what was read, skipped and why", body = ParseReport),
+        (status = 200, description = "Parsed and stored: what was read, skipped and why. The track is not computed in this request: a process running jobs (`krok serve` without `--no-jobs`, `krok worker`) computes and stores the default one in the background, calibrating the session's walker first; until then the session has no `summary` (or one of an older `rev`), and `GET /v1/sessions/{id}/track` or `/report` computes it on demand", body = ParseReport),
         (status = 400, description = "Bad query or path", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such session in this tenant", body = Problem, content_type = "application/problem+json"),
@@ -154,21 +154,10 @@ pub async fn upload_log(
     }
     st.metrics.uploads.fetch_add(1, Relaxed);
     st.metrics.upload_bytes.fetch_add(size as u64, Relaxed);
-    // A walker's step length learns from every upload with its own truth. The log is stored
-    // either way: a calibration that cannot be made is only logged.
-    let rec = st.store.get_session(&g.tenant_id, &id).await?;
-    if rec.walker_id.is_some() {
-        if let Err(e) = crate::compute::calibrate_walker_from(&st, &rec).await {
-            tracing::info!(session = %id, "no step-length calibration from this upload: {e}");
-        }
-    }
-    // The default track (with the calibration just made), stored, so the listing has the
-    // walk's summary at once; a log that makes no track simply has none (the refresh loop
-    // records that).
-    if let Err(e) = crate::stored_tracks::served(&st, &rec, None, krok_engine::correct::Strategy::Pdr).await {
-        crate::stored_tracks::data_changed(&st);
-        tracing::info!(session = %id, "no track (and no listing summary) from this upload: {e}");
-    }
+    // The track is not made here: the refresh loop (where jobs run) makes and stores the
+    // default one within a moment, its walker's calibration first; a request for it before
+    // then computes it. Woken here for a loop in this process; others find it on their pass.
+    crate::stored_tracks::data_changed(&st);
     Ok(Json(report))
 }
 
