@@ -267,6 +267,21 @@ const IDLE: Duration = Duration::from_secs(5);
 
 /// Start the loop that keeps every session's default PDR track fresh in the table.
 pub fn spawn_refresh(state: AppState) {
+    // Woken by every session change the store tells of too: on PostgreSQL those of other
+    // processes, so a `krok worker` takes an upload to a replica at once, not on its next pass.
+    let mut changes = state.store.session_changes();
+    let (wake, mut closing) = (state.track_jobs.clone(), state.closing.clone());
+    tokio::spawn(async move {
+        loop {
+            tokio::select! {
+                c = changes.recv() => match c {
+                    Ok(_) | Err(tokio::sync::broadcast::error::RecvError::Lagged(_)) => wake.notify_one(),
+                    Err(tokio::sync::broadcast::error::RecvError::Closed) => return,
+                },
+                _ = closing.changed() => return,
+            }
+        }
+    });
     tokio::spawn(async move {
         let mut closing = state.closing.clone();
         loop {

@@ -204,3 +204,60 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     assert_eq!(metric(&c_base, "krok_evaluations_finished_total").await, 0, "C ran no job");
     eprintln!("the worker finished the job {:?} after the kill", killed.elapsed());
 }
+
+/// Read the stream until one more event has arrived; its raw text.
+async fn next_event(resp: &mut reqwest::Response) -> String {
+    let mut text = String::new();
+    while !text.contains("\n\n") {
+        let chunk = tokio::time::timeout(Duration::from_secs(15), resp.chunk()).await.expect("an event in time").unwrap();
+        text.push_str(&String::from_utf8_lossy(&chunk.expect("stream open")));
+    }
+    text
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_stream_on_one_replica_hears_a_batch_posted_to_the_other_at_once() {
+    if skipped() {
+        return;
+    }
+    let a = TestServer::start_with(tempfile::tempdir().unwrap(), |c| krok_server::Config { evaluation_workers: 0, ..c }).await;
+    let b_running = krok_server::start(krok_server::Config { evaluation_workers: 0, ..config(a.dir.path()) }).await.unwrap();
+    let b_base = format!("http://{}", b_running.addr);
+    let b = TestServer { running: Some(b_running), base: b_base, dir: tempfile::tempdir().unwrap(), http: reqwest::Client::new(), db: None };
+    let key = a.tenant("events").await;
+    let sid = a.session(&key, json!({"device": "phone"})).await;
+    let mut stream = b.get(&format!("/v1/sessions/{sid}/events"), &key).await;
+    assert_eq!(stream.status(), 200);
+    assert!(next_event(&mut stream).await.contains(r#""rev":0"#));
+    let url = format!("/v1/sessions/{sid}/batches");
+    let (mut took, mut after_answer) = (Vec::new(), Vec::new());
+    for (i, batch) in walk_batches(10).into_iter().enumerate() {
+        let posted = Instant::now();
+        ok_json(a.post_json(&url, &key, batch).await, 200).await;
+        let answered = Instant::now();
+        let ev = next_event(&mut stream).await;
+        // From the POST's start: its own commit and answer are in it.
+        took.push(posted.elapsed());
+        after_answer.push(answered.elapsed());
+        assert!(ev.contains(&format!(r#""rev":{}"#, i + 1)), "{ev}");
+    }
+    // Deleted on A: B's stream says so as quickly.
+    let posted = Instant::now();
+    assert_eq!(a.req(Method::DELETE, &format!("/v1/sessions/{sid}"), Some(&key)).send().await.unwrap().status(), 204);
+    assert!(next_event(&mut stream).await.contains("event: deleted"));
+    let deleted = posted.elapsed();
+    took.sort();
+    after_answer.sort();
+    eprintln!(
+        "batch POST on A → event on B: median {:?}, max {:?} over {} batches (from A's answer: median {:?}, max {:?}); delete → event {deleted:?}",
+        took[took.len() / 2],
+        took[took.len() - 1],
+        took.len(),
+        after_answer[after_answer.len() / 2],
+        after_answer[after_answer.len() - 1]
+    );
+    // The fallback poll is 10 s (the old poll was 1 s, a median near 500 ms): anything like
+    // that is the notification not arriving.
+    assert!(took[took.len() / 2] < Duration::from_millis(250), "{took:?}");
+    assert!(took[took.len() - 1] < Duration::from_secs(1) && deleted < Duration::from_secs(1), "{took:?} {deleted:?}");
+}

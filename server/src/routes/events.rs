@@ -1,14 +1,16 @@
 //! Server-Sent Events of a session: an event whenever its data changes, so a viewer can
 //! refetch the track while a phone streams batches.
 //!
-//! The store's `rev` is polled once a second rather than wired into every writer (uploads,
-//! batches, push endpoints): one cheap indexed read per viewer, and nothing to forget when a
-//! new writer is added.
+//! A stream reads the session's `rev` when the store says it changed
+//! ([`crate::store::Store::session_changes`]: on PostgreSQL a trigger's NOTIFY, so a change
+//! through any replica; on SQLite the writers of this one process), and every
+//! [`FALLBACK_POLL`] anyway, in case a notification was lost.
 
 use crate::auth::Auth;
 use crate::error::{ApiError, Problem};
 use crate::extract::Path;
 use crate::state::AppState;
+use crate::store::SessionChange;
 use axum::extract::State;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream};
@@ -16,6 +18,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 use std::convert::Infallible;
 use std::time::{Duration, Instant};
+use tokio::sync::broadcast::error::RecvError;
 
 /// One Server-Sent Event as the stream frames it (`event:` and `data:` lines).
 #[derive(Debug, Serialize, ToSchema)]
@@ -28,7 +31,7 @@ pub struct SessionEvent {
     pub data: String,
 }
 
-/// Open event streams per tenant and in all: each holds a connection and polls the store,
+/// Open event streams per tenant and in all: each holds a connection and reads the store,
 /// so one tenant's tabs (or a script) cannot take every connection the server has, nor can
 /// all tenants together.
 pub struct StreamSlots {
@@ -78,7 +81,8 @@ impl Drop for Slot {
     }
 }
 
-const POLL: Duration = Duration::from_secs(1);
+/// How often a stream reads the session without being told of a change.
+const FALLBACK_POLL: Duration = Duration::from_secs(10);
 /// A stream ends after this long (the client reconnects), so a forgotten tab holds nothing forever.
 const MAX_AGE: Duration = Duration::from_secs(600);
 
@@ -100,12 +104,14 @@ pub async fn session_events(
     Auth(g): Auth,
     Path(id): Path<String>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    // Subscribed before the first read, so no change after it is missed.
+    let changes = st.store.session_changes();
     let first = st.store.get_session(&g.tenant_id, &id).await?;
     let slot = st.event_streams.take(&g.tenant_id).map_err(|detail| ApiError::Unavailable { detail, retry_after_s: 10 })?;
     let started = Instant::now();
-    // State: (last rev sent, whether the first event went out, done).
-    let init = (first.rev, false, false);
-    let s = stream::unfold(init, move |(last, sent_first, done)| {
+    // State: (last rev sent, whether the first event went out, done, the changes).
+    let init = (first.rev, false, false, changes);
+    let s = stream::unfold(init, move |(last, sent_first, done, mut changes)| {
         let (st, tenant, id) = (st.clone(), g.tenant_id.clone(), id.clone());
         let steps0 = first.steps_total;
         async move {
@@ -113,22 +119,38 @@ pub async fn session_events(
                 return None;
             }
             if !sent_first {
-                return Some((Ok(rev_event(last, steps0)), (last, true, false)));
+                return Some((Ok(rev_event(last, steps0)), (last, true, false, changes)));
             }
             let mut closing = st.closing.clone();
+            // The store's sender gone (it is not, while the store is): the poll alone.
+            let mut notified = true;
+            // Kept across other sessions' changes, which do not count as a look.
+            let mut poll_at = tokio::time::Instant::now() + FALLBACK_POLL;
             loop {
                 if started.elapsed() > MAX_AGE || *closing.borrow() {
                     return None;
                 }
-                tokio::select! {
-                    _ = tokio::time::sleep(POLL) => {}
+                let look = tokio::select! {
+                    c = changes.recv(), if notified => match c {
+                        Ok(SessionChange::Session(s)) => *s == *id,
+                        Ok(SessionChange::Any) | Err(RecvError::Lagged(_)) => true,
+                        Err(RecvError::Closed) => {
+                            notified = false;
+                            false
+                        }
+                    },
+                    _ = tokio::time::sleep_until(poll_at) => true,
                     _ = closing.changed() => return None,
+                };
+                if !look {
+                    continue;
                 }
+                poll_at = tokio::time::Instant::now() + FALLBACK_POLL;
                 match st.store.get_session(&tenant, &id).await {
-                    Ok(s) if s.rev != last => return Some((Ok(rev_event(s.rev, s.steps_total)), (s.rev, true, false))),
+                    Ok(s) if s.rev != last => return Some((Ok(rev_event(s.rev, s.steps_total)), (s.rev, true, false, changes))),
                     Ok(_) => {}
                     Err(crate::store::StoreError::NotFound(_)) => {
-                        return Some((Ok(Event::default().event("deleted").data("{}")), (last, true, true)));
+                        return Some((Ok(Event::default().event("deleted").data("{}")), (last, true, true, changes)));
                     }
                     Err(e) => {
                         tracing::warn!(error = %e, "session events: store read failed");

@@ -6,6 +6,7 @@ mod group_commit;
 mod tracks;
 pub mod postgres;
 mod postgres_jobs;
+mod postgres_listen;
 mod postgres_tracks;
 pub mod sqlite;
 
@@ -108,6 +109,19 @@ pub struct BatchLimits {
 }
 
 pub type Result<T> = std::result::Result<T, StoreError>;
+
+/// A session's data changed (its rev) or it was deleted, as the store tells it after commit.
+#[derive(Debug, Clone, PartialEq)]
+pub enum SessionChange {
+    Session(Arc<str>),
+    /// Changes may have been missed (the PostgreSQL listener reconnected): every watcher
+    /// looks again.
+    Any,
+}
+
+/// How many changes a slow watcher may fall behind before it is told [`SessionChange::Any`]
+/// (by `Lagged`).
+pub const SESSION_CHANGES_BUFFER: usize = 1024;
 
 #[async_trait]
 pub trait Store: Send + Sync + 'static {
@@ -222,6 +236,10 @@ pub trait Store: Send + Sync + 'static {
     async fn mark_tracks_stale(&self, tenant_id: &str, site: Option<&str>, walker_id: Option<&str>) -> Result<u64>;
     /// A page of the tenant's stored default `pdr` tracks matching `f`, and the next cursor.
     async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)>;
+
+    /// Session changes as they commit: this process's on SQLite (one process has the
+    /// database), every process's on PostgreSQL (`LISTEN krok_session`, fed by a trigger).
+    fn session_changes(&self) -> tokio::sync::broadcast::Receiver<SessionChange>;
 
     /// Close the connections (waits for the ones in use).
     async fn close(&self);

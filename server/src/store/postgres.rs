@@ -14,6 +14,8 @@ use std::time::Duration;
 
 pub struct PgStore {
     pub(super) pool: PgPool,
+    /// Every process's session changes, from [`super::postgres_listen`].
+    changes: tokio::sync::broadcast::Sender<super::SessionChange>,
 }
 
 impl PgStore {
@@ -31,7 +33,9 @@ impl PgStore {
             .connect_with(opts)
             .await?;
         sqlx::migrate!("../migrations/postgres").run(&pool).await?;
-        Ok(PgStore { pool })
+        let (changes, _) = tokio::sync::broadcast::channel(super::SESSION_CHANGES_BUFFER);
+        super::postgres_listen::spawn(pool.clone(), changes.clone());
+        Ok(PgStore { pool, changes })
     }
 }
 
@@ -766,7 +770,12 @@ impl Store for PgStore {
         super::postgres_tracks::find(&self.pool, tenant_id, f).await
     }
 
+    fn session_changes(&self) -> tokio::sync::broadcast::Receiver<super::SessionChange> {
+        self.changes.subscribe()
+    }
+
     async fn close(&self) {
+        // Also ends the listener (its wait is cancelled).
         self.pool.close().await;
     }
 }

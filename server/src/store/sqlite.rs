@@ -9,6 +9,7 @@ use async_trait::async_trait;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
 use sqlx::Row;
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 fn ms(d: Duration) -> i64 {
@@ -21,6 +22,8 @@ pub struct SqliteStore {
     readers: SqlitePool,
     /// Live batches: many per transaction, on the writer connection.
     batches: GroupCommit,
+    /// Session changes, sent after each writer's commit (this process is the only one).
+    changes: tokio::sync::broadcast::Sender<super::SessionChange>,
 }
 
 pub fn new_id(prefix: &str) -> String {
@@ -28,6 +31,11 @@ pub fn new_id(prefix: &str) -> String {
 }
 
 impl SqliteStore {
+    fn changed(&self, session_id: &str) {
+        // No watcher is fine: the send fails, nothing to do.
+        let _ = self.changes.send(super::SessionChange::Session(Arc::from(session_id)));
+    }
+
     /// One walker read on `pool` (the writer right after a write, so it sees it).
     async fn walker_on(&self, pool: &sqlx::SqlitePool, tenant_id: &str, id: &str) -> Result<Walker> {
         let row = sqlx::query(sqlx::AssertSqlSafe(format!("{WALKER_SELECT} WHERE w.tenant_id = ? AND w.id = ?")))
@@ -56,7 +64,8 @@ impl SqliteStore {
         sqlx::migrate!("../migrations/sqlite").run(&writer).await?;
         let readers = SqlitePoolOptions::new().max_connections(4).test_before_acquire(false).connect_with(opts.read_only(true)).await?;
         let batches = GroupCommit::spawn(writer.clone());
-        Ok(SqliteStore { writer, readers, batches })
+        let (changes, _) = tokio::sync::broadcast::channel(super::SESSION_CHANGES_BUFFER);
+        Ok(SqliteStore { writer, readers, batches, changes })
     }
 
     pub async fn integrity_check(&self) -> Result<String> {
@@ -433,6 +442,7 @@ impl Store for SqliteStore {
         if r.rows_affected() == 0 {
             return Err(StoreError::NotFound("session"));
         }
+        self.changed(id);
         Ok(())
     }
 
@@ -469,6 +479,7 @@ impl Store for SqliteStore {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
+        self.changed(session_id);
         Ok(())
     }
 
@@ -484,7 +495,12 @@ impl Store for SqliteStore {
     }
 
     async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, limits: BatchLimits) -> Result<BatchOutcome> {
-        self.batches.put(tenant_id, session_id, b, limits).await
+        let r = self.batches.put(tenant_id, session_id, b, limits).await;
+        // A duplicate changes nothing; watchers compare revs, so telling them is harmless.
+        if r.is_ok() {
+            self.changed(session_id);
+        }
+        r
     }
 
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()> {
@@ -517,6 +533,7 @@ impl Store for SqliteStore {
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        self.changed(session_id);
         Ok(())
     }
 
@@ -705,6 +722,10 @@ impl Store for SqliteStore {
 
     async fn find_tracks(&self, tenant_id: &str, f: &TrackFilter) -> Result<(Vec<TrackHit>, Option<i64>)> {
         super::tracks::find(&self.readers, tenant_id, f).await
+    }
+
+    fn session_changes(&self) -> tokio::sync::broadcast::Receiver<super::SessionChange> {
+        self.changes.subscribe()
     }
 
     async fn close(&self) {
