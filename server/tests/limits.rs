@@ -86,11 +86,12 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
     ok_json(upload(&srv, &key, &sid, "application/zip", native_zip()).await, 200).await;
     release.await.unwrap();
     // A stored log read back (not cached) waits for the budget too. The default track is
-    // stored (served from the tracks table without reading the log); a strategy not yet
-    // stored reads the log back.
+    // stored (by this first request, if the refresh loop has not yet: an upload leaves it to
+    // the loop) and then served from the tracks table without reading the log; a strategy
+    // not yet stored reads the log back.
+    ok_json(srv.get(&format!("/v1/sessions/{sid}/track"), &key).await, 200).await;
     state.sessions.clear();
     state.tracks.clear();
-    state.served.clear();
     let held = state.memory.hold(4 << 20, "test").await.unwrap();
     ok_json(srv.get(&format!("/v1/sessions/{sid}/track"), &key).await, 200).await;
     problem(srv.get(&format!("/v1/sessions/{sid}/track?strategy=gnss"), &key).await, 503).await;
