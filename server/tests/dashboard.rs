@@ -154,10 +154,16 @@ async fn session_events_follow_the_revision() {
     assert!(first.contains("event: rev") && first.contains(r#""rev":0"#), "{first}");
 
     let t0 = 1_700_000_000.0;
-    let batch = json!({"seq": 1, "steps": (1..=4).map(|i| json!({"t": t0 + i as f64 * 0.5})).collect::<Vec<_>>()});
-    ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch).await, 200).await;
-    let next = read_events(&mut r, 1).await;
-    assert!(next.contains(r#""rev":1"#) && next.contains(r#""steps_total":4"#), "{next}");
+    // Told by the store, not found by the 10 s fallback poll: each within 250 ms of its POST.
+    for seq in 1..=3 {
+        let batch = json!({"seq": seq, "steps": (1..=4).map(|i| json!({"t": t0 + (seq * 10 + i) as f64 * 0.5})).collect::<Vec<_>>()});
+        let posted = std::time::Instant::now();
+        ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, batch).await, 200).await;
+        let next = read_events(&mut r, 1).await;
+        let took = posted.elapsed();
+        assert!(next.contains(&format!(r#""rev":{seq}"#)) && next.contains(&format!(r#""steps_total":{}"#, 4 * seq)), "{next}");
+        assert!(took < std::time::Duration::from_millis(250), "event {took:?} after the POST");
+    }
 
     assert_eq!(srv.req(Method::DELETE, &format!("/v1/sessions/{sid}"), Some(&key)).send().await.unwrap().status(), 204);
     let gone = read_events(&mut r, 1).await;
