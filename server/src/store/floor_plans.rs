@@ -1,10 +1,11 @@
 //! SQLite queries for floor plans (one row per tenant, site and floor) and the place
 //! (site, floor) of a session they are found by.
 
+use super::rows::bbox;
 use super::{Result, StoreError};
 use crate::model::{FloorInfo, FloorPlan, rfc3339};
 use sqlx::Row;
-use sqlx::sqlite::{SqlitePool, SqliteRow};
+use sqlx::sqlite::SqlitePool;
 
 pub async fn put(writer: &SqlitePool, tenant_id: &str, p: &FloorPlan) -> Result<()> {
     sqlx::query(
@@ -41,10 +42,6 @@ pub async fn version(readers: &SqlitePool, tenant_id: &str, site: &str, floor: &
         .fetch_optional(readers)
         .await?;
     Ok(r.map(|r| r.try_get("updated_ms")).transpose()?)
-}
-
-fn bbox(r: &SqliteRow) -> Result<[f64; 4]> {
-    Ok([r.try_get("bbox_min_x")?, r.try_get("bbox_min_y")?, r.try_get("bbox_max_x")?, r.try_get("bbox_max_y")?])
 }
 
 pub async fn get(readers: &SqlitePool, tenant_id: &str, site: &str, floor: &str) -> Result<FloorPlan> {

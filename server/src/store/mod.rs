@@ -8,6 +8,7 @@ pub mod postgres;
 mod postgres_jobs;
 mod postgres_listen;
 mod postgres_tracks;
+mod rows;
 pub mod sqlite;
 
 use crate::model::*;

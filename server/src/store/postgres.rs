@@ -3,12 +3,13 @@
 //! session's row is locked (`FOR UPDATE`) while a batch is checked and stored, and claims
 //! are serialized (see [`super::postgres_jobs`]).
 
+use super::rows::{SESSION_COLS, WALKER_SELECT, bbox, session_row, tenant_row, walker_row};
 use super::sqlite::new_id;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
 use sqlx::Row;
-use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions, PgRow};
+use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use std::str::FromStr;
 use std::time::Duration;
 
@@ -41,53 +42,6 @@ impl PgStore {
 
 fn is_unique_violation(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.is_unique_violation())
-}
-
-fn tenant_row(r: &PgRow) -> Result<Tenant> {
-    Ok(Tenant { id: r.try_get("id")?, name: r.try_get("name")?, created_at: rfc3339(r.try_get("created_ms")?) })
-}
-
-/// A walker's columns with the sums over its calibrations.
-const WALKER_SELECT: &str = "SELECT w.id, w.name, w.step_a, w.step_b, w.height_m, w.created_ms, \
-     (SELECT COUNT(*) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_n, \
-     (SELECT COALESCE(SUM(c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_d, \
-     (SELECT COALESCE(SUM(c.scale * c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_sd \
-     FROM walkers w";
-
-fn walker_row(r: &PgRow) -> Result<Walker> {
-    Ok(Walker {
-        id: r.try_get("id")?,
-        name: r.try_get("name")?,
-        step_a: r.try_get("step_a")?,
-        step_b: r.try_get("step_b")?,
-        height_m: r.try_get("height_m")?,
-        calibration: WalkerCalibration::from_sums(r.try_get("cal_n")?, r.try_get("cal_d")?, r.try_get("cal_sd")?),
-        created_at: rfc3339(r.try_get("created_ms")?),
-    })
-}
-
-const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total, summary_json";
-
-fn session_row(r: &PgRow) -> Result<SessionRec> {
-    let created_ms: i64 = r.try_get("created_ms")?;
-    Ok(SessionRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        walker_id: r.try_get("walker_id")?,
-        device: r.try_get("device")?,
-        site: r.try_get("site")?,
-        floor: r.try_get("floor")?,
-        start_lat: r.try_get("start_lat")?,
-        start_lon: r.try_get("start_lon")?,
-        start_alt_m: r.try_get("start_alt_m")?,
-        created_at: rfc3339(created_ms),
-        created_ms,
-        source: Source::parse(&r.try_get::<String, _>("source")?),
-        rev: r.try_get("rev")?,
-        steps_total: r.try_get("steps_total")?,
-        summary: r.try_get::<Option<String>, _>("summary_json")?.and_then(|j| serde_json::from_str(&j).ok()),
-    })
 }
 
 fn session_select(tail: &str) -> String {
@@ -780,6 +734,3 @@ impl Store for PgStore {
     }
 }
 
-fn bbox(r: &PgRow) -> Result<[f64; 4]> {
-    Ok([r.try_get("bbox_min_x")?, r.try_get("bbox_min_y")?, r.try_get("bbox_max_x")?, r.try_get("bbox_max_y")?])
-}

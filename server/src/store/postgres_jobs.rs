@@ -4,12 +4,12 @@
 //! does with SQLite's one writer; leases are timed by the database's clock, so replicas'
 //! clocks need not agree.
 
+use super::rows::{EVAL_COLS, evaluation_row};
 use super::postgres::PgStore;
 use super::sqlite::new_id;
 use super::{ClaimedJob, Result, StoreError};
-use crate::model::{EvaluationRec, now_ms, rfc3339};
+use crate::model::{EvaluationRec, now_ms};
 use sqlx::Row;
-use sqlx::postgres::PgRow;
 use std::time::Duration;
 
 /// The advisory lock claims take ("krok" in ASCII, then 1: one lock of this application).
@@ -17,23 +17,6 @@ const CLAIM_LOCK: i64 = 0x6b72_6f6b_0000_0001;
 
 /// Unix milliseconds by the database's clock.
 const DB_NOW_MS: &str = "(EXTRACT(EPOCH FROM clock_timestamp()) * 1000)::BIGINT";
-
-const EVAL_COLS: &str = "id, tenant_id, status, request_json, done, total, result_json, error, created_ms, updated_ms";
-
-fn evaluation_row(r: &PgRow) -> Result<EvaluationRec> {
-    Ok(EvaluationRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        status: r.try_get("status")?,
-        request_json: r.try_get("request_json")?,
-        done: r.try_get("done")?,
-        total: r.try_get("total")?,
-        result_json: r.try_get("result_json")?,
-        error: r.try_get("error")?,
-        created_at: rfc3339(r.try_get("created_ms")?),
-        updated_at: rfc3339(r.try_get("updated_ms")?),
-    })
-}
 
 fn ms(d: Duration) -> i64 {
     i64::try_from(d.as_millis()).unwrap_or(i64::MAX)

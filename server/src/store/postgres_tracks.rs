@@ -1,47 +1,20 @@
 //! PostgreSQL queries for stored tracks: [`super::tracks`] with `$n` parameters, booleans
 //! and typed NULLs (PostgreSQL cannot infer the type of `$n IS NULL` alone).
 
+use super::rows::{TRACK_COLS, track_row};
 use super::Result;
 use crate::model::{TrackFilter, TrackHit, TrackRow};
 use sqlx::Row;
-use sqlx::postgres::{PgPool, PgRow};
-
-const COLUMNS: &str = "t.session_id, t.system, t.strategy, t.is_default, t.options_hash, t.rev, t.engine_version, t.stale, \
-     t.computed_ms, t.error, t.t_start, t.t_end, t.min_lat, t.min_lon, t.max_lat, t.max_lon, t.n_points, t.points_gz";
-
-fn row(r: &PgRow, with_output: bool) -> Result<TrackRow> {
-    let bbox = match (r.try_get("min_lon")?, r.try_get("min_lat")?, r.try_get("max_lon")?, r.try_get("max_lat")?) {
-        (Some(a), Some(b), Some(c), Some(d)) => Some([a, b, c, d]),
-        _ => None,
-    };
-    Ok(TrackRow {
-        session_id: r.try_get("session_id")?,
-        system: r.try_get("system")?,
-        strategy: r.try_get("strategy")?,
-        is_default: r.try_get("is_default")?,
-        options_hash: r.try_get("options_hash")?,
-        rev: r.try_get("rev")?,
-        engine_version: r.try_get("engine_version")?,
-        stale: r.try_get("stale")?,
-        computed_ms: r.try_get("computed_ms")?,
-        error: r.try_get("error")?,
-        t_start: r.try_get("t_start")?,
-        t_end: r.try_get("t_end")?,
-        bbox,
-        n_points: r.try_get("n_points")?,
-        points_gz: r.try_get("points_gz")?,
-        output_gz: if with_output { r.try_get("output_gz")? } else { None },
-    })
-}
+use sqlx::postgres::PgPool;
 
 /// The row of `system` (`None`: the session's default system) and `strategy`.
 pub async fn get(readers: &PgPool, session_id: &str, system: Option<&str>, strategy: &str) -> Result<Option<TrackRow>> {
     let sql = format!(
-        "SELECT {COLUMNS}, t.output_gz FROM tracks t WHERE t.session_id = $1 AND t.strategy = $2 \
+        "SELECT {TRACK_COLS}, t.output_gz FROM tracks t WHERE t.session_id = $1 AND t.strategy = $2 \
          AND (($3::TEXT IS NULL AND t.is_default) OR t.system = $3) ORDER BY t.is_default DESC LIMIT 1"
     );
     let r = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(session_id).bind(strategy).bind(system).fetch_optional(readers).await?;
-    r.map(|r| row(&r, true)).transpose()
+    r.map(|r| track_row(&r, true)).transpose()
 }
 
 /// Store (or replace) a row, only while the session is still at `t.rev` (a batch that came
@@ -133,7 +106,7 @@ pub async fn find(readers: &PgPool, tenant_id: &str, f: &TrackFilter) -> Result<
         None => (None, None, None, None),
     };
     let sql = format!(
-        "SELECT s.seq, s.site, s.floor, s.walker_id, s.device, s.rev AS session_rev, {COLUMNS} FROM tracks t \
+        "SELECT s.seq, s.site, s.floor, s.walker_id, s.device, s.rev AS session_rev, {TRACK_COLS} FROM tracks t \
          JOIN sessions s ON s.id = t.session_id \
          WHERE s.tenant_id = $1 AND s.seq > $2 AND t.strategy = 'pdr' AND t.is_default AND t.error IS NULL \
          AND ($3::TEXT IS NULL OR s.site = $3) AND ($4::TEXT IS NULL OR s.floor = $4) AND ($5::TEXT IS NULL OR s.walker_id = $5) \
@@ -167,7 +140,7 @@ pub async fn find(readers: &PgPool, tenant_id: &str, f: &TrackFilter) -> Result<
             walker_id: r.try_get("walker_id")?,
             device: r.try_get("device")?,
             session_rev: r.try_get("session_rev")?,
-            track: row(r, false)?,
+            track: track_row(r, false)?,
         });
     }
     let next = if rows.len() as i64 > f.limit { out.last().map(|h| h.seq) } else { None };

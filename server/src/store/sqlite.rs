@@ -2,11 +2,12 @@
 //! writers queue in the pool instead of failing with SQLITE_BUSY. Live batches are
 //! group-committed ([`super::group_commit`]).
 
+use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, session_row, tenant_row, walker_row};
 use super::group_commit::GroupCommit;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
 use std::str::FromStr;
 use std::sync::Arc;
@@ -91,55 +92,6 @@ impl SqliteStore {
 
 fn is_unique_violation(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.is_unique_violation())
-}
-
-fn tenant_row(r: &SqliteRow) -> Result<Tenant> {
-    Ok(Tenant { id: r.try_get("id")?, name: r.try_get("name")?, created_at: rfc3339(r.try_get("created_ms")?) })
-}
-
-/// A walker's columns with the sums over its calibrations.
-const WALKER_SELECT: &str = "SELECT w.id, w.name, w.step_a, w.step_b, w.height_m, w.created_ms, \
-     (SELECT COUNT(*) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_n, \
-     (SELECT COALESCE(SUM(c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_d, \
-     (SELECT COALESCE(SUM(c.scale * c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_sd \
-     FROM walkers w";
-
-fn walker_row(r: &SqliteRow) -> Result<Walker> {
-    Ok(Walker {
-        id: r.try_get("id")?,
-        name: r.try_get("name")?,
-        step_a: r.try_get("step_a")?,
-        step_b: r.try_get("step_b")?,
-        height_m: r.try_get("height_m")?,
-        calibration: WalkerCalibration::from_sums(r.try_get("cal_n")?, r.try_get("cal_d")?, r.try_get("cal_sd")?),
-        created_at: rfc3339(r.try_get("created_ms")?),
-    })
-}
-
-const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total, summary_json";
-
-fn session_row(r: &SqliteRow) -> Result<SessionRec> {
-    let created_ms: i64 = r.try_get("created_ms")?;
-    Ok(SessionRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        walker_id: r.try_get("walker_id")?,
-        device: r.try_get("device")?,
-        site: r.try_get("site")?,
-        floor: r.try_get("floor")?,
-        start_lat: r.try_get("start_lat")?,
-        start_lon: r.try_get("start_lon")?,
-        start_alt_m: r.try_get("start_alt_m")?,
-        created_at: rfc3339(created_ms),
-        created_ms,
-        source: Source::parse(&r.try_get::<String, _>("source")?),
-        rev: r.try_get("rev")?,
-        steps_total: r.try_get("steps_total")?,
-        // A summary this server version cannot read is as good as none: the next track
-        // computed replaces it.
-        summary: r.try_get::<Option<String>, _>("summary_json")?.and_then(|j| serde_json::from_str(&j).ok()),
-    })
 }
 
 #[async_trait]
@@ -736,23 +688,6 @@ impl Store for SqliteStore {
 
 fn const_format_session(tail: &str) -> String {
     format!("SELECT {SESSION_COLS} FROM sessions {tail}")
-}
-
-const EVAL_COLS: &str = "id, tenant_id, status, request_json, done, total, result_json, error, created_ms, updated_ms";
-
-fn evaluation_row(r: &SqliteRow) -> Result<EvaluationRec> {
-    Ok(EvaluationRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        status: r.try_get("status")?,
-        request_json: r.try_get("request_json")?,
-        done: r.try_get("done")?,
-        total: r.try_get("total")?,
-        result_json: r.try_get("result_json")?,
-        error: r.try_get("error")?,
-        created_at: rfc3339(r.try_get("created_ms")?),
-        updated_at: rfc3339(r.try_get("updated_ms")?),
-    })
 }
 
 impl SqliteStore {
