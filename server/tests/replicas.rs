@@ -45,15 +45,22 @@ async fn text(srv_base: &str, path: &str, key: &str) -> (u16, String) {
     (r.status().as_u16(), r.text().await.unwrap())
 }
 
+/// Two replicas in this process on one database, each running `workers` jobs at once (A holds
+/// the database's guard).
+async fn two_replicas(workers: usize) -> (TestServer, TestServer) {
+    let a = TestServer::start_with(tempfile::tempdir().unwrap(), |c| krok_server::Config { evaluation_workers: workers, ..c }).await;
+    let b_running = krok_server::start(krok_server::Config { evaluation_workers: workers, ..config(a.dir.path()) }).await.unwrap();
+    let b_base = format!("http://{}", b_running.addr);
+    let b = TestServer { running: Some(b_running), base: b_base, dir: tempfile::tempdir().unwrap(), http: reqwest::Client::new(), db: None };
+    (a, b)
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn two_replicas_share_keys_sessions_uploads_and_jobs() {
     if skipped() {
         return;
     }
-    let a = TestServer::start_with(tempfile::tempdir().unwrap(), |c| krok_server::Config { evaluation_workers: 1, ..c }).await;
-    let b_running = krok_server::start(krok_server::Config { evaluation_workers: 1, ..config(a.dir.path()) }).await.unwrap();
-    let b_base = format!("http://{}", b_running.addr);
-    let b = TestServer { running: Some(b_running), base: b_base, dir: tempfile::tempdir().unwrap(), http: reqwest::Client::new(), db: None };
+    let (a, b) = two_replicas(1).await;
 
     // A key made on A works on B.
     let key = a.tenant("shared").await;
@@ -220,10 +227,7 @@ async fn a_stream_on_one_replica_hears_a_batch_posted_to_the_other_at_once() {
     if skipped() {
         return;
     }
-    let a = TestServer::start_with(tempfile::tempdir().unwrap(), |c| krok_server::Config { evaluation_workers: 0, ..c }).await;
-    let b_running = krok_server::start(krok_server::Config { evaluation_workers: 0, ..config(a.dir.path()) }).await.unwrap();
-    let b_base = format!("http://{}", b_running.addr);
-    let b = TestServer { running: Some(b_running), base: b_base, dir: tempfile::tempdir().unwrap(), http: reqwest::Client::new(), db: None };
+    let (a, b) = two_replicas(0).await;
     let key = a.tenant("events").await;
     let sid = a.session(&key, json!({"device": "phone"})).await;
     let mut stream = b.get(&format!("/v1/sessions/{sid}/events"), &key).await;
