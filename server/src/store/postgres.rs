@@ -3,7 +3,7 @@
 //! session's row is locked (`FOR UPDATE`) while a batch is checked and stored, and claims
 //! are serialized (see [`super::postgres_jobs`]).
 
-use super::rows::{SESSION_COLS, WALKER_SELECT, bbox, session_row, tenant_row, walker_row};
+use super::rows::{SESSION_COLS, WALKER_SELECT, bbox, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::sqlite::new_id;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
@@ -107,13 +107,7 @@ impl Store for PgStore {
 
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>> {
         let row = sqlx::query("SELECT id, tenant_id, admin, hash, expires_ms FROM api_keys WHERE hash = $1").bind(hash).fetch_optional(&self.pool).await?;
-        row.map(|r| {
-            Ok((
-                KeyGrant { key_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, admin: r.try_get("admin")?, expires_ms: r.try_get("expires_ms")? },
-                r.try_get("hash")?,
-            ))
-        })
-        .transpose()
+        row.as_ref().map(key_grant).transpose()
     }
 
     async fn count_admin_keys(&self) -> Result<i64> {
@@ -130,21 +124,7 @@ impl Store for PgStore {
         .fetch_all(&self.pool)
         .await?;
         let now = now_ms();
-        rows.iter()
-            .map(|r| {
-                let expires_ms: Option<i64> = r.try_get("expires_ms")?;
-                Ok(KeyInfo {
-                    id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    label: r.try_get("label")?,
-                    created_at: rfc3339(r.try_get("created_ms")?),
-                    expires_at: expires_ms.map(rfc3339),
-                    expired: expires_ms.is_some_and(|e| now >= e),
-                    bootstrap: r.try_get("bootstrap")?,
-                })
-            })
-            .collect()
+        rows.iter().map(|r| key_info(r, now)).collect()
     }
 
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {

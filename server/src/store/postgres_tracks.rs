@@ -1,7 +1,7 @@
 //! PostgreSQL queries for stored tracks: [`super::tracks`] with `$n` parameters, booleans
 //! and typed NULLs (PostgreSQL cannot infer the type of `$n IS NULL` alone).
 
-use super::rows::{TRACK_COLS, track_row};
+use super::rows::{TRACK_COLS, track_hit, track_row};
 use super::Result;
 use crate::model::{TrackFilter, TrackHit, TrackRow};
 use sqlx::Row;
@@ -133,15 +133,7 @@ pub async fn find(readers: &PgPool, tenant_id: &str, f: &TrackFilter) -> Result<
         .await?;
     let mut out = Vec::with_capacity(rows.len());
     for r in rows.iter().take(f.limit as usize) {
-        out.push(TrackHit {
-            seq: r.try_get("seq")?,
-            site: r.try_get("site")?,
-            floor: r.try_get("floor")?,
-            walker_id: r.try_get("walker_id")?,
-            device: r.try_get("device")?,
-            session_rev: r.try_get("session_rev")?,
-            track: track_row(r, false)?,
-        });
+        out.push(track_hit(r)?);
     }
     let next = if rows.len() as i64 > f.limit { out.last().map(|h| h.seq) } else { None };
     Ok((out, next))

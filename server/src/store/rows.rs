@@ -13,8 +13,10 @@ pub(super) trait Cols {
     fn text(&self, c: &str) -> Result<String>;
     fn text_opt(&self, c: &str) -> Result<Option<String>>;
     fn int(&self, c: &str) -> Result<i64>;
+    fn int_opt(&self, c: &str) -> Result<Option<i64>>;
     fn real(&self, c: &str) -> Result<f64>;
     fn real_opt(&self, c: &str) -> Result<Option<f64>>;
+    fn blob(&self, c: &str) -> Result<Vec<u8>>;
     fn blob_opt(&self, c: &str) -> Result<Option<Vec<u8>>>;
     fn flag(&self, c: &str) -> Result<bool>;
 }
@@ -31,10 +33,16 @@ macro_rules! plain_cols {
         fn int(&self, c: &str) -> Result<i64> {
             Ok(self.try_get(c)?)
         }
+        fn int_opt(&self, c: &str) -> Result<Option<i64>> {
+            Ok(self.try_get(c)?)
+        }
         fn real(&self, c: &str) -> Result<f64> {
             Ok(self.try_get(c)?)
         }
         fn real_opt(&self, c: &str) -> Result<Option<f64>> {
+            Ok(self.try_get(c)?)
+        }
+        fn blob(&self, c: &str) -> Result<Vec<u8>> {
             Ok(self.try_get(c)?)
         }
         fn blob_opt(&self, c: &str) -> Result<Option<Vec<u8>>> {
@@ -59,6 +67,27 @@ impl Cols for PgRow {
 
 pub(super) fn tenant_row(r: &impl Cols) -> Result<Tenant> {
     Ok(Tenant { id: r.text("id")?, name: r.text("name")?, created_at: rfc3339(r.int("created_ms")?) })
+}
+
+/// A key's grant and its stored hash (`id, tenant_id, admin, hash, expires_ms`).
+pub(super) fn key_grant(r: &impl Cols) -> Result<(KeyGrant, Vec<u8>)> {
+    let grant = KeyGrant { key_id: r.text("id")?, tenant_id: r.text("tenant_id")?, admin: r.flag("admin")?, expires_ms: r.int_opt("expires_ms")? };
+    Ok((grant, r.blob("hash")?))
+}
+
+/// A key as listed, expired or not at `now_ms`.
+pub(super) fn key_info(r: &impl Cols, now_ms: i64) -> Result<KeyInfo> {
+    let expires_ms = r.int_opt("expires_ms")?;
+    Ok(KeyInfo {
+        id: r.text("id")?,
+        tenant_id: r.text("tenant_id")?,
+        admin: r.flag("admin")?,
+        label: r.text_opt("label")?,
+        created_at: rfc3339(r.int("created_ms")?),
+        expires_at: expires_ms.map(rfc3339),
+        expired: expires_ms.is_some_and(|e| now_ms >= e),
+        bootstrap: r.flag("bootstrap")?,
+    })
 }
 
 /// A walker's columns with the sums over its calibrations.
@@ -155,5 +184,18 @@ pub(super) fn track_row(r: &impl Cols, with_output: bool) -> Result<TrackRow> {
         n_points: r.int("n_points")?,
         points_gz: r.blob_opt("points_gz")?,
         output_gz: if with_output { r.blob_opt("output_gz")? } else { None },
+    })
+}
+
+/// A query hit: the track (without output) and its session's place.
+pub(super) fn track_hit(r: &impl Cols) -> Result<TrackHit> {
+    Ok(TrackHit {
+        seq: r.int("seq")?,
+        site: r.text_opt("site")?,
+        floor: r.text_opt("floor")?,
+        walker_id: r.text_opt("walker_id")?,
+        device: r.text_opt("device")?,
+        session_rev: r.int("session_rev")?,
+        track: track_row(r, false)?,
     })
 }

@@ -2,7 +2,7 @@
 //! writers queue in the pool instead of failing with SQLITE_BUSY. Live batches are
 //! group-committed ([`super::group_commit`]).
 
-use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, session_row, tenant_row, walker_row};
+use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::group_commit::GroupCommit;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
@@ -147,18 +147,7 @@ impl Store for SqliteStore {
             .bind(hash)
             .fetch_optional(&self.readers)
             .await?;
-        row.map(|r| {
-            Ok((
-                KeyGrant {
-                    key_id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    expires_ms: r.try_get("expires_ms")?,
-                },
-                r.try_get("hash")?,
-            ))
-        })
-        .transpose()
+        row.as_ref().map(key_grant).transpose()
     }
 
     async fn count_admin_keys(&self) -> Result<i64> {
@@ -174,21 +163,7 @@ impl Store for SqliteStore {
         .fetch_all(&self.writer)
         .await?;
         let now = now_ms();
-        rows.iter()
-            .map(|r| {
-                let expires_ms: Option<i64> = r.try_get("expires_ms")?;
-                Ok(KeyInfo {
-                    id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    label: r.try_get("label")?,
-                    created_at: rfc3339(r.try_get("created_ms")?),
-                    expires_at: expires_ms.map(rfc3339),
-                    expired: expires_ms.is_some_and(|e| now >= e),
-                    bootstrap: r.try_get("bootstrap")?,
-                })
-            })
-            .collect()
+        rows.iter().map(|r| key_info(r, now)).collect()
     }
 
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {
