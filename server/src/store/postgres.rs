@@ -3,17 +3,20 @@
 //! session's row is locked (`FOR UPDATE`) while a batch is checked and stored, and claims
 //! are serialized (see [`super::postgres_jobs`]).
 
+use super::rows::{SESSION_COLS, WALKER_SELECT, bbox, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::sqlite::new_id;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
 use sqlx::Row;
-use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions, PgRow};
+use sqlx::postgres::{PgConnectOptions, PgPool, PgPoolOptions};
 use std::str::FromStr;
 use std::time::Duration;
 
 pub struct PgStore {
     pub(super) pool: PgPool,
+    /// Every process's session changes, from [`super::postgres_listen`].
+    changes: tokio::sync::broadcast::Sender<super::SessionChange>,
 }
 
 impl PgStore {
@@ -31,59 +34,14 @@ impl PgStore {
             .connect_with(opts)
             .await?;
         sqlx::migrate!("../migrations/postgres").run(&pool).await?;
-        Ok(PgStore { pool })
+        let (changes, _) = tokio::sync::broadcast::channel(super::SESSION_CHANGES_BUFFER);
+        super::postgres_listen::spawn(pool.clone(), changes.clone());
+        Ok(PgStore { pool, changes })
     }
 }
 
 fn is_unique_violation(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.is_unique_violation())
-}
-
-fn tenant_row(r: &PgRow) -> Result<Tenant> {
-    Ok(Tenant { id: r.try_get("id")?, name: r.try_get("name")?, created_at: rfc3339(r.try_get("created_ms")?) })
-}
-
-/// A walker's columns with the sums over its calibrations.
-const WALKER_SELECT: &str = "SELECT w.id, w.name, w.step_a, w.step_b, w.height_m, w.created_ms, \
-     (SELECT COUNT(*) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_n, \
-     (SELECT COALESCE(SUM(c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_d, \
-     (SELECT COALESCE(SUM(c.scale * c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_sd \
-     FROM walkers w";
-
-fn walker_row(r: &PgRow) -> Result<Walker> {
-    Ok(Walker {
-        id: r.try_get("id")?,
-        name: r.try_get("name")?,
-        step_a: r.try_get("step_a")?,
-        step_b: r.try_get("step_b")?,
-        height_m: r.try_get("height_m")?,
-        calibration: WalkerCalibration::from_sums(r.try_get("cal_n")?, r.try_get("cal_d")?, r.try_get("cal_sd")?),
-        created_at: rfc3339(r.try_get("created_ms")?),
-    })
-}
-
-const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total, summary_json";
-
-fn session_row(r: &PgRow) -> Result<SessionRec> {
-    let created_ms: i64 = r.try_get("created_ms")?;
-    Ok(SessionRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        walker_id: r.try_get("walker_id")?,
-        device: r.try_get("device")?,
-        site: r.try_get("site")?,
-        floor: r.try_get("floor")?,
-        start_lat: r.try_get("start_lat")?,
-        start_lon: r.try_get("start_lon")?,
-        start_alt_m: r.try_get("start_alt_m")?,
-        created_at: rfc3339(created_ms),
-        created_ms,
-        source: Source::parse(&r.try_get::<String, _>("source")?),
-        rev: r.try_get("rev")?,
-        steps_total: r.try_get("steps_total")?,
-        summary: r.try_get::<Option<String>, _>("summary_json")?.and_then(|j| serde_json::from_str(&j).ok()),
-    })
 }
 
 fn session_select(tail: &str) -> String {
@@ -149,13 +107,7 @@ impl Store for PgStore {
 
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>> {
         let row = sqlx::query("SELECT id, tenant_id, admin, hash, expires_ms FROM api_keys WHERE hash = $1").bind(hash).fetch_optional(&self.pool).await?;
-        row.map(|r| {
-            Ok((
-                KeyGrant { key_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, admin: r.try_get("admin")?, expires_ms: r.try_get("expires_ms")? },
-                r.try_get("hash")?,
-            ))
-        })
-        .transpose()
+        row.as_ref().map(key_grant).transpose()
     }
 
     async fn count_admin_keys(&self) -> Result<i64> {
@@ -172,21 +124,7 @@ impl Store for PgStore {
         .fetch_all(&self.pool)
         .await?;
         let now = now_ms();
-        rows.iter()
-            .map(|r| {
-                let expires_ms: Option<i64> = r.try_get("expires_ms")?;
-                Ok(KeyInfo {
-                    id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    label: r.try_get("label")?,
-                    created_at: rfc3339(r.try_get("created_ms")?),
-                    expires_at: expires_ms.map(rfc3339),
-                    expired: expires_ms.is_some_and(|e| now >= e),
-                    bootstrap: r.try_get("bootstrap")?,
-                })
-            })
-            .collect()
+        rows.iter().map(|r| key_info(r, now)).collect()
     }
 
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {
@@ -766,11 +704,13 @@ impl Store for PgStore {
         super::postgres_tracks::find(&self.pool, tenant_id, f).await
     }
 
+    fn session_changes(&self) -> tokio::sync::broadcast::Receiver<super::SessionChange> {
+        self.changes.subscribe()
+    }
+
     async fn close(&self) {
+        // Also ends the listener (its wait is cancelled).
         self.pool.close().await;
     }
 }
 
-fn bbox(r: &PgRow) -> Result<[f64; 4]> {
-    Ok([r.try_get("bbox_min_x")?, r.try_get("bbox_min_y")?, r.try_get("bbox_max_x")?, r.try_get("bbox_max_y")?])
-}

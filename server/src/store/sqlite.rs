@@ -2,13 +2,15 @@
 //! writers queue in the pool instead of failing with SQLITE_BUSY. Live batches are
 //! group-committed ([`super::group_commit`]).
 
+use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::group_commit::GroupCommit;
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteRow, SqliteSynchronous};
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
 use std::str::FromStr;
+use std::sync::Arc;
 use std::time::Duration;
 
 fn ms(d: Duration) -> i64 {
@@ -21,6 +23,8 @@ pub struct SqliteStore {
     readers: SqlitePool,
     /// Live batches: many per transaction, on the writer connection.
     batches: GroupCommit,
+    /// Session changes, sent after each writer's commit (this process is the only one).
+    changes: tokio::sync::broadcast::Sender<super::SessionChange>,
 }
 
 pub fn new_id(prefix: &str) -> String {
@@ -28,6 +32,11 @@ pub fn new_id(prefix: &str) -> String {
 }
 
 impl SqliteStore {
+    fn changed(&self, session_id: &str) {
+        // No watcher is fine: the send fails, nothing to do.
+        let _ = self.changes.send(super::SessionChange::Session(Arc::from(session_id)));
+    }
+
     /// One walker read on `pool` (the writer right after a write, so it sees it).
     async fn walker_on(&self, pool: &sqlx::SqlitePool, tenant_id: &str, id: &str) -> Result<Walker> {
         let row = sqlx::query(sqlx::AssertSqlSafe(format!("{WALKER_SELECT} WHERE w.tenant_id = ? AND w.id = ?")))
@@ -56,7 +65,8 @@ impl SqliteStore {
         sqlx::migrate!("../migrations/sqlite").run(&writer).await?;
         let readers = SqlitePoolOptions::new().max_connections(4).test_before_acquire(false).connect_with(opts.read_only(true)).await?;
         let batches = GroupCommit::spawn(writer.clone());
-        Ok(SqliteStore { writer, readers, batches })
+        let (changes, _) = tokio::sync::broadcast::channel(super::SESSION_CHANGES_BUFFER);
+        Ok(SqliteStore { writer, readers, batches, changes })
     }
 
     pub async fn integrity_check(&self) -> Result<String> {
@@ -82,55 +92,6 @@ impl SqliteStore {
 
 fn is_unique_violation(e: &sqlx::Error) -> bool {
     matches!(e, sqlx::Error::Database(d) if d.is_unique_violation())
-}
-
-fn tenant_row(r: &SqliteRow) -> Result<Tenant> {
-    Ok(Tenant { id: r.try_get("id")?, name: r.try_get("name")?, created_at: rfc3339(r.try_get("created_ms")?) })
-}
-
-/// A walker's columns with the sums over its calibrations.
-const WALKER_SELECT: &str = "SELECT w.id, w.name, w.step_a, w.step_b, w.height_m, w.created_ms, \
-     (SELECT COUNT(*) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_n, \
-     (SELECT COALESCE(SUM(c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_d, \
-     (SELECT COALESCE(SUM(c.scale * c.true_distance_m), 0.0) FROM walker_calibrations c WHERE c.walker_id = w.id) AS cal_sd \
-     FROM walkers w";
-
-fn walker_row(r: &SqliteRow) -> Result<Walker> {
-    Ok(Walker {
-        id: r.try_get("id")?,
-        name: r.try_get("name")?,
-        step_a: r.try_get("step_a")?,
-        step_b: r.try_get("step_b")?,
-        height_m: r.try_get("height_m")?,
-        calibration: WalkerCalibration::from_sums(r.try_get("cal_n")?, r.try_get("cal_d")?, r.try_get("cal_sd")?),
-        created_at: rfc3339(r.try_get("created_ms")?),
-    })
-}
-
-const SESSION_COLS: &str =
-    "seq, id, tenant_id, walker_id, device, site, floor, start_lat, start_lon, start_alt_m, created_ms, source, rev, steps_total, summary_json";
-
-fn session_row(r: &SqliteRow) -> Result<SessionRec> {
-    let created_ms: i64 = r.try_get("created_ms")?;
-    Ok(SessionRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        walker_id: r.try_get("walker_id")?,
-        device: r.try_get("device")?,
-        site: r.try_get("site")?,
-        floor: r.try_get("floor")?,
-        start_lat: r.try_get("start_lat")?,
-        start_lon: r.try_get("start_lon")?,
-        start_alt_m: r.try_get("start_alt_m")?,
-        created_at: rfc3339(created_ms),
-        created_ms,
-        source: Source::parse(&r.try_get::<String, _>("source")?),
-        rev: r.try_get("rev")?,
-        steps_total: r.try_get("steps_total")?,
-        // A summary this server version cannot read is as good as none: the next track
-        // computed replaces it.
-        summary: r.try_get::<Option<String>, _>("summary_json")?.and_then(|j| serde_json::from_str(&j).ok()),
-    })
 }
 
 #[async_trait]
@@ -186,18 +147,7 @@ impl Store for SqliteStore {
             .bind(hash)
             .fetch_optional(&self.readers)
             .await?;
-        row.map(|r| {
-            Ok((
-                KeyGrant {
-                    key_id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    expires_ms: r.try_get("expires_ms")?,
-                },
-                r.try_get("hash")?,
-            ))
-        })
-        .transpose()
+        row.as_ref().map(key_grant).transpose()
     }
 
     async fn count_admin_keys(&self) -> Result<i64> {
@@ -213,21 +163,7 @@ impl Store for SqliteStore {
         .fetch_all(&self.writer)
         .await?;
         let now = now_ms();
-        rows.iter()
-            .map(|r| {
-                let expires_ms: Option<i64> = r.try_get("expires_ms")?;
-                Ok(KeyInfo {
-                    id: r.try_get("id")?,
-                    tenant_id: r.try_get("tenant_id")?,
-                    admin: r.try_get("admin")?,
-                    label: r.try_get("label")?,
-                    created_at: rfc3339(r.try_get("created_ms")?),
-                    expires_at: expires_ms.map(rfc3339),
-                    expired: expires_ms.is_some_and(|e| now >= e),
-                    bootstrap: r.try_get("bootstrap")?,
-                })
-            })
-            .collect()
+        rows.iter().map(|r| key_info(r, now)).collect()
     }
 
     async fn delete_key(&self, tenant_id: Option<&str>, id: &str) -> Result<()> {
@@ -433,6 +369,7 @@ impl Store for SqliteStore {
         if r.rows_affected() == 0 {
             return Err(StoreError::NotFound("session"));
         }
+        self.changed(id);
         Ok(())
     }
 
@@ -469,6 +406,7 @@ impl Store for SqliteStore {
             .execute(&mut *tx)
             .await?;
         tx.commit().await?;
+        self.changed(session_id);
         Ok(())
     }
 
@@ -484,7 +422,12 @@ impl Store for SqliteStore {
     }
 
     async fn put_batch(&self, tenant_id: &str, session_id: &str, b: NewBatch<'_>, limits: BatchLimits) -> Result<BatchOutcome> {
-        self.batches.put(tenant_id, session_id, b, limits).await
+        let r = self.batches.put(tenant_id, session_id, b, limits).await;
+        // A duplicate changes nothing; watchers compare revs, so telling them is harmless.
+        if r.is_ok() {
+            self.changed(session_id);
+        }
+        r
     }
 
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()> {
@@ -517,6 +460,7 @@ impl Store for SqliteStore {
         .execute(&mut *tx)
         .await?;
         tx.commit().await?;
+        self.changed(session_id);
         Ok(())
     }
 
@@ -707,6 +651,10 @@ impl Store for SqliteStore {
         super::tracks::find(&self.readers, tenant_id, f).await
     }
 
+    fn session_changes(&self) -> tokio::sync::broadcast::Receiver<super::SessionChange> {
+        self.changes.subscribe()
+    }
+
     async fn close(&self) {
         self.writer.close().await;
         self.readers.close().await;
@@ -715,23 +663,6 @@ impl Store for SqliteStore {
 
 fn const_format_session(tail: &str) -> String {
     format!("SELECT {SESSION_COLS} FROM sessions {tail}")
-}
-
-const EVAL_COLS: &str = "id, tenant_id, status, request_json, done, total, result_json, error, created_ms, updated_ms";
-
-fn evaluation_row(r: &SqliteRow) -> Result<EvaluationRec> {
-    Ok(EvaluationRec {
-        id: r.try_get("id")?,
-        tenant_id: r.try_get("tenant_id")?,
-        status: r.try_get("status")?,
-        request_json: r.try_get("request_json")?,
-        done: r.try_get("done")?,
-        total: r.try_get("total")?,
-        result_json: r.try_get("result_json")?,
-        error: r.try_get("error")?,
-        created_at: rfc3339(r.try_get("created_ms")?),
-        updated_at: rfc3339(r.try_get("updated_ms")?),
-    })
 }
 
 impl SqliteStore {
