@@ -60,10 +60,11 @@ fn run_with(l: &Log, o: &CorrectOptions, map: Option<&RadioMap>) -> (f64, f64, c
 /// detector became the adaptive one, 2026-12-22: PDR 7.55 / 1.90 / 1.75 / 2.67 / 2.97 ->
 /// 3.22 / 3.78 / 1.61 / 4.73 / 4.80 m (trials 04 and 25 count steps while the walker
 /// shuffles or turns at a landmark, docs/steps.md; trial 01 no longer misses gentle steps),
-/// gnss = fused 4.63 / 1.84 / 2.92 / 7.60 / 3.17 -> 1.24 / 1.84 / 1.31 / 5.42 / 3.58 m). Issue target: fused
-/// ≤ 5 m on every trial: MISSED on trial 25 (5.42 m:
-/// GNSS only from t = 56 s, on a basement floor where the fixes are 8–17 m off while
-/// claiming 8 m, and no WiFi: the five trials walk different parts of the museum (their
+/// gnss = fused 4.63 / 1.84 / 2.92 / 7.60 / 3.17 -> 1.24 / 1.84 / 1.31 / 5.42 / 3.58 m; and when
+/// a GNSS fix's claimed error became error that may persist, 2026-12-23: -> 1.76 / 1.88 /
+/// 1.54 / 2.18 / 4.07 m). Issue target: fused ≤ 5 m on every trial: met since then (trial 25
+/// was 5.42 m: GNSS only from t = 56 s, on a basement floor where the fixes are 8–17 m off
+/// while claiming 8 m); no WiFi: the five trials walk different parts of the museum (their
 /// checkpoints are 18–70 m apart on a shared floor), so a leave-one-out map's own
 /// cross-validation says its fixes would be 20–35 m off and it gives none; wifi = pdr and
 /// fused = gnss on every trial).
@@ -125,14 +126,12 @@ fn ipin_trials_scores_per_strategy() {
         fused_all.push(fused);
     }
     let n_ok = fused_all.iter().filter(|f| **f <= 5.0).count();
-    assert!(n_ok >= 4, "fused ≤ 5 m on {n_ok} of 5 trials (measured 4: all but trial 25)");
-    // "fused beats PDR on average" held with the raw-gyro heading (fused 4.27 m vs PDR
-    // 5.21 m) and is MISSED since the default attitude became `auto`: PDR 3.37 m, fused
-    // 4.03 m (worse than PDR on trials 22, 25, 52 and level on 04; on 25 the basement fixes,
-    // 8–17 m off while claiming 8 m, pull a 2.67 m PDR to 7.60 m). The fusion trusts fixes by their
-    // claimed accuracy, not against the PDR's own: for the corrections' owner to weigh.
+    assert_eq!(n_ok, 5, "fused ≤ 5 m on {n_ok} of 5 trials (measured: all five, the worst 4.07 m)");
+    // Fused beats PDR on average: measured fused 2.29 m against PDR 3.63 m (it did not while
+    // fixes claiming 8–17 m were taken as independent each second: fused 4.03 m).
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     println!("mean IPIN score: fused {:.2} m, pdr {:.2} m", mean(&fused_all), mean(&IPIN_PDR));
+    assert!(mean(&fused_all) < mean(&IPIN_PDR), "fused {:.2} m against pdr {:.2} m", mean(&fused_all), mean(&IPIN_PDR));
 }
 
 /// Measured mean IPIN score over the 36 walks with another repetition, WiFi alone, each
@@ -676,8 +675,9 @@ mod simulated {
     /// whose fixes keep coming 20–40 m off while claiming 8 m. Issue #11's target: the fused
     /// track indoors within 1.05 × the PDR's error. MISSED, so ignored (`cargo test --release
     /// -p krok-tests --test corrections fused_is_not_dragged -- --ignored --nocapture`):
-    /// measured seed 1, mean error indoors pdr 2.77 m, fused 24.0 m (the fixes are 29–38 m
-    /// off; 298 of 337 used). The fixes land just inside the innovation gate (30 m against
+    /// measured seed 1, mean error indoors pdr 2.77 m, fused 10.6 m (24.0 m before a fix's
+    /// claimed error became a bias that may persist; the fixes are 29–38 m off, 314 of 337
+    /// used). The fixes land just inside the innovation gate (30 m against
     /// a claimed 8 m and the filter's own spread: χ² ≈ 13 against 13.8), and the EKF's
     /// heading-bias random walk (0.4°/step) says an 8-minute dead-reckoned walk may be tens
     /// of metres off, so the fixes win. Tried and not kept: a run of 5 fixes averaging a

@@ -28,8 +28,9 @@ pub mod steps;
 pub mod track;
 
 /// The engine's version: what a stored track was made by (the server recomputes tracks made
-/// by another).
-pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+/// by another). The package version plus a hash of the engine's sources (`build.rs`), so
+/// an upgrade that changes what the engine computes makes every stored track stale.
+pub const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), "+", env!("KROK_ENGINE_SOURCE_HASH"));
 
 pub use session::{Format, Session};
 pub use track::{System, Track, TrackPoint};

@@ -484,6 +484,25 @@ mod tests {
     }
 
     #[test]
+    fn fixes_off_the_same_way_for_minutes_weigh_as_few_not_as_many() {
+        // The PDR walks east along north = 0 (the truth) for 120 s. GNSS fixes claim σ 7 m
+        // (a 10.6 m 68 % radius, as indoors) and sit 10 m north the whole time: one error,
+        // not 120 independent ones.
+        let pdr: Vec<TrackPoint> = (0..120).map(|i| pt(i as f64, i as f64 * 0.7, 0.0)).collect();
+        let meas: Vec<Measurement> = (0..120).map(|i| Measurement { t: i as f64, east_m: i as f64 * 0.7, north_m: 10.0, sd_m: 7.0, gate: true, source: 0 }).collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let off = |rho: f64| {
+            let p = EkfParams { gnss_bias_from_claim: rho, ..EkfParams::default() };
+            let f = fuse(&pdr, &meas, &p, gate, Smoothing::Rts);
+            f.estimates.iter().map(|e| e.north_m).sum::<f64>() / f.estimates.len() as f64
+        };
+        let (independent, persistent) = (off(0.0), off(1.0));
+        // Measured (mean over the walk): 5.09 m pulled north with the fixed 3 m bias alone,
+        // 3.24 m with the claim as bias.
+        assert!(persistent < 0.7 * independent && persistent < 4.0, "independent {independent:.2} m, persistent {persistent:.2} m");
+    }
+
+    #[test]
     fn forward_only_is_causal_and_rts_uses_the_future() {
         let pdr: Vec<_> = (0..=100).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
         let meas: Vec<_> = (1..=50)
