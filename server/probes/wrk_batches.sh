@@ -6,7 +6,8 @@
 #   server/probes/wrk_batches.sh [KROK_BIN] [SECONDS] [CONNECTIONS] [THREADS] [SESSIONS]
 #
 # defaults: $CARGO_TARGET_DIR/release/krok (or target/release/krok), 20, 32, 2, 32.
-# Needs wrk, curl and jq (apt-get install wrk curl jq).
+# Needs wrk, curl and jq (apt-get install wrk curl jq). KROK_SERVE_ARGS adds options to
+# `krok serve` (e.g. "--live-track-refresh-s 3600").
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 target=${CARGO_TARGET_DIR:-$here/../../target}
@@ -19,7 +20,7 @@ admin=krok_wrk_admin_key_0000000000000000000000000000000000000000000000
 
 dir=$(mktemp -d)
 out=$dir/out
-KROK_ADMIN_KEY=$admin "$bin" serve --addr 127.0.0.1:0 --db "sqlite://$dir/krok.db" >"$out" 2>"$dir/err" &
+KROK_ADMIN_KEY=$admin "$bin" serve --addr 127.0.0.1:0 --db "sqlite://$dir/krok.db" ${KROK_SERVE_ARGS:-} >"$out" 2>"$dir/err" &
 pid=$!
 trap 'kill $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$dir"' EXIT
 for _ in $(seq 100); do

@@ -13,6 +13,7 @@ pub mod dashboard;
 pub mod demo;
 pub mod error;
 pub mod extract;
+pub mod ingest_pressure;
 pub mod jobs;
 pub mod metrics;
 pub mod model;

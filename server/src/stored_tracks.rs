@@ -268,6 +268,11 @@ pub fn spawn_refresh(state: AppState) {
     tokio::spawn(async move {
         let mut closing = state.closing.clone();
         loop {
+            // Live batches first (see `ingest_pressure`).
+            crate::ingest_pressure::defer_while_busy(&state).await;
+            if *state.closing.borrow() {
+                return;
+            }
             // A full pass that got through: more may wait (a new engine version marks every
             // row), so go on at once.
             if refresh_some(&state).await == PASS {
