@@ -7,7 +7,8 @@
 #
 # defaults: $CARGO_TARGET_DIR/release/krok (or target/release/krok), 20, 32, 2, 32.
 # Needs wrk, curl and jq (apt-get install wrk curl jq). KROK_SERVE_ARGS adds options to
-# `krok serve` (e.g. "--live-track-refresh-s 3600").
+# `krok serve` (e.g. "--live-track-refresh-s 3600"); KROK_DB replaces the fresh SQLite file
+# with another database URL (an empty PostgreSQL database, say).
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
 target=${CARGO_TARGET_DIR:-$here/../../target}
@@ -20,7 +21,7 @@ admin=krok_wrk_admin_key_0000000000000000000000000000000000000000000000
 
 dir=$(mktemp -d)
 out=$dir/out
-KROK_ADMIN_KEY=$admin "$bin" serve --addr 127.0.0.1:0 --db "sqlite://$dir/krok.db" ${KROK_SERVE_ARGS:-} >"$out" 2>"$dir/err" &
+KROK_ADMIN_KEY=$admin "$bin" serve --addr 127.0.0.1:0 --db "${KROK_DB:-sqlite://$dir/krok.db}" ${KROK_SERVE_ARGS:-} >"$out" 2>"$dir/err" &
 pid=$!
 trap 'kill $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$dir"' EXIT
 for _ in $(seq 100); do
@@ -49,6 +50,11 @@ for s in "${sids[@]}"; do
   n=$(curl -sf "$u/v1/sessions/$s" -H "Authorization: Bearer $key" | jq .steps_total)
   stored=$((stored + n / 2))
 done
+# The server's CPU time (user + system, from /proc) per stored batch: on a shared machine a
+# steadier figure than the rate, which follows the CPU share the server gets.
+read -r ut st < <(awk '{print $14, $15}' "/proc/$pid/stat")
+hz=$(getconf CLK_TCK)
 reqs=$(sed -n 's/^ *\([0-9]*\) requests in.*/\1/p' "$dir/wrk")
 non2xx=$(sed -n 's/^ *Non-2xx or 3xx responses: *\([0-9]*\)/\1/p' "$dir/wrk")
 echo "stored batches: $stored; wrk requests: $reqs; non-2xx: ${non2xx:-0}"
+awk -v u="$ut" -v s="$st" -v hz="$hz" -v n="$stored" 'BEGIN { printf "server CPU: user %.1f s, system %.1f s; %.0f us per stored batch\n", u/hz, s/hz, (u+s)/hz*1e6/(n>0?n:1) }'
