@@ -2,9 +2,10 @@
 //! (a growing one is recomputed again and again), so while batches pour in it takes the CPU
 //! and the single SQLite writer from them: under the batch-POST load of issue 13 it was about
 //! a third of the server's CPU. While this process stores more than [`BUSY_PER_S`] batches a
-//! second the refresh loop waits, but never longer than [`MAX_DEFER`] in a row, so a stored
-//! track is at most that much staler than the configured interval allows (and a request for
-//! a track always gets it up to date, whatever the table holds).
+//! second the refresh loop waits before a round, but never longer than [`MAX_DEFER`] in a
+//! row: under sustained load a round (every session due) starts about once a minute instead
+//! of every `--live-track-refresh-s` (and a request for a track always gets it up to date,
+//! whatever the table holds).
 
 use crate::state::AppState;
 use std::sync::atomic::Ordering::Relaxed;

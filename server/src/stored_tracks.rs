@@ -267,15 +267,21 @@ const IDLE: Duration = Duration::from_secs(5);
 pub fn spawn_refresh(state: AppState) {
     tokio::spawn(async move {
         let mut closing = state.closing.clone();
+        // Once a round has started, its later passes do not wait again: under steady load
+        // every session due still gets its refresh once per wait, however many there are.
+        let mut more = false;
         loop {
             // Live batches first (see `ingest_pressure`).
-            crate::ingest_pressure::defer_while_busy(&state).await;
-            if *state.closing.borrow() {
-                return;
+            if !more {
+                crate::ingest_pressure::defer_while_busy(&state).await;
+                if *state.closing.borrow() {
+                    return;
+                }
             }
             // A full pass that got through: more may wait (a new engine version marks every
             // row), so go on at once.
-            if refresh_some(&state).await == PASS {
+            more = refresh_some(&state).await == PASS;
+            if more {
                 tokio::task::yield_now().await;
                 continue;
             }
