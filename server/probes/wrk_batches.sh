@@ -42,6 +42,10 @@ list=$(IFS=,; echo "${sids[*]}")
 
 echo "krok serve at $u (pid $pid), $nsess sessions; wrk -t$threads -c$conns -d${secs}s"
 wrk -t"$threads" -c"$conns" -d"${secs}s" --latency -s "$here/wrk_batches.lua" "$u" -- "$key" "$list" "$threads" | tee "$dir/wrk"
+# The server's CPU time (user + system, from /proc) up to the end of the load, per stored
+# batch; read now, before the checks below give the track refresh room to run.
+read -r ut st < <(awk '{print $14, $15}' "/proc/$pid/stat")
+hz=$(getconf CLK_TCK)
 
 # Every 2xx wrk counted must be a stored batch (2 steps each); the requests cut off when
 # wrk stopped may have been stored without wrk counting them, so stored >= answered.
@@ -50,10 +54,6 @@ for s in "${sids[@]}"; do
   n=$(curl -sf "$u/v1/sessions/$s" -H "Authorization: Bearer $key" | jq .steps_total)
   stored=$((stored + n / 2))
 done
-# The server's CPU time (user + system, from /proc) per stored batch: on a shared machine a
-# steadier figure than the rate, which follows the CPU share the server gets.
-read -r ut st < <(awk '{print $14, $15}' "/proc/$pid/stat")
-hz=$(getconf CLK_TCK)
 reqs=$(sed -n 's/^ *\([0-9]*\) requests in.*/\1/p' "$dir/wrk")
 non2xx=$(sed -n 's/^ *Non-2xx or 3xx responses: *\([0-9]*\)/\1/p' "$dir/wrk")
 echo "stored batches: $stored; wrk requests: $reqs; non-2xx: ${non2xx:-0}"
