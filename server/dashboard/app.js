@@ -165,6 +165,13 @@ async function openSession(id) {
   view.rev = -1;
   view.planCache.clear();
   view.radioMap = undefined;
+  // Nothing of the previous session stays on screen while this one's track is fetched
+  // (a fresh upload's track may still be computing).
+  view.points = [];
+  view.track = null;
+  view.report = null;
+  $("#map").replaceChildren();
+  $("#height").replaceChildren();
   showTab("session");
   text("#session-title", id);
   try {

@@ -383,10 +383,18 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
     await page.click("#tabs [data-tab=site]");
     await page.fill("#site-form [name=site]", "site1");
     await page.fill("#site-form [name=floor]", "F1");
-    await page.click("#site-form button[type=submit]");
+    // An upload's track is stored by the server's background loop a moment after the upload
+    // answers: the view shows what the table holds when it loads, so load it again until both are.
     const msftLine = `#site-map polyline.site-track[data-session="${msftId}"]`;
-    await page.waitForSelector(msftLine, { timeout: 30_000 });
-    await page.waitForSelector(`#site-map polyline.site-track[data-session="${s2.id}"]`);
+    const s2Line = `#site-map polyline.site-track[data-session="${s2.id}"]`;
+    for (let i = 0; i < 30; i++) {
+      await page.click("#site-form button[type=submit]");
+      await page.waitForFunction(() => !document.querySelector("#site-status").textContent.includes("loading"));
+      if ((await page.$(msftLine)) && (await page.$(s2Line))) break;
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+    await page.waitForSelector(msftLine, { timeout: 5_000 });
+    await page.waitForSelector(s2Line, { timeout: 5_000 });
     assert.ok((await page.$$("#site-map .plan path.plan-ring")).length > 10, "the floor's plan under the tracks");
     const sitePts = (await page.getAttribute(msftLine, "points")).split(" ");
     assert.ok(sitePts.length >= 10, `site track has ${sitePts.length} points`);
