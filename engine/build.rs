@@ -17,19 +17,19 @@ fn visit(dir: &Path, files: &mut Vec<std::path::PathBuf>) {
     }
 }
 
+#[path = "src/fnv.rs"]
+mod fnv;
+
 fn main() {
     let src = Path::new("src");
     println!("cargo:rerun-if-changed=src");
     let mut files = Vec::new();
     visit(src, &mut files);
     files.sort();
-    // FNV-1a over each file's path and bytes: stable across builds and machines.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for f in &files {
+    // Each file's path and bytes, in order: stable across builds and machines.
+    let h = fnv::fnv1a(files.iter().flat_map(|f| {
         let name = f.strip_prefix(src).unwrap_or(f).to_string_lossy().replace('\\', "/");
-        for b in name.bytes().chain(std::fs::read(f).unwrap_or_default()) {
-            h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
-        }
-    }
+        name.into_bytes().into_iter().chain(std::fs::read(f).unwrap_or_default())
+    }));
     println!("cargo:rustc-env=KROK_ENGINE_SOURCE_HASH={:012x}", h & 0xffff_ffff_ffff);
 }

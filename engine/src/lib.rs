@@ -12,6 +12,7 @@ pub mod dead_reckoning;
 pub mod dsp;
 pub mod eval;
 pub mod evaluation;
+pub mod fnv;
 pub mod geodesy;
 pub mod heading;
 pub mod height;

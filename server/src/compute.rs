@@ -125,11 +125,7 @@ impl MadeWith {
 pub async fn made_with(state: &AppState, rec: &SessionRec) -> Result<MadeWith, ApiError> {
     let opts = track_options(state, rec, System::B).await?;
     let json = serde_json::to_string(&(&opts, &rec.site, &rec.floor)).map_err(|e| ApiError::Internal(e.to_string()))?;
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in json.bytes() {
-        h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
-    }
-    Ok(MadeWith { opts, hash: format!("{h:016x}") })
+    Ok(MadeWith { opts, hash: format!("{:016x}", krok_engine::fnv::fnv1a(json.bytes())) })
 }
 
 async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Result<TrackOptions, ApiError> {
@@ -152,20 +148,19 @@ async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Re
 /// After an upload: what the session's own truth (checkpoints, else good GNSS fixes, else
 /// the fused track of the site's radio map and floor plan) says of its walker's step length, recorded with the walker so its sessions use it. `Ok(false)`
 /// when the session has no walker or nothing to calibrate from.
-pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec) -> Result<bool, ApiError> {
+pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec, with: &MadeWith) -> Result<bool, ApiError> {
     let Some(wid) = &rec.walker_id else { return Ok(false) };
     if state.store.get_walker(&rec.tenant_id, wid).await.is_err() {
         return Ok(false);
     }
-    let with = made_with(state, rec).await?;
-    let (ses, pdr, gnss) = corrected_with(state, rec, None, Strategy::Gnss, &with).await?;
+    let (ses, pdr, gnss) = corrected_with(state, rec, None, Strategy::Gnss, with).await?;
     let mut found = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
         Some(c) => Some((c, "checkpoints")),
         None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
     };
     // Else what the site's radio map and floor plan made of the walk.
     if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) {
-        if let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, &with).await {
+        if let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, with).await {
             let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
             if moved {
                 found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));

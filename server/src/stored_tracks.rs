@@ -117,7 +117,7 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
     }
     if first_of_upload && rec.walker_id.is_some() {
         // A calibration that cannot be made is only logged: the track is made either way.
-        if let Err(e) = compute::calibrate_walker_from(state, rec).await {
+        if let Err(e) = compute::calibrate_walker_from(state, rec, with).await {
             tracing::info!(session = %rec.id, "no step-length calibration from this upload: {e}");
         }
     }

@@ -17,13 +17,8 @@ fn mix(mut z: u64) -> u64 {
 
 /// The random stream `name` of simulation `seed`.
 pub(crate) fn stream(seed: u64, name: &str) -> StdRng {
-    // FNV-1a of the name, so streams are stable when others are added.
-    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in name.bytes() {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    StdRng::seed_from_u64(mix(seed ^ mix(h)))
+    // Hashed, so streams are stable when others are added.
+    StdRng::seed_from_u64(mix(seed ^ mix(crate::fnv::fnv1a(name.bytes()))))
 }
 
 /// One standard normal draw.
