@@ -43,6 +43,8 @@ pub struct Served {
     pub walls: Option<WallsUsed>,
     pub wifi_device_offset_db: Option<f64>,
     pub aids: Vec<AidUsed>,
+    #[serde(default)]
+    pub drift: Option<krok_engine::correct::DriftFit>,
     /// The track scored against the session's checkpoints, or why it cannot be.
     pub evaluation: Result<serde_json::Value, String>,
 }
@@ -138,6 +140,7 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
         }),
         wifi_device_offset_db: c.wifi_device_offset_db,
         aids: c.aids.iter().map(|a| AidUsed { aid: a.aid.to_string(), offered: a.offered, used: a.used, median_sd_m: a.median_sd_m }).collect(),
+        drift: c.drift,
         evaluation,
     };
     let served = Arc::new(served);

@@ -59,6 +59,9 @@ pub struct EkfParams {
     /// WiFi bias: standard deviation per axis (m) and correlation time (s).
     pub wifi_bias_sd_m: f64,
     pub wifi_bias_tau_s: f64,
+    /// Uploaded sessions with both GNSS and WiFi fixes: scale `heading_rw_deg` to what the
+    /// walk's fixes make most likely ([`super::drift_fit`]).
+    pub fit_drift: bool,
 }
 
 impl Default for EkfParams {
@@ -76,6 +79,7 @@ impl Default for EkfParams {
             gnss_bias_from_claim: 1.0,
             wifi_bias_sd_m: 3.0,
             wifi_bias_tau_s: 120.0,
+            fit_drift: true,
         }
     }
 }
@@ -233,6 +237,25 @@ impl Scatter {
 
 /// Run the filter over `points` (the PDR track) with `meas` (any order).
 pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing) -> Fusion {
+    run(points, meas, p, gate, smoothing, None)
+}
+
+/// Fraction of fixes taken as outliers in [`log_likelihood`], and their density (uniform
+/// over a 100 m square, per m²): a fix far from the track costs a fixed amount, not more the
+/// farther it is, so a few wild fixes do not decide how much a source is trusted.
+const OUTLIER_SHARE: f64 = 0.05;
+const OUTLIER_DENSITY: f64 = 1e-4;
+
+/// How likely the fixes are under the filter (forward pass; each fix's density under the
+/// prediction before it, a Gaussian mixed with a uniform outlier density), natural log.
+/// Comparing it between noise settings tells which one the walk's fixes support.
+pub fn log_likelihood(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate) -> f64 {
+    let mut ll = 0.0;
+    run(points, meas, p, gate, Smoothing::ForwardOnly, Some(&mut ll));
+    ll
+}
+
+fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, smoothing: Smoothing, mut ll: Option<&mut f64>) -> Fusion {
     let n = points.len();
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
@@ -348,13 +371,21 @@ pub fn fuse(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Ga
             let s = hph + r;
             let Some(si) = s.try_inverse() else { continue };
             let d2 = (y.transpose() * si * y)[(0, 0)];
+            if let Some(ll) = ll.as_deref_mut() {
+                let gauss = (-0.5 * d2).exp() / (2.0 * std::f64::consts::PI * s.determinant().max(1e-12).sqrt());
+                *ll += ((1.0 - OUTLIER_SHARE) * gauss + OUTLIER_SHARE * OUTLIER_DENSITY).ln();
+            }
             if !gates.admit(&gate, z, d2) {
                 gated[m] = true;
                 continue;
             }
             // Only admitted fixes teach the scatter: a refused jump must not widen the gate
             // that refused it.
-            scatter.learn(z.source, &y, &hph, claimed);
+            // The likelihood is the model's own: the learned scatter, a safeguard outside it,
+            // would let a setting that fits badly raise its fixes' noise and look better.
+            if ll.is_none() {
+                scatter.learn(z.source, &y, &hph, claimed);
+            }
             let kg = pm * h.transpose() * si;
             x += kg * y;
             // Joseph form: stays symmetric positive definite.

@@ -7,6 +7,7 @@
 
 pub mod calibrate;
 pub mod checkpoints;
+pub mod drift_fit;
 pub mod ekf;
 pub mod floor_plan;
 pub mod floors;
@@ -26,6 +27,7 @@ pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
 pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
 pub use note::{CorrectionNote, FixNote, FixSource};
+pub use drift_fit::DriftFit;
 pub use radiomap::{BuildOptions, Fingerprint, Placement, RadioMap, RadioMapError, ScanFilter};
 pub use wknn::{WifiFix, WknnParams};
 
@@ -194,6 +196,9 @@ pub struct Corrected {
     pub wifi_device_offset_db: Option<f64>,
     /// Filter strategies: what each aid gave (fixes offered, used, the σ they got).
     pub aids: Vec<AidUse>,
+    /// Filter strategies on uploaded sessions with GNSS and WiFi fixes: the heading drift
+    /// fitted to the walk.
+    pub drift: Option<DriftFit>,
 }
 
 /// What a correction may use besides the session: a site's radio map, the floor's plan.
@@ -310,6 +315,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     let mut estimates = Vec::new();
     // Later checkpoints fused as fixes (`fused+checkpoints`): (used, offered).
     let mut checkpoint_use = (0usize, 0usize);
+    let mut drift = None;
     let mut points: Vec<TrackPoint> = match s {
         Strategy::Pdr => pdr.points.clone(),
         Strategy::Checkpoints | Strategy::CheckpointsReset => {
@@ -341,16 +347,20 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                 }
             }
             let gate = ekf::Gate { chi2: opts.gates.innovation_chi2, reopen_after_s: opts.gates.reopen_after_s };
+            // Uploads with two aids: the heading drift fitted to the walk (live tracks keep
+            // the default: the fit reads every fix).
+            drift = if opts.ekf.fit_drift && opts.smoothing == Smoothing::Rts { drift_fit::fit(&pdr.points, &meas, &opts.ekf, gate) } else { None };
+            let ekf_p = &drift.map_or(opts.ekf, |f| f.apply(&opts.ekf));
             let fusion = match &walls {
                 Some(w) => {
                     // The walker's step scale, calibrated from the fixes as the EKF does it
                     // (the particles share it: walls must not choose it, see `particles`).
-                    let scale: Vec<f64> = if meas.is_empty() { Vec::new() } else { ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing).estimates.iter().map(|e| e.scale).collect() };
+                    let scale: Vec<f64> = if meas.is_empty() { Vec::new() } else { ekf::fuse(&pdr.points, &meas, ekf_p, gate, opts.smoothing).estimates.iter().map(|e| e.scale).collect() };
                     let (f, stats) = particles::match_plan(&pdr.points, &meas, &scale, w, &opts.particles, gate, opts.smoothing);
                     wall_stats = Some(stats);
                     f
                 }
-                None => ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing),
+                None => ekf::fuse(&pdr.points, &meas, ekf_p, gate, opts.smoothing),
             };
             for (j, &(src_kind, i)) in back.iter().enumerate() {
                 match src_kind {
@@ -403,6 +413,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
         walls: wall_stats,
         wifi_device_offset_db: device_offset_db,
         aids,
+        drift,
     })
 }
 

@@ -141,6 +141,11 @@ pub struct Report {
     /// where the source's fixes scattered more than they claimed). Each GNSS fix in
     /// `gnss_fixes` carries its own `effective_sd_m`.
     pub aids: Vec<AidUsed>,
+    /// Filter strategies on uploaded sessions with both GNSS and WiFi fixes: the heading
+    /// drift fitted to the walk (the factor on the default drift under which the fixes are
+    /// most likely, and whether it was used). Absent otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drift: Option<krok_engine::correct::DriftFit>,
 }
 
 /// What one aid gave a corrected track.
@@ -196,5 +201,6 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
         walls: s.walls.clone(),
         wifi_device_offset_db: s.wifi_device_offset_db,
         aids: s.aids.clone(),
+        drift: s.drift,
     }))
 }
