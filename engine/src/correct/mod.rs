@@ -345,8 +345,27 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                 Some(w) => {
                     // The walker's step scale, calibrated from the fixes as the EKF does it
                     // (the particles share it: walls must not choose it, see `particles`).
-                    let scale: Vec<f64> = if meas.is_empty() { Vec::new() } else { ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing).estimates.iter().map(|e| e.scale).collect() };
-                    let (f, stats) = particles::match_plan(&pdr.points, &meas, &scale, w, &opts.particles, gate, opts.smoothing);
+                    let without = (!meas.is_empty()).then(|| ekf::fuse(&pdr.points, &meas, &opts.ekf, gate, opts.smoothing));
+                    let scale: Vec<f64> = without.as_ref().map(|f| f.estimates.iter().map(|e| e.scale).collect()).unwrap_or_default();
+                    let (mut f, stats) = particles::match_plan(&pdr.points, &meas, &scale, w, &opts.particles, gate, opts.smoothing);
+                    // The posterior check: a walk that contradicts its plan keeps only part of
+                    // the match (`plan_trust`), the rest from the track without the plan.
+                    let tau = stats.plan_trust;
+                    if tau < 1.0 {
+                        for (k, e) in f.estimates.iter_mut().enumerate() {
+                            let (re, rn) = match &without {
+                                Some(g) => (g.estimates[k].east_m, g.estimates[k].north_m),
+                                None => (pdr.points[k].east_m, pdr.points[k].north_m),
+                            };
+                            e.east_m = re + tau * (e.east_m - re);
+                            e.north_m = rn + tau * (e.north_m - rn);
+                        }
+                    }
+                    // The fixes' verdicts and weights are those of the filter the track mostly
+                    // follows.
+                    if let Some(g) = without.filter(|_| tau < 0.5) {
+                        (f.accepted, f.gated, f.effective_sd_m) = (g.accepted, g.gated, g.effective_sd_m);
+                    }
                     wall_stats = Some(stats);
                     f
                 }
@@ -487,6 +506,33 @@ mod tests {
         let c = calibrate_from_corrected(&line(0.6), &line(0.75)).unwrap();
         assert!((c.scale - 1.25).abs() < 1e-9, "{c:?}");
         assert!(c.true_distance_m >= 75.0, "{c:?}");
+    }
+
+    #[test]
+    fn a_plan_the_walk_contradicts_leaves_the_dead_reckoned_track() {
+        // North–south walls 1 m apart without a door across a walk due east (see
+        // `particles::tests::rooms`), as a local plan whose metres are its coordinates
+        // (points at the corners fix the extent).
+        let lines: Vec<String> = (1..=30).map(|i| format!("[[{i},0],[{i},40]]")).collect();
+        let gj = format!(
+            r#"{{"type":"FeatureCollection","features":[{{"type":"Feature","properties":{{}},"geometry":{{"type":"MultiLineString","coordinates":[{}]}}}},{{"type":"Feature","properties":{{}},"geometry":{{"type":"MultiPoint","coordinates":[[0,0],[40,40]]}}}}]}}"#,
+            lines.join(",")
+        );
+        let plan = FloorPlan::from_geojson(&gj, Some((40.0, 40.0))).unwrap();
+        let pdr = crate::track::Track {
+            frame: crate::track::Frame::LogLocal,
+            points: (0..=40)
+                .map(|i| TrackPoint { t: i as f64 * 0.5, east_m: 0.3 + 0.7 * i as f64, north_m: 20.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: (i > 0).then_some(0.7) })
+                .collect(),
+            ..crate::track::Track::empty(crate::track::System::B)
+        };
+        let opts = CorrectOptions { strategy: Strategy::Plan, ..Default::default() };
+        let c = correct_with(&Session::default(), &pdr, Aids { radio_map: None, floor_plan: Some(&plan) }, &opts).unwrap();
+        let w = c.walls.unwrap();
+        assert!(w.contradicted_share() > 0.8 && w.plan_trust == 0.0, "{w:?}");
+        for (a, b) in c.track.points.iter().zip(&pdr.points) {
+            assert!((a.east_m - b.east_m).abs() < 1e-9 && (a.north_m - b.north_m).abs() < 1e-9, "{a:?} {b:?}");
+        }
     }
 
     #[test]

@@ -58,6 +58,11 @@ pub struct ParticleParams {
     /// degrees.
     pub respread_pos_sd_m: f64,
     pub respread_heading_sd_deg: f64,
+    /// The posterior check ([`plan_trust`]): a walk whose contradicted share of steps is
+    /// surely (one-sided 95 % bound) at most `trust_full_below` keeps its match, one surely
+    /// above `trust_none_above` falls back to the track without the plan, linear between.
+    pub trust_full_below: f64,
+    pub trust_none_above: f64,
     /// Seed of the random numbers: the same inputs give the same track.
     pub seed: u64,
 }
@@ -75,6 +80,8 @@ impl Default for ParticleParams {
             outlier_share: 0.02,
             respread_pos_sd_m: 1.0,
             respread_heading_sd_deg: 10.0,
+            trust_full_below: 0.25,
+            trust_none_above: 0.35,
             seed: 1,
         }
     }
@@ -93,6 +100,22 @@ pub struct WallStats {
     /// Distance walked by the dead-reckoned track and by the matched one, metres.
     pub walked_before_m: f64,
     pub walked_after_m: f64,
+    /// Steps taken on the plan's floor (the walls held for them).
+    pub steps_on_plan: usize,
+    /// Steps where the walls stopped most of the cloud (half its weight or more): the walk
+    /// contradicted the plan there (or the cloud was in the wrong corridor).
+    pub steps_contradicted: usize,
+    /// How much of the match the track keeps, 0–1 ([`plan_trust`]): 1 keeps the matched
+    /// track, 0 falls back to the track without the plan (the PDR, or the EKF over the same
+    /// fixes), in between a blend of the two.
+    pub plan_trust: f64,
+}
+
+impl WallStats {
+    /// Share of the steps on the plan that contradicted it.
+    pub fn contradicted_share(&self) -> f64 {
+        self.steps_contradicted as f64 / self.steps_on_plan.max(1) as f64
+    }
 }
 
 /// A fix farther than this many of its σ from every particle shows the cloud is lost.
@@ -190,6 +213,14 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
                         parent.iter_mut().enumerate().for_each(|(i, pa)| *pa = i as u32);
                     }
                 }
+                if on_plan {
+                    stats.steps_on_plan += 1;
+                    let total: f64 = w.iter().sum();
+                    let killed = if total > 0.0 { w.iter().zip(&blocked).filter(|(_, b)| **b).map(|(x, _)| x).sum::<f64>() / total } else { 0.0 };
+                    if killed >= 0.5 {
+                        stats.steps_contradicted += 1;
+                    }
+                }
                 if n_blocked == np {
                     stats.steps_through_walls += 1;
                 } else if n_blocked > 0 {
@@ -264,8 +295,36 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
             }
         }
     }
+    stats.plan_trust = plan_trust(stats.steps_contradicted, stats.steps_on_plan, p);
     stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
     (Fusion { estimates, accepted, gated, effective_sd_m }, stats)
+}
+
+/// How much to trust a match whose walls stopped most of the cloud on `contradicted` of
+/// `on_plan` steps. A walk that agrees with its plan loses a few particles at a time (those
+/// drifting into a wall); a plan that is misplaced, or a cloud in the wrong part of it, stops
+/// most of the cloud step after step. The share is judged by its Wilson lower bound (z 1.645),
+/// so a short walk needs more contradicted steps than a long one before its match is doubted:
+/// the evidence decides, not one step. On the 27 MSFT paths with their own plans the bound is
+/// at most 0.24 (6 of 14 steps); with the plans moved 2–4 m, paths the walls then drag 10–20 m
+/// off reach 0.36–0.56 (defaults chosen leave-one-floor-out, docs/corrections.md).
+pub fn plan_trust(contradicted: usize, on_plan: usize, p: &ParticleParams) -> f64 {
+    if on_plan == 0 {
+        return 1.0;
+    }
+    let lb = wilson_lower(contradicted as f64, on_plan as f64, 1.645);
+    let (c0, c1) = (p.trust_full_below, p.trust_none_above);
+    if c1 <= c0 {
+        return if lb <= c0 { 1.0 } else { 0.0 };
+    }
+    ((c1 - lb) / (c1 - c0)).clamp(0.0, 1.0)
+}
+
+/// Lower end of the Wilson score interval for `k` successes in `n` trials.
+fn wilson_lower(k: f64, n: f64, z: f64) -> f64 {
+    let ph = k / n;
+    let z2 = z * z;
+    ((ph + z2 / (2.0 * n) - z * (ph * (1.0 - ph) / n + z2 / (4.0 * n * n)).sqrt()) / (1.0 + z2 / n)).max(0.0)
 }
 
 /// Weights summing to one (all equal when none is left).
@@ -399,6 +458,8 @@ mod tests {
         // The turn's position along the corridor is known only to the scale: within 3.5 m.
         assert!(err < 3.5, "max error {err:.2} m (PDR {pdr_err:.2} m), {stats:?}");
         assert!(stats.steps_constrained > 10 && stats.steps_through_walls == 0, "{stats:?}");
+        // A walk that agrees with its plan keeps the whole match.
+        assert!(stats.steps_on_plan == 80 && stats.contradicted_share() < 0.2 && stats.plan_trust == 1.0, "{stats:?}");
         // Every smoothed point is inside the corridor.
         assert!(f.estimates.iter().all(|e| (e.north_m <= 2.2 && e.east_m <= 30.2) || (e.east_m >= 27.8 && e.east_m <= 30.2)));
         // The same inputs give the same track.
@@ -435,9 +496,48 @@ mod tests {
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let (f, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
         assert!(stats.steps_through_walls >= 1, "{stats:?}");
+        // The collapse is a contradicted step, but one of 20 is no evidence against the plan.
+        assert!(stats.steps_contradicted >= 1 && stats.plan_trust == 1.0, "{stats:?}");
         // Past the wall, though behind the PDR's 14 m: until the step that every particle
         // would block, the ones with short steps are the survivors.
         assert!(f.estimates.last().is_some_and(|e| e.east_m > 6.0), "{:?}", f.estimates.last());
+    }
+
+    /// A walk due east through north–south walls 1 m apart without a door: a plan the walk
+    /// contradicts (misplaced, or another floor's). Most steps cross a wall whatever the
+    /// particle, so the cloud is stopped again and again.
+    fn rooms() -> (Walls, Vec<TrackPoint>) {
+        let edges = (1..=30).map(|i| [i as f64, -20.0, i as f64, 20.0]).collect();
+        let pdr = (0..=40).map(|i| pt(i as f64 * 0.5, 0.3 + 0.7 * i as f64, 0.0)).collect();
+        (Walls::new(edges), pdr)
+    }
+
+    #[test]
+    fn a_plan_the_walk_contradicts_is_not_trusted() {
+        let (walls, pdr) = rooms();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let (_, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        assert_eq!(stats.steps_on_plan, 40, "{stats:?}");
+        assert!(stats.contradicted_share() > 0.8 && stats.plan_trust == 0.0, "{stats:?}");
+    }
+
+    #[test]
+    fn the_trust_needs_more_contradicted_steps_on_a_short_walk() {
+        let p = ParticleParams::default();
+        // A consistent walk, and one contradicted step in twenty: kept whole.
+        assert_eq!(plan_trust(0, 100, &p), 1.0);
+        assert_eq!(plan_trust(1, 20, &p), 1.0);
+        assert_eq!(plan_trust(0, 0, &p), 1.0);
+        // Nearly every step contradicted: not kept.
+        assert_eq!(plan_trust(95, 100, &p), 0.0);
+        // The same share, 43 %, on 14 and on 140 steps: the long walk is surer evidence (the
+        // short one is kept whole: 6 of 14 is the most an MSFT path with its own plan shows).
+        let (short, long) = (plan_trust(6, 14, &p), plan_trust(60, 140, &p));
+        assert!(short == 1.0 && long == 0.0, "{short} {long}");
+        assert!(plan_trust(50, 140, &p) > 0.0 && plan_trust(50, 140, &p) < 1.0);
+        // Trust falls as the share grows.
+        let t: Vec<f64> = (0..=100).map(|k| plan_trust(k, 100, &p)).collect();
+        assert!(t.windows(2).all(|w| w[1] <= w[0]) && t.iter().all(|x| (0.0..=1.0).contains(x)));
     }
 
     #[test]
