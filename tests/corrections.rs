@@ -475,7 +475,7 @@ fn msft_paths_floor_plan_map_matching() {
                 vs_truth.push((off(w_plan.walked_before_m), off(w_plan.walked_after_m), off(w_fused.walked_after_m)));
                 let change = |w: correct::WallStats| 100.0 * (w.walked_after_m / w.walked_before_m - 1.0);
                 println!(
-                    "  {}: pdr {e_pdr:.2} plan {e_plan:.2} fused {e_fused:.2} m; walked {:.1} m, plan {:+.1} %, fused {:+.1} %; re-spreads {} / {}, through walls {} / {}",
+                    "  {}: pdr {e_pdr:.2} plan {e_plan:.2} fused {e_fused:.2} m; walked {:.1} m, plan {:+.1} %, fused {:+.1} %; re-spreads {} / {}, through walls {} / {}; contradicted steps {} / {} of {}, plan trust {:.2} / {:.2}",
                     l.name,
                     w_plan.walked_before_m,
                     change(w_plan),
@@ -483,8 +483,18 @@ fn msft_paths_floor_plan_map_matching() {
                     w_plan.respreads,
                     w_fused.respreads,
                     w_plan.steps_through_walls,
-                    w_fused.steps_through_walls
+                    w_fused.steps_through_walls,
+                    w_plan.steps_contradicted,
+                    w_fused.steps_contradicted,
+                    w_plan.steps_on_plan,
+                    w_plan.plan_trust,
+                    w_fused.plan_trust
                 );
+                // With their own plans no path contradicts its walls (seed 1: bound ≤ 0.24):
+                // the posterior check must leave every match whole.
+                if seed == 1 && !(w_plan.plan_trust == 1.0 && w_fused.plan_trust == 1.0) {
+                    failed.push(format!("{}: the plan check fired on its own plan: {w_plan:?} {w_fused:?}", l.name));
+                }
                 // A walk may stay clear of every wall (an open hall); most do not.
                 changes.push((change(w_plan), change(w_fused)));
                 met += usize::from(w_plan.steps_constrained > 0 && w_fused.steps_constrained > 0);

@@ -352,10 +352,10 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                     // the match (`plan_trust`), the rest from the track without the plan.
                     let tau = stats.plan_trust;
                     if tau < 1.0 {
-                        for (k, e) in f.estimates.iter_mut().enumerate() {
-                            let (re, rn) = match &without {
-                                Some(g) => (g.estimates[k].east_m, g.estimates[k].north_m),
-                                None => (pdr.points[k].east_m, pdr.points[k].north_m),
+                        for (k, (e, p)) in f.estimates.iter_mut().zip(&pdr.points).enumerate() {
+                            let (re, rn) = match without.as_ref().and_then(|g| g.estimates.get(k)) {
+                                Some(g) => (g.east_m, g.north_m),
+                                None => (p.east_m, p.north_m),
                             };
                             e.east_m = re + tau * (e.east_m - re);
                             e.north_m = rn + tau * (e.north_m - rn);
