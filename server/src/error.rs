@@ -165,6 +165,7 @@ impl From<crate::store::StoreError> for ApiError {
             StoreError::NotFound(what) => ApiError::not_found(what),
             StoreError::Conflict(m) => ApiError::Conflict(m),
             StoreError::Db(e) => ApiError::Internal(e.to_string()),
+            StoreError::Sqlite(m) => ApiError::Internal(format!("database: {m}")),
             StoreError::Unstorable(m) => ApiError::unprocessable(m),
             StoreError::Migrate(e) => ApiError::Internal(e.to_string()),
             e @ StoreError::SpanTooLong { .. } => ApiError::unprocessable(e.to_string()),

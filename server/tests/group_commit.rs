@@ -5,6 +5,7 @@
 mod common;
 
 use common::*;
+use futures_util::FutureExt;
 use futures_util::future::join_all;
 use reqwest::Method;
 use serde_json::{Value, json};
@@ -75,4 +76,43 @@ async fn check(srv: &TestServer, key: &str, full: &str, twice: &str) {
     // One revision per stored batch, none for a replay or a refusal.
     assert_eq!((f["steps_total"].as_i64(), f["rev"].as_i64()), (Some(40), Some(20)), "{f}");
     assert_eq!((t["steps_total"].as_i64(), t["rev"].as_i64()), (Some(40), Some(20)), "{t}");
+}
+
+/// Batches and the pool's writes at once (new sessions, batches deleted): the batch writer
+/// and the pool's writer are two SQLite connections taking the database's write lock in
+/// turn; every write is answered with success and the counters add up.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn batches_and_other_writes_at_once() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("mixed").await;
+    let mut sessions = Vec::new();
+    for i in 0..4 {
+        sessions.push(srv.session(&key, json!({"device": format!("p{i}")})).await);
+    }
+    for seq in 0..10u64 {
+        ok_json(post(&srv, &key, &sessions[0], seq).await.unwrap(), 200).await;
+    }
+    let mut writes = Vec::new();
+    for (i, s) in sessions.iter().enumerate() {
+        for seq in 10..40u64 {
+            writes.push(("batch", post(&srv, &key, s, seq + i as u64 * 100).boxed()));
+        }
+    }
+    for seq in 0..10u64 {
+        writes.push(("delete", srv.req(Method::DELETE, &format!("/v1/sessions/{}/batches/{seq}", sessions[0]), Some(&key)).send().boxed()));
+    }
+    for i in 0..20 {
+        writes.push(("session", srv.req(Method::POST, "/v1/sessions", Some(&key)).json(&json!({"device": format!("new{i}")})).send().boxed()));
+    }
+    let (what, futs): (Vec<_>, Vec<_>) = writes.into_iter().unzip();
+    for (w, r) in what.into_iter().zip(join_all(futs).await) {
+        let r = r.expect("request");
+        let status = r.status();
+        assert!(status.is_success(), "{w}: {status} {}", r.text().await.unwrap());
+    }
+    for s in &sessions {
+        let v: Value = ok_json(srv.get(&format!("/v1/sessions/{s}"), &key).await, 200).await;
+        // 30 two-step batches each; the first session's 10 earlier ones deleted.
+        assert_eq!(v["steps_total"].as_i64(), Some(60), "{v}");
+    }
 }

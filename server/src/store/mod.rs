@@ -24,6 +24,9 @@ pub enum StoreError {
     Conflict(String),
     #[error("database: {0}")]
     Db(sqlx::Error),
+    /// The live-batch writer's own SQLite connection (not sqlx) failed, or the writer is gone.
+    #[error("database: {0}")]
+    Sqlite(String),
     /// Text the database cannot hold (PostgreSQL refuses U+0000 in text): bad input, not a
     /// server fault.
     #[error("{0}")]
@@ -49,6 +52,12 @@ impl From<sqlx::Error> for StoreError {
             return StoreError::Unstorable("text with a NUL character (U+0000) cannot be stored".into());
         }
         StoreError::Db(e)
+    }
+}
+
+impl From<rusqlite::Error> for StoreError {
+    fn from(e: rusqlite::Error) -> Self {
+        StoreError::Sqlite(e.to_string())
     }
 }
 

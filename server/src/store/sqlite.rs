@@ -1,6 +1,8 @@
-//! SQLite storage: WAL, a busy timeout, and a single writer connection so concurrent
-//! writers queue in the pool instead of failing with SQLITE_BUSY. Live batches are
-//! group-committed ([`super::group_commit`]).
+//! SQLite storage: WAL, a busy timeout, and one writer connection in a pool so concurrent
+//! writes queue there instead of failing with SQLITE_BUSY. Live batches are group-committed
+//! on a second writer connection of their own, on a thread of its own
+//! ([`super::group_commit`]); the two take SQLite's write lock in turn, so every write
+//! transaction here begins IMMEDIATE ([`write_tx`]).
 
 use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::group_commit::GroupCommit;
@@ -13,15 +15,25 @@ use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
 
+/// How long a write waits for SQLite's write lock (held by the other writer connection).
+const BUSY_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// A write transaction on the pool's writer. IMMEDIATE takes the write lock at BEGIN
+/// (waiting under the busy timeout): a deferred one that read first would fail with
+/// SQLITE_BUSY, unwaited, had the batch writer committed in between.
+pub(super) async fn write_tx(writer: &SqlitePool) -> std::result::Result<sqlx::Transaction<'static, sqlx::Sqlite>, sqlx::Error> {
+    writer.begin_with("BEGIN IMMEDIATE").await
+}
+
 fn ms(d: Duration) -> i64 {
     i64::try_from(d.as_millis()).unwrap_or(i64::MAX)
 }
 
 pub struct SqliteStore {
-    /// One connection: every write goes through it, in order.
+    /// One connection: every write but live batches' goes through it, in order.
     writer: SqlitePool,
     readers: SqlitePool,
-    /// Live batches: many per transaction, on the writer connection.
+    /// Live batches: many per transaction, on the batch writer's own connection.
     batches: GroupCommit,
     /// Session changes, sent after each writer's commit (this process is the only one).
     changes: tokio::sync::broadcast::Sender<super::SessionChange>,
@@ -57,14 +69,15 @@ impl SqliteStore {
             // a power cut too (NORMAL survives only a killed process). Group commit keeps
             // the fsyncs few.
             .synchronous(SqliteSynchronous::Full)
-            .busy_timeout(Duration::from_secs(10))
+            .busy_timeout(BUSY_TIMEOUT)
             .foreign_keys(true);
         // No ping before each acquire: a local SQLite connection cannot have gone away, and
         // the ping is a round trip to the connection's thread on every query.
         let writer = SqlitePoolOptions::new().max_connections(1).test_before_acquire(false).connect_with(opts.clone()).await?;
         sqlx::migrate!("../migrations/sqlite").run(&writer).await?;
+        // After the migrations: the batch writer opens the file as it now is.
+        let batches = GroupCommit::spawn(opts.get_filename(), BUSY_TIMEOUT)?;
         let readers = SqlitePoolOptions::new().max_connections(4).test_before_acquire(false).connect_with(opts.read_only(true)).await?;
-        let batches = GroupCommit::spawn(writer.clone());
         let (changes, _) = tokio::sync::broadcast::channel(super::SESSION_CHANGES_BUFFER);
         Ok(SqliteStore { writer, readers, batches, changes })
     }
@@ -211,7 +224,7 @@ impl Store for SqliteStore {
     }
 
     async fn update_walker(&self, tenant_id: &str, id: &str, p: &WalkerProfile) -> Result<Walker> {
-        let mut tx = self.writer.begin().await?;
+        let mut tx = write_tx(&self.writer).await?;
         let cur = sqlx::query("SELECT step_a, step_b, height_m FROM walkers WHERE tenant_id = ? AND id = ?")
             .bind(tenant_id)
             .bind(id)
@@ -374,7 +387,7 @@ impl Store for SqliteStore {
     }
 
     async fn put_log(&self, tenant_id: &str, session_id: &str, log: StoredLog, report_json: &str) -> Result<()> {
-        let mut tx = self.writer.begin().await?;
+        let mut tx = write_tx(&self.writer).await?;
         // Claim the session for the upload only if nothing else fed it.
         let r = sqlx::query("UPDATE sessions SET source = 'upload', rev = rev + 1, report_json = ? WHERE tenant_id = ? AND id = ? AND source = 'none'")
             .bind(report_json)
@@ -431,7 +444,7 @@ impl Store for SqliteStore {
     }
 
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()> {
-        let mut tx = self.writer.begin().await?;
+        let mut tx = write_tx(&self.writer).await?;
         sqlx::query("SELECT 1 FROM sessions WHERE tenant_id = ? AND id = ?")
             .bind(tenant_id)
             .bind(session_id)
@@ -700,8 +713,9 @@ impl SqliteStore {
     }
 
     pub(super) async fn claim_evaluation_impl(&self, worker: &str, lease: Duration) -> Result<Option<ClaimedJob>> {
-        // One writer connection: select-then-update cannot race another claimer.
-        let mut tx = self.writer.begin().await?;
+        // IMMEDIATE, the write lock held from BEGIN: select-then-update cannot race another
+        // claimer.
+        let mut tx = write_tx(&self.writer).await?;
         let now = now_ms();
         sqlx::query(REQUEUE_EXPIRED).bind(now).bind(now).execute(&mut *tx).await?;
         let row = sqlx::query(sqlx::AssertSqlSafe(format!(

@@ -21,7 +21,7 @@ pub async fn get(readers: &SqlitePool, session_id: &str, system: Option<&str>, s
 /// meanwhile would make it stale at once). A default row replaces any other default row of
 /// the strategy (an error row has no system). `Ok(false)`: not stored.
 pub async fn put(writer: &SqlitePool, t: &TrackRow) -> Result<bool> {
-    let mut tx = writer.begin().await?;
+    let mut tx = super::sqlite::write_tx(writer).await?;
     let r = sqlx::query(
         "INSERT INTO tracks (session_id, system, strategy, is_default, options_hash, rev, engine_version, stale, computed_ms, error, \
          t_start, t_end, min_lat, min_lon, max_lat, max_lon, n_points, points_gz, output_gz) \
