@@ -176,7 +176,7 @@ pub async fn sensorlogger(State(st): State<AppState>, ip: ClientIp, Path(token):
     let g = grant(&st, ip, &token).await?;
     let (batch, ignored) = sensorlogger_batch(&m, crate::times::now_s())?;
     let ses = st.store.push_session(&g, &format!("sensorlogger:{}", m.session_id)).await?;
-    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
+    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch, None).await?;
     Ok(Json(PushAck { session_id: ses.id, batch: ack, ignored }))
 }
 
@@ -292,7 +292,7 @@ async fn osmand_fix(st: &AppState, ip: ClientIp, token: &str, q: OsmandQuery) ->
     let g = grant(&st, ip, token).await?;
     let batch = osmand_batch(&q, crate::times::now_s())?;
     let ses = st.store.push_session(&g, &format!("osmand:{}", q.id)).await?;
-    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch).await?;
+    let ack = store_batch(&st, &g.tenant_id, &ses.id, &batch, None).await?;
     Ok(Json(PushAck { session_id: ses.id, batch: ack, ignored: BTreeMap::new() }))
 }
 

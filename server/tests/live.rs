@@ -196,3 +196,34 @@ async fn a_client_clock_offset_and_a_start_altitude_reach_the_exports() {
     assert_eq!(p["coordTimes"].as_array().unwrap().len(), 21);
     assert_eq!(g["features"][0]["geometry"]["coordinates"][0].as_array().unwrap().len(), 3, "lon, lat, ele");
 }
+
+/// The batch route stores the body as sent (not serialised again): pretty-printed, with a
+/// field Krok does not know, under a `+json` content type, the batches make the same track as
+/// the same batches sent compactly; a body that is not JSON is refused as before.
+#[tokio::test]
+async fn a_batch_stored_as_sent_reads_back_as_the_same_batch() {
+    let srv = TestServer::start().await;
+    let key = srv.tenant("as-sent").await;
+    let (plain, sent) = (srv.session(&key, json!({"device": "a"})).await, srv.session(&key, json!({"device": "b"})).await);
+    for b in batches(&walk(), 8) {
+        ok_json(srv.post_json(&format!("/v1/sessions/{plain}/batches"), &key, b.clone()).await, 200).await;
+        let mut extra = b.clone();
+        extra["phone_note"] = json!({"battery": 0.8, "text": "é ✓"});
+        let body = serde_json::to_string_pretty(&extra).unwrap();
+        let r = srv.req(Method::POST, &format!("/v1/sessions/{sent}/batches"), Some(&key)).header("content-type", "application/vnd.krok+json").body(body).send().await.unwrap();
+        ok_json(r, 200).await;
+    }
+    let a = ok_json(srv.get(&format!("/v1/sessions/{plain}/track?format=json"), &key).await, 200).await;
+    let b = ok_json(srv.get(&format!("/v1/sessions/{sent}/track?format=json"), &key).await, 200).await;
+    assert_eq!(a["track"], b["track"]);
+    assert_eq!(a["track"]["points"].as_array().unwrap().len(), 111);
+    let url = format!("/v1/sessions/{sent}/batches");
+    let r = srv.req(Method::POST, &url, Some(&key)).header("content-type", "text/plain").body(r#"{"seq": 99}"#).send().await.unwrap();
+    problem(r, 415).await;
+    let r = srv.req(Method::POST, &url, Some(&key)).header("content-type", "application/json").body("{").send().await.unwrap();
+    problem(r, 400).await;
+    let r = srv.req(Method::POST, &url, Some(&key)).header("content-type", "application/json").body(r#"{"seq": 99, "steps": [{"t": "x"}]}"#).send().await.unwrap();
+    assert_eq!(problem(r, 422).await["field"], "steps[0].t");
+    let s = ok_json(srv.get(&format!("/v1/sessions/{sent}"), &key).await, 200).await;
+    assert_eq!(s["steps_total"], 110, "the refused bodies stored nothing: {s}");
+}

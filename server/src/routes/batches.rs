@@ -2,7 +2,7 @@
 
 use crate::auth::Auth;
 use crate::error::{ApiError, Problem};
-use crate::extract::{Json, Path};
+use crate::extract::{Json, JsonBody, Path};
 use crate::model::NewBatch;
 use crate::state::AppState;
 use crate::store::StoreError;
@@ -11,6 +11,7 @@ use axum::extract::State;
 use axum::http::StatusCode;
 use krok_engine::live::Batch;
 use serde::Serialize;
+use std::borrow::Cow;
 use std::sync::atomic::Ordering::Relaxed;
 use utoipa::ToSchema;
 
@@ -36,17 +37,22 @@ pub struct BatchAck {
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field (named)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn post_batch(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Json(b): Json<Batch>) -> Result<Json<BatchAck>, ApiError> {
-    let ack = store_batch(&st, &g.tenant_id, &id, &b).await?;
+pub async fn post_batch(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, JsonBody(b, raw): JsonBody<Batch>) -> Result<Json<BatchAck>, ApiError> {
+    let ack = store_batch(&st, &g.tenant_id, &id, &b, Some(&raw)).await?;
     Ok(Json(ack))
 }
 
-/// Validate and store one batch (shared with the push endpoints).
-pub async fn store_batch(st: &AppState, tenant_id: &str, session_id: &str, b: &Batch) -> Result<BatchAck, ApiError> {
+/// Validate and store one batch (shared with the push endpoints). `raw`: the JSON `b` was
+/// parsed from, stored as it is when it is UTF-8 text (readers parse a stored batch with the
+/// same types, so it reads back as `b`); otherwise `b` is serialised.
+pub async fn store_batch(st: &AppState, tenant_id: &str, session_id: &str, b: &Batch, raw: Option<&[u8]>) -> Result<BatchAck, ApiError> {
     let seq = i64::try_from(b.seq).map_err(|_| ApiError::invalid_field("seq", "seq must be below 2^63"))?;
     b.validate().map_err(|e| ApiError::invalid_field(e.field.clone(), e.to_string()))?;
     let range = times::check_batch(b, times::now_s(), st.max_span_s)?;
-    let body = serde_json::to_string(b).map_err(|e| ApiError::Internal(e.to_string()))?;
+    let body = match raw.and_then(|r| std::str::from_utf8(r).ok()) {
+        Some(text) => Cow::Borrowed(text),
+        None => Cow::Owned(serde_json::to_string(b).map_err(|e| ApiError::Internal(e.to_string()))?),
+    };
     let nb = NewBatch { seq, body: &body, steps: b.steps.len() as i64, range: range.map(|(lo, hi)| (lo.t, hi.t)) };
     let out = match st.store.put_batch(tenant_id, session_id, nb, st.batch_limits).await {
         // Name the record that stretches the session: the batch's latest if it is past the
