@@ -21,8 +21,10 @@ use super::ekf::{self, EkfParams, Gate, Measurement};
 use crate::track::TrackPoint;
 use serde::{Deserialize, Serialize};
 
-/// Factors tried on the drift's variance per step (a factor of 4 in σ either way).
-const GRID: [f64; 9] = [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
+/// Factors tried on the drift's variance per step: a factor of 4 in σ either way, then 8 and
+/// 16 (on IPIN the most likely factor was often the top of 1/16 … 16: a heading that the
+/// fixes say is worth little between them).
+const GRID: [f64; 11] = [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0, 256.0];
 
 /// Log-likelihood the fitted factor must gain over the default before it is used (a
 /// likelihood ratio of e³ ≈ 20): the default stands unless the fixes clearly say otherwise.
