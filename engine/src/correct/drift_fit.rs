@@ -21,10 +21,11 @@ use super::ekf::{self, EkfParams, Gate, Measurement};
 use crate::track::TrackPoint;
 use serde::{Deserialize, Serialize};
 
-/// Factors tried on the drift's variance per step: a factor of 4 in σ either way, then 8 and
-/// 16 (on IPIN the most likely factor was often the top of 1/16 … 16: a heading that the
-/// fixes say is worth little between them).
-const GRID: [f64; 11] = [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0, 64.0, 256.0];
+/// Factors tried on the drift's variance per step: a factor of 4 in σ either way. Not more:
+/// on IPIN the most likely factor was often the top, but going on to 64 and 256 let two aids
+/// that are wrong together take the track (an IPIN walk with a radio map of other routes:
+/// 2.92 m with the default, 4.68 m at 16, 10.0 m at 256).
+const GRID: [f64; 9] = [0.0625, 0.125, 0.25, 0.5, 1.0, 2.0, 4.0, 8.0, 16.0];
 
 /// Log-likelihood the fitted factor must gain over the default before it is used (a
 /// likelihood ratio of e³ ≈ 20): the default stands unless the fixes clearly say otherwise.
