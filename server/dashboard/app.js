@@ -631,21 +631,28 @@ async function loadEvaluations() {
   }
 }
 
+// Bumped per call, so a slower earlier call never mixes its plots into a later one's.
+let evaluationShown = 0;
+
 async function showEvaluation(id) {
+  const mine = ++evaluationShown;
   try {
     const e = await api(`/v1/evaluations/${encodeURIComponent(id)}`);
+    if (mine !== evaluationShown) return;
     text("#eval-detail", e.markdown ?? `${e.status} ${e.done}/${e.total}${e.error ? "\n" + e.error : ""}`);
-    // The plots need the key, so they are fetched and shown as blob images.
-    const box = $("#eval-plots");
-    box.replaceChildren();
-    for (const p of e.plots ?? []) {
-      const svg = await api(p, { as: "text" });
+    // The plots need the key, so they are fetched and shown as blob images; all are
+    // fetched before any is shown.
+    const svgs = [];
+    for (const p of e.plots ?? []) svgs.push([p, await api(p, { as: "text" })]);
+    if (mine !== evaluationShown) return;
+    const imgs = svgs.map(([p, svg]) => {
       const img = document.createElement("img");
       img.className = "eval-plot";
       img.alt = p.split("/").pop();
       img.src = URL.createObjectURL(new Blob([svg], { type: "image/svg+xml" }));
-      box.appendChild(img);
-    }
+      return img;
+    });
+    $("#eval-plots").replaceChildren(...imgs);
   } catch (err) {
     showError("#eval-error", err);
   }

@@ -299,6 +299,9 @@ test("dashboard: plan, upload, track, report, switchers, live, screenshot", { ti
       await page.waitForFunction(() => document.querySelector("#eval-detail").textContent.length > 20);
       // Its plots (error CDF, error against distance, the track against the truth).
       await page.waitForFunction(() => document.querySelectorAll("#eval-plots img.eval-plot").length >= 3, null, { timeout: 60_000 });
+      // The images load after they are inserted (CI once counted 2 of 3 still loading):
+      // wait for them, then say how many rendered and whether any failed.
+      await page.waitForFunction(() => [...document.querySelectorAll("#eval-plots img.eval-plot")].every((i) => i.complete), null, { timeout: 60_000 }).catch(() => {});
       const loaded = await page.$$eval("#eval-plots img.eval-plot", (is) => is.filter((i) => i.complete && i.naturalWidth > 0).length);
       assert.ok(loaded >= 3, `${loaded} plots rendered`);
       assert.ok((await page.$$("#eval-list li.eval-item")).length >= 1, "evaluation listed");
