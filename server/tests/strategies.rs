@@ -91,6 +91,10 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     let (before, after) = (plan["walls"]["walked_before_m"].as_f64().unwrap(), plan["walls"]["walked_after_m"].as_f64().unwrap());
     assert!(before > 0.0 && (after / before - 1.0).abs() < 0.05, "{}", plan["walls"]);
     assert!(plan["walls"]["respreads"].is_u64(), "{}", plan["walls"]);
+    // The floor's own plan: every step on it, and the walk agrees with it (full trust).
+    let w = &plan["walls"];
+    assert!(w["steps_on_plan"].as_u64().unwrap() > 0 && w["steps_contradicted"].as_u64().unwrap() < w["steps_on_plan"].as_u64().unwrap(), "{w}");
+    assert_eq!(w["plan_trust"], 1.0, "{w}");
     assert!(pdr.get("walls").is_none());
     // Parsed plans are cached by version: a plan replaced (within the same millisecond or
     // not) is the one used next; a points-only plan has no walls to match against.

@@ -64,7 +64,7 @@ pub fn fit(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gat
     }
     let at = |k: f64| ekf::log_likelihood(points, meas, &DriftFit { heading_drift_factor: k, log_likelihood_gain: 0.0, used: true }.apply(p), gate);
     let default = at(1.0);
-    let (k, ll) = GRID.iter().map(|&k| (k, at(k))).fold((1.0, default), |best, c| if c.1 > best.1 { c } else { best });
+    let (k, ll) = GRID.iter().filter(|&&k| k != 1.0).map(|&k| (k, at(k))).fold((1.0, default), |best, c| if c.1 > best.1 { c } else { best });
     let gain = ll - default;
     let fit = DriftFit { heading_drift_factor: k, log_likelihood_gain: gain, used: gain > MIN_GAIN };
     tracing::debug!(?fit, "heading drift fitted to the walk");

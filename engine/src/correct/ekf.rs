@@ -293,7 +293,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
     let cap = if smooth { n } else { 0 };
     let (mut xp, mut pp, mut xf, mut pf, mut fs) =
         (Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap), Vec::with_capacity(cap));
-    let mut estimates = Vec::with_capacity(n);
+    let mut estimates = Vec::with_capacity(if ll.is_some() { 0 } else { n });
     let mut gates = GateState::default();
     let mut scatter = Scatter::default();
     // The newest GNSS fix's claimed variance per axis times `gnss_bias_from_claim`.
@@ -399,7 +399,10 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             xf.push(x);
             pf.push(pm);
         }
-        estimates.push(estimate(points[k].t, &x, &pm));
+        // Counting the likelihood only, nobody reads the estimates.
+        if ll.is_none() {
+            estimates.push(estimate(points[k].t, &x, &pm));
+        }
     }
     if smooth && n > 1 {
         let mut xs = xf[n - 1];

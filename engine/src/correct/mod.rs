@@ -362,11 +362,12 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                     // the match (`plan_trust`), the rest from the track without the plan.
                     let tau = stats.plan_trust;
                     if tau < 1.0 {
-                        for (k, (e, p)) in f.estimates.iter_mut().zip(&pdr.points).enumerate() {
-                            let (re, rn) = match without.as_ref().and_then(|g| g.estimates.get(k)) {
-                                Some(g) => (g.east_m, g.north_m),
-                                None => (p.east_m, p.north_m),
-                            };
+                        // Without fixes the track without the plan is the dead-reckoned one.
+                        let reference: Vec<(f64, f64)> = match &without {
+                            Some(g) => g.estimates.iter().map(|g| (g.east_m, g.north_m)).collect(),
+                            None => pdr.points.iter().map(|p| (p.east_m, p.north_m)).collect(),
+                        };
+                        for (e, (re, rn)) in f.estimates.iter_mut().zip(reference) {
                             e.east_m = re + tau * (e.east_m - re);
                             e.north_m = rn + tau * (e.north_m - rn);
                         }

@@ -174,6 +174,22 @@ pub struct WallsUsed {
     /// walker's step scale is shared by the particles, so the walls do not shorten a walk).
     pub walked_before_m: f64,
     pub walked_after_m: f64,
+    /// Steps taken on the plan's floor (where its walls held).
+    #[serde(default)]
+    pub steps_on_plan: usize,
+    /// Steps where the walls stopped half the cloud's weight or more: the walk contradicted
+    /// the plan there.
+    #[serde(default)]
+    pub steps_contradicted: usize,
+    /// How much of the match the track keeps, 0–1: 1 the matched track, 0 the track without
+    /// the plan (a walk that contradicts its plan too often), in between a blend.
+    #[serde(default = "full_trust")]
+    pub plan_trust: f64,
+}
+
+/// Rows stored before the plan check was reported kept the whole match.
+fn full_trust() -> f64 {
+    1.0
 }
 
 #[utoipa::path(get, path = "/v1/sessions/{id}/report", tag = "tracks", security(("bearer" = [])),
