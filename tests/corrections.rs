@@ -137,8 +137,9 @@ fn ipin_trials_scores_per_strategy() {
 /// Measured mean IPIN score over the 36 walks with another repetition, WiFi alone, each
 /// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
 /// With the fixes' σ from the map's error model (`WknnParams::sd_from_model`, the default
-/// before 2026-12-22): 2.61 / 2.79 m.
-const IPIN_REPETITIONS_WIFI: (f64, f64) = (2.26, 2.39);
+/// before 2026-12-22): 2.61 / 2.79 m; with the WiFi bias at σ 3 m (the default before
+/// 2026-12-23): 2.26 / 2.39 m.
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.98, 2.33);
 
 /// The IPIN repetitions walk each route three times on two phones, which read the same
 /// APs 5–8 dB apart. With the phones' offsets learned (the map's surveys brought to one

@@ -56,7 +56,9 @@ pub struct EkfParams {
     /// The GNSS bias's variance is at least this times the newest fix's claimed variance
     /// (0: the fixed `gnss_bias_sd_m` alone). 1 = a fix's claimed error may be all bias.
     pub gnss_bias_from_claim: f64,
-    /// WiFi bias: standard deviation per axis (m) and correlation time (s).
+    /// WiFi bias: standard deviation per axis (m) and correlation time (s). σ 1.5 m, chosen
+    /// leave one IPIN trial out of 3 / 1.5 / 0.75 / 0.3 (docs/corrections.md): at 3 m the
+    /// fixes' disagreement with a drifting PDR was taken for a bias for minutes.
     pub wifi_bias_sd_m: f64,
     pub wifi_bias_tau_s: f64,
     /// Uploaded sessions with both GNSS and WiFi fixes: scale `heading_rw_deg` to what the
@@ -77,7 +79,7 @@ impl Default for EkfParams {
             gnss_bias_sd_m: 3.0,
             gnss_bias_tau_s: 60.0,
             gnss_bias_from_claim: 1.0,
-            wifi_bias_sd_m: 3.0,
+            wifi_bias_sd_m: 1.5,
             wifi_bias_tau_s: 120.0,
             fit_drift: true,
         }
