@@ -20,8 +20,8 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;
 
 /// Bumped when what the server stores of a track changes (its layout or how it is made
-/// beyond the engine), so rows written before are recomputed.
-const STORED_FORMAT: u32 = 1;
+/// beyond the engine), so rows written before are recomputed. 2: the walls' plan check.
+const STORED_FORMAT: u32 = 2;
 
 /// What a stored row must have been made by to be served.
 pub fn engine_version() -> String {

@@ -187,7 +187,8 @@ pub struct WallsUsed {
     pub plan_trust: f64,
 }
 
-/// Rows stored before the plan check was reported kept the whole match.
+/// Rows stored before the plan check was reported (format 1) are recomputed before they are
+/// served; the default only keeps such a row readable.
 fn full_trust() -> f64 {
     1.0
 }
