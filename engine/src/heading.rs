@@ -407,7 +407,7 @@ const EARTH_FIELD_UT: (f64, f64) = (15.0, 90.0);
 
 /// Pass and stop edges of System A's compass smoother, Hz: walking heading changes are slower
 /// than the ~2 Hz sway of a hand-held phone.
-const COMPASS_CUTOFF_HZ: f64 = 1.0;
+pub(crate) const COMPASS_CUTOFF_HZ: f64 = 1.0;
 
 #[cfg(test)]
 mod tests {

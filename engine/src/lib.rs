@@ -18,6 +18,7 @@ pub mod heading;
 pub mod height;
 pub mod ingest;
 pub mod live;
+pub mod live_track;
 pub mod orientation;
 pub mod output;
 pub mod pipeline;

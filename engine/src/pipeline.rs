@@ -159,18 +159,18 @@ impl TrackOutput {
     }
 }
 
-struct Origin {
-    t: f64,
-    east: f64,
-    north: f64,
-    frame: Frame,
-    anchor: Option<Geodetic>,
-    floor: Option<i32>,
-    source: &'static str,
+pub(crate) struct Origin {
+    pub t: f64,
+    pub east: f64,
+    pub north: f64,
+    pub frame: Frame,
+    pub anchor: Option<Geodetic>,
+    pub floor: Option<i32>,
+    pub source: &'static str,
 }
 
 /// `span`: the IMU grid's first and last time (a start fix must fall inside it).
-fn origin(session: &Session, start: &Start, span: (f64, f64)) -> Result<Origin, PipelineError> {
+pub(crate) fn origin(session: &Session, start: &Start, span: (f64, f64)) -> Result<Origin, PipelineError> {
     match *start {
         Start::Geodetic { lat, lon } => Ok(Origin {
             t: span.0,
@@ -228,18 +228,24 @@ fn vertical_accel(imu: &ImuSeries, up: &[Vector3<f64>]) -> Vec<f64> {
 }
 
 /// Circular mean of headings (degrees) over samples `lo..hi` (at least one sample).
-fn mean_heading(h: &[f64], lo: usize, hi: usize) -> f64 {
-    let hi = hi.clamp(lo + 1, h.len());
+pub(crate) fn mean_heading(h: &[f64], lo: usize, hi: usize) -> f64 {
+    mean_heading_by(h.len(), |i| h[i], lo, hi)
+}
+
+/// [`mean_heading`] of a series read through `get` (`len` samples long), summed in the same
+/// order, so the same bits.
+pub(crate) fn mean_heading_by(len: usize, get: impl Fn(usize) -> f64, lo: usize, hi: usize) -> f64 {
+    let hi = hi.clamp(lo + 1, len);
     let lo = lo.min(hi - 1);
-    let (s, c) = h[lo..hi].iter().fold((0.0, 0.0), |a, x| {
-        let r = x.to_radians();
+    let (s, c) = (lo..hi).fold((0.0, 0.0), |a, i| {
+        let r = get(i).to_radians();
         (a.0 + r.sin(), a.1 + r.cos())
     });
     crate::orientation::quat::wrap_360(s.atan2(c).to_degrees())
 }
 
 /// Declination at the anchor, if asked for and possible.
-fn declination(opts: &Declination, anchor: Option<&Geodetic>, session: &Session) -> Option<f64> {
+pub(crate) fn declination(opts: &Declination, anchor: Option<&Geodetic>, session: &Session) -> Option<f64> {
     match *opts {
         Declination::Off => None,
         Declination::Fixed { deg } => Some(deg),
@@ -317,6 +323,45 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         );
     }
 
+    let idx_at = |t: f64| imu.t.partition_point(|&x| x < t).min(imu.t.len().saturating_sub(1));
+    let step_warns = step_warnings(&imu, &step_times, step_source);
+    let heading = Headings { idx_at: &idx_at, mean: &|_, lo, hi| mean_heading(&head, lo, hi), at: &|i| head[i] };
+    walk(
+        session,
+        opts,
+        &org,
+        decl,
+        Walked { step_times, ranges, step_source, heading_source, warnings, step_warnings: step_warns, grid_hz: imu.fs, repeated_gyro: astats.repeated_gyro, t_first },
+        &heading,
+    )
+}
+
+/// The heading series however it was made (the whole pipeline's, or a live track's, which
+/// holds only what the steps still need): sample index of a time, mean over a range (for step `i`), one sample.
+pub(crate) struct Headings<'a> {
+    pub idx_at: &'a dyn Fn(f64) -> usize,
+    pub mean: &'a dyn Fn(usize, usize, usize) -> f64,
+    pub at: &'a dyn Fn(usize) -> f64,
+}
+
+/// What [`walk`] takes besides the session and the heading.
+pub(crate) struct Walked {
+    pub step_times: Vec<f64>,
+    pub ranges: Vec<f64>,
+    pub step_source: &'static str,
+    pub heading_source: String,
+    pub warnings: Vec<String>,
+    pub step_warnings: Vec<String>,
+    pub grid_hz: f64,
+    pub repeated_gyro: usize,
+    pub t_first: f64,
+}
+
+/// Height, floors, step lengths and headings, dead reckoning: the track from the steps and
+/// the heading (shared with [`crate::live_track`], so both make the same track).
+pub(crate) fn walk(session: &Session, opts: &TrackOptions, org: &Origin, decl: Option<f64>, w: Walked, heading: &Headings<'_>) -> Result<TrackOutput, PipelineError> {
+    let Walked { step_times, ranges, step_source, heading_source, mut warnings, step_warnings, grid_hz, repeated_gyro, t_first } = w;
+    let idx_at = heading.idx_at;
     // Height.
     let has_baro = session.pressure.len() >= 2;
     let hs: HeightSeries = if has_baro {
@@ -347,7 +392,6 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let stature = crate::step_length::height_scale(opts.walker_height_m.or(session.meta.walker_height_m));
     let mut out_steps = Vec::with_capacity(step_times.len());
     let mut before = 0;
-    let idx_at = |t: f64| imu.t.partition_point(|&x| x < t).min(imu.t.len().saturating_sub(1));
     for (i, &t) in step_times.iter().enumerate() {
         let prev = if i > 0 { Some(step_times[i - 1]) } else { None };
         let period = match prev {
@@ -365,7 +409,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         out_steps.push(Step {
             t,
             length_m: len,
-            heading_deg: crate::orientation::quat::wrap_360(mean_heading(&head, lo, hi) + decl.unwrap_or(0.0)),
+            heading_deg: crate::orientation::quat::wrap_360((heading.mean)(i, lo, hi) + decl.unwrap_or(0.0)),
             up_m: hs.at(t),
             floor: floors_at(t),
         });
@@ -376,11 +420,11 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         north_m: org.north,
         up_m: hs.at(org.t),
         floor: floors_at(org.t),
-        heading_deg: crate::orientation::quat::wrap_360(head[idx_at(org.t)] + decl.unwrap_or(0.0)),
+        heading_deg: crate::orientation::quat::wrap_360((heading.at)(idx_at(org.t)) + decl.unwrap_or(0.0)),
         step_length_m: None,
     };
     let points = dead_reckoning::integrate(start_point, &out_steps);
-    warnings.extend(step_warnings(&imu, &step_times, step_source));
+    warnings.extend(step_warnings);
     if !step_times.is_empty() && before == step_times.len() {
         warnings.push(format!(
             "all {} detected steps are before the start (t = {:.2}): the track stays at its start",
@@ -401,8 +445,8 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     track.start_altitude = crate::altitude::start_altitude(session, &track, opts.start_alt_m);
     Ok(TrackOutput {
         diagnostics: Diagnostics {
-            grid_hz: imu.fs,
-            repeated_gyro_dropped: astats.repeated_gyro,
+            grid_hz,
+            repeated_gyro_dropped: repeated_gyro,
             steps_detected: step_times.len(),
             steps_before_start: before,
             step_source,

@@ -271,6 +271,97 @@ pub fn sosfiltfilt(sos: &[Biquad], x: &[f64]) -> Result<Vec<f64>, FilterError> {
     Ok(ext)
 }
 
+/// The odd-extension length [`sosfiltfilt`] pads each end with.
+fn padlen(sos: &[Biquad]) -> usize {
+    let bz = sos.iter().filter(|s| s.b[2] == 0.0).count();
+    let az = sos.iter().filter(|s| s.a[2] == 0.0).count();
+    3 * (2 * sos.len() + 1 - bz.min(az))
+}
+
+/// Where a [`sosfiltfilt`] run stood at one sample `k`: the forward pass's state before
+/// `x[k]` and the backward pass's state after it (what the outputs before `k` depend on
+/// besides the input).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FiltFiltMark {
+    pub fwd: Vec<[f64; 2]>,
+    pub bwd: Vec<[f64; 2]>,
+}
+
+/// What [`sosfiltfilt_resume`] gives back.
+#[derive(Debug, Clone)]
+pub struct Resumed {
+    /// `sosfiltfilt(x)[from..]`, bit for bit.
+    pub y: Vec<f64>,
+    /// The backward state after `x[from]`: the outputs before `from` of an earlier run
+    /// stand exactly when it equals that run's mark there.
+    pub bwd_at_from: Vec<[f64; 2]>,
+    /// The mark at `from + mark`.
+    pub mark: FiltFiltMark,
+}
+
+/// [`sosfiltfilt`] of a growing series from sample `from` on, for live data: `tail` is
+/// `x[from..]` and `fwd` the forward state before `x[from]` from an earlier run (`None` when
+/// `from` is 0: the start's odd extension is made from `tail`). The forward pass is causal,
+/// so its part before `from` is that run's; the backward pass is recomputed over the tail,
+/// and where its state at `from` equals the earlier run's, the earlier outputs stand. `n`
+/// is the whole series' length (too short for the padding is [`FilterError::TooShort`], as
+/// for [`sosfiltfilt`]); the tail must be longer than the padding when `from` > 0.
+pub fn sosfiltfilt_resume(sos: &[Biquad], tail: &[f64], n: usize, fwd: Option<&[[f64; 2]]>, mark: usize) -> Result<Resumed, FilterError> {
+    let edge = padlen(sos);
+    if n <= edge || tail.len() <= edge || mark >= tail.len() || sos.is_empty() {
+        return Err(FilterError::TooShort { len: n.min(tail.len()), padlen: edge });
+    }
+    let m = tail.len();
+    let last = tail[m - 1];
+    // The same buffer as `sosfiltfilt` from the tail on: [start padding], tail, end padding.
+    let head_pad = if fwd.is_none() { edge } else { 0 };
+    let mut ext = Vec::with_capacity(m + head_pad + edge);
+    if fwd.is_none() {
+        let first = tail[0];
+        ext.extend((1..=edge).rev().map(|i| 2.0 * first - tail[i]));
+    }
+    ext.extend_from_slice(tail);
+    ext.extend((1..=edge).map(|i| 2.0 * last - tail[m - 1 - i]));
+    let zi = sosfilt_zi(sos);
+    let mut z: Vec<[f64; 2]> = match fwd {
+        Some(f) => f.to_vec(),
+        None => zi.iter().map(|r| [r[0] * ext[0], r[1] * ext[0]]).collect(),
+    };
+    let mut fwd_mark = Vec::new();
+    for (i, v) in ext.iter_mut().enumerate() {
+        if i == head_pad + mark {
+            fwd_mark = z.clone();
+        }
+        let mut y = *v;
+        for (s, zs) in sos.iter().zip(z.iter_mut()) {
+            y = step(s, zs, y);
+        }
+        *v = y;
+    }
+    let y_last = ext[ext.len() - 1];
+    for (zs, r) in z.iter_mut().zip(&zi) {
+        *zs = [r[0] * y_last, r[1] * y_last];
+    }
+    let (mut bwd_mark, mut bwd_at_from) = (Vec::new(), Vec::new());
+    // Down to the tail's first sample: what lies before it is not recomputed.
+    for i in (head_pad..ext.len()).rev() {
+        let mut y = ext[i];
+        for (s, zs) in sos.iter().zip(z.iter_mut()) {
+            y = step(s, zs, y);
+        }
+        ext[i] = y;
+        if i == head_pad + mark {
+            bwd_mark = z.clone();
+        }
+        if i == head_pad {
+            bwd_at_from = z.clone();
+        }
+    }
+    ext.truncate(head_pad + m);
+    ext.drain(..head_pad);
+    Ok(Resumed { y: ext, bwd_at_from, mark: FiltFiltMark { fwd: fwd_mark, bwd: bwd_mark } })
+}
+
 /// A streaming SOS filter (Direct Form II transposed), one state pair per section.
 #[derive(Debug, Clone)]
 pub struct SosFilter {
@@ -323,6 +414,21 @@ impl SosFilter {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn a_resumed_filtfilt_is_the_whole_one_bit_for_bit() {
+        let sos = butter_lowpass(2, 1.0, 50.0).unwrap();
+        let x: Vec<f64> = (0..6000).map(|i| ((i as f64) * 0.013).sin() + ((i * 7919) % 101) as f64 * 0.004).collect();
+        // From the start it is sosfiltfilt; then 1000 more samples, resumed 20 s back.
+        let a = sosfiltfilt_resume(&sos, &x[..5000], 5000, None, 4000).unwrap();
+        assert_eq!(a.y, sosfiltfilt(&sos, &x[..5000]).unwrap());
+        let b = sosfiltfilt_resume(&sos, &x[4000..], 6000, Some(&a.mark.fwd), 500).unwrap();
+        let whole = sosfiltfilt(&sos, &x).unwrap();
+        assert_eq!(b.y, whole[4000..]);
+        // The backward pass forgot the new end by sample 4000: the first run's outputs there stand.
+        assert_eq!(b.bwd_at_from, a.mark.bwd);
+        assert_eq!(&a.y[..4000], &whole[..4000]);
+    }
     use super::*;
     use std::f64::consts::PI;
 
@@ -442,5 +548,62 @@ mod tests {
             })
         ));
         assert_eq!(sosfiltfilt(&sos, &[0.0; 22]).unwrap().len(), 22);
+    }
+}
+#[cfg(test)]
+mod merge_tests {
+    use super::*;
+    /// Backward states (after each sample) of sosfiltfilt over x[..end].
+    fn bwd_states(sos: &[Biquad], x: &[f64]) -> Vec<Vec<[f64; 2]>> {
+        let n = x.len();
+        let edge = padlen(sos);
+        let (first, last) = (x[0], x[n - 1]);
+        let mut ext = Vec::new();
+        ext.extend((1..=edge).rev().map(|i| 2.0 * first - x[i]));
+        ext.extend_from_slice(x);
+        ext.extend((1..=edge).map(|i| 2.0 * last - x[n - 1 - i]));
+        let zi = sosfilt_zi(sos);
+        let mut z: Vec<[f64; 2]> = zi.iter().map(|r| [r[0] * ext[0], r[1] * ext[0]]).collect();
+        run_in_place(sos, &mut z, ext.iter_mut());
+        let y_last = ext[ext.len() - 1];
+        for (zs, r) in z.iter_mut().zip(&zi) { *zs = [r[0] * y_last, r[1] * y_last]; }
+        let mut out = vec![Vec::new(); n];
+        for i in (0..ext.len()).rev() {
+            let mut y = ext[i];
+            for (s, zs) in sos.iter().zip(z.iter_mut()) { y = step(s, zs, y); }
+            ext[i] = y;
+            if i >= edge && i < edge + n { out[i - edge] = z.clone(); }
+        }
+        out
+    }
+    /// Why a live track commits its heading long before the end: two runs ending apart reach
+    /// the same backward state only after a stretch that is random (rounding keeps them a few
+    /// ulps apart for a while), not after the filter's ~0.2 s memory.
+    #[test]
+    fn backward_states_of_runs_ending_apart_merge_only_after_a_random_stretch() {
+        let sos = butter_lowpass(2, 1.0, 50.0).unwrap();
+        let x: Vec<f64> = (0..40000)
+            .map(|j| {
+                let (i, k) = (j / 50, (j % 50) / 2 + (j % 2));
+                (40.0 + 90.0 * ((i / 60) % 4) as f64 + ((i * 20 + k) % 11) as f64 * 0.7 - 3.0f64).to_radians().sin()
+            })
+            .collect();
+        let (mut backs, mut never) = (Vec::new(), 0);
+        for end in (3000..39000).step_by(2997) {
+            let a = bwd_states(&sos, &x[..end]);
+            for d in [1usize, 7, 15, 50, 150, 500] {
+                let b = bwd_states(&sos, &x[..end + d]);
+                match (0..end).rev().find(|&k| a[k] == b[k]) {
+                    Some(k) => backs.push(end - k),
+                    None => never += 1,
+                }
+            }
+        }
+        backs.sort();
+        eprintln!("merged {} samples back at the median, {} at worst, of {} pairs; never {never}", backs[backs.len() / 2], backs[backs.len() - 1], backs.len());
+        assert_eq!(never, 0);
+        // 1000 samples (20 s) is not always enough; the live track's window is.
+        assert!(backs.iter().any(|&b| b > 1000));
+        assert!(backs.iter().all(|&b| b < (crate::live_track::SETTLE_S * 50.0) as usize));
     }
 }

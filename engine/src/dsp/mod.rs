@@ -6,7 +6,7 @@ pub mod fir;
 
 pub use butterworth::{
     Biquad, SosFilter, butter_bandpass, butter_highpass, butter_lowpass, sosfilt, sosfilt_zi,
-    sosfiltfilt, step_bandpass,
+    sosfiltfilt, sosfiltfilt_resume, step_bandpass, FiltFiltMark, Resumed,
 };
 pub use fir::{fir_causal, fir_centred, firls_lowpass, thesis_smoother};
 
