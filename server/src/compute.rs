@@ -214,6 +214,15 @@ pub async fn corrected_with(
     Ok((ses, out, c))
 }
 
+/// The PDR "correction" of a track (its GNSS fixes' verdicts, none used), as
+/// [`corrected_with`] makes it for `pdr`, which needs no aid.
+pub async fn correct_pdr(ses: Arc<Session>, out: Arc<TrackOutput>) -> Result<Corrected, ApiError> {
+    let opts = CorrectOptions { strategy: Strategy::Pdr, ..CorrectOptions::default() };
+    blocking(move || correct::correct_with(&ses, &out.track, Aids { radio_map: None, floor_plan: None }, &opts))
+        .await?
+        .map_err(|e| ApiError::invalid_field("strategy", format!("{}: {e}", Strategy::Pdr)))
+}
+
 /// The plan of the session's floor (`site` and `floor`), if the tenant has one with walls.
 /// Parsed plans are cached by their version, so a plan is read and its walls indexed once
 /// per change, not once per request.

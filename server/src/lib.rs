@@ -15,6 +15,7 @@ pub mod error;
 pub mod extract;
 pub mod ingest_pressure;
 pub mod jobs;
+pub mod live_tracks;
 pub mod metrics;
 pub mod model;
 pub mod push;
@@ -262,6 +263,8 @@ fn state(config: &Config, store: Arc<dyn Store>) -> (AppState, tokio::sync::watc
         key_cache: Arc::new(Cache::new(10_000)),
         sessions: Arc::new(Cache::new(config.session_cache_bytes)),
         tracks: Arc::new(Cache::new(config.track_cache_bytes)),
+        // The states replace, for the live default track, the parsed sessions cached.
+        live_tracks: Arc::new(Cache::new(config.session_cache_bytes / 2)),
         aids: Arc::new(state::AidCache::new(config.aid_cache_bytes)),
         track_jobs: Arc::new(tokio::sync::Notify::new()),
         live_track_refresh: config.live_track_refresh,

@@ -17,6 +17,11 @@ pub struct Metrics {
     pub tracks_from_table: AtomicU64,
     /// Tracks written to the `tracks` table.
     pub tracks_stored: AtomicU64,
+    /// Live sessions' default tracks extended from their new batches only.
+    pub live_tracks_extended: AtomicU64,
+    /// Live sessions' default tracks computed whole from all their batches (no state at
+    /// hand, or one it could not be extended from).
+    pub live_tracks_recomputed: AtomicU64,
     /// Evaluation jobs this process ran to their end (done or failed).
     pub evaluations_finished: AtomicU64,
     /// Connections open now (the accept loop counts them).
@@ -51,6 +56,8 @@ impl Metrics {
             ("krok_track_cache_hits_total", "Track requests served from the cache.", &self.track_cache_hits),
             ("krok_tracks_from_table_total", "Tracks served from the tracks table without recomputing.", &self.tracks_from_table),
             ("krok_tracks_stored_total", "Tracks computed and written to the tracks table.", &self.tracks_stored),
+            ("krok_live_tracks_extended_total", "Live default tracks extended from their new batches only.", &self.live_tracks_extended),
+            ("krok_live_tracks_recomputed_total", "Live default tracks computed whole from all their batches.", &self.live_tracks_recomputed),
             ("krok_evaluations_finished_total", "Evaluation jobs this process ran to their end (done or failed).", &self.evaluations_finished),
         ];
         for (name, help, c) in counters {

@@ -25,6 +25,9 @@ pub struct AppState {
     /// table) by session, rev, system, strategy and options hash, bounded by bytes together
     /// (`Config::track_cache_bytes`).
     pub tracks: Arc<crate::track_cache::TrackCache>,
+    /// What live sessions' default tracks are extended from, by session id (each entry says
+    /// which rev and options it is at; [`crate::live_tracks`]). Bounded by bytes.
+    pub live_tracks: Arc<Cache<String, Arc<crate::live_tracks::LiveEntry>>>,
     /// Parsed floor plans and radio maps by version.
     pub aids: Arc<AidCache>,
     /// Wakes the loop that refreshes stored tracks when a session's data changed.

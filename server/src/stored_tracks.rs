@@ -123,7 +123,15 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
             tracing::info!(session = %rec.id, "no step-length calibration from this upload: {e}");
         }
     }
-    let (ses, pdr, c) = compute::corrected_with(state, rec, system, strategy, with).await?;
+    // A live session's default PDR track: extended from its new batches where it can be.
+    let live = if system.is_none() && strategy == Strategy::Pdr { crate::live_tracks::default_track(state, rec, with).await? } else { None };
+    let (ses, pdr, c) = match live {
+        Some((ses, pdr)) => {
+            let c = compute::correct_pdr(ses.clone(), pdr.clone()).await?;
+            (ses, pdr, c)
+        }
+        None => compute::corrected_with(state, rec, system, strategy, with).await?,
+    };
     let is_default = c.track.system == compute::default_system(&ses);
     let evaluation = eval::evaluate(&c.track, &ses.checkpoints).map(|e| to_json(&e)).map_err(|e| e.to_string());
     let served = Served {

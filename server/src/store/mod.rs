@@ -181,6 +181,10 @@ pub trait Store: Send + Sync + 'static {
     /// Remove one batch of a live session (a session left without batches has no data again).
     async fn delete_batch(&self, tenant_id: &str, session_id: &str, seq: i64) -> Result<()>;
     async fn batches(&self, session_id: &str) -> Result<Vec<String>>;
+    /// The session's rev and the bodies of its batches after `seq` (in seq order), read in
+    /// one statement so they agree: a live track extended from a state at an older rev
+    /// checks that only these batches came since ([`crate::live_tracks`]).
+    async fn batches_after(&self, session_id: &str, seq: i64) -> Result<(i64, Vec<String>)>;
 
     async fn create_push_token(&self, tenant_id: &str, device: &str, walker_id: Option<&str>, hash: &[u8]) -> Result<PushToken>;
     async fn revoke_push_token(&self, tenant_id: &str, id: &str) -> Result<()>;

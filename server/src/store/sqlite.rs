@@ -482,6 +482,23 @@ impl Store for SqliteStore {
         rows.iter().map(|r| Ok(r.try_get::<String, _>(0)?)).collect()
     }
 
+    async fn batches_after(&self, session_id: &str, seq: i64) -> Result<(i64, Vec<String>)> {
+        // A session without batches after `seq` is one row with no body.
+        let rows = sqlx::query(
+            "SELECT s.rev, b.body FROM sessions s LEFT JOIN batches b ON b.session_id = s.id AND b.seq > ?2 WHERE s.id = ?1 ORDER BY b.seq",
+        )
+        .bind(session_id)
+        .bind(seq)
+        .fetch_all(&self.readers)
+        .await?;
+        let rev = match rows.first() {
+            Some(r) => r.try_get::<i64, _>(0)?,
+            None => return Err(StoreError::NotFound("session")),
+        };
+        let bodies = rows.iter().map(|r| r.try_get::<Option<String>, _>(1)).collect::<std::result::Result<Vec<_>, _>>()?;
+        Ok((rev, bodies.into_iter().flatten().collect()))
+    }
+
     async fn create_push_token(&self, tenant_id: &str, device: &str, walker_id: Option<&str>, hash: &[u8]) -> Result<PushToken> {
         if let Some(w) = walker_id {
             self.get_walker(tenant_id, w).await?;
