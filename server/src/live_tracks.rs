@@ -11,7 +11,6 @@ use crate::compute::{self, MadeWith};
 use crate::error::ApiError;
 use crate::model::{SessionRec, Source};
 use crate::state::AppState;
-use crate::track_cache::{TrackEntry, TrackKey};
 use krok_engine::live::Batch;
 use krok_engine::live_track::{LiveTrack, Refused};
 use krok_engine::pipeline::TrackOutput;
@@ -59,10 +58,8 @@ pub async fn default_track(state: &AppState, rec: &SessionRec, with: &MadeWith) 
     let out = Arc::new(out);
     let weight = track.approx_bytes();
     state.live_tracks.put_weighted(rec.id.clone(), Arc::new(LiveEntry { rev: rec.rev, hash: with.hash.clone(), version, track }), weight);
-    // As `compute::track_with` does: other strategies at this rev start from it, and the
-    // listing's summary is of it.
-    let key = TrackKey::Pdr(rec.id.clone(), rec.rev, System::A.to_string(), with.hash.clone());
-    state.tracks.put_weighted(key, TrackEntry::Pdr(out.clone()), out.approx_bytes());
+    // Not put in the engine-track cache: `system=a` stays computed whole from the batches
+    // (what tests and probes compare this against). The listing's summary is of it.
     let summary = compute::summarize(state, rec, &ses, &out.track).await;
     if let Err(e) = state.store.put_session_summary(&rec.id, &summary).await {
         tracing::warn!(session = %rec.id, "session summary not stored: {e}");

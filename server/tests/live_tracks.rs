@@ -37,38 +37,55 @@ async fn text(srv: &TestServer, path: &str, key: &str) -> String {
     r.text().await.expect("body")
 }
 
-/// The default track (extended where it can be) and the System A track asked for by name,
-/// which is always computed whole from the session's batches: the same JSON and CSV.
-async fn assert_track_is_whole(srv: &TestServer, key: &str, sid: &str, what: &str) -> usize {
+/// The track of `batches` computed whole: posted to a session of their own on `Ref`, a
+/// server that runs no background refresh, and asked for as `system=a` only (the pipeline run
+/// on the session rebuilt from every batch, never the live path), as JSON and CSV.
+struct Ref {
+    srv: TestServer,
+    key: String,
+}
+
+async fn whole(r: &Ref, batches: &[Value]) -> (String, String) {
+    let (srv, key) = (&r.srv, r.key.as_str());
+    let sid = srv.session(key, json!({"device": "ref", "start_lat": 49.2, "start_lon": 16.6})).await;
+    for b in batches {
+        ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), key, b.clone()).await, 200).await;
+    }
+    (text(srv, &format!("/v1/sessions/{sid}/track?format=json&system=a"), key).await, text(srv, &format!("/v1/sessions/{sid}/track?format=csv&system=a"), key).await)
+}
+
+/// The default track of `sid` (extended where it can be) is the whole track of `batches`
+/// (the same JSON and CSV); its CSV's lines.
+async fn assert_track_is_whole(srv: &TestServer, key: &str, sid: &str, r: &Ref, batches: &[Value], what: &str) -> usize {
     let served = text(srv, &format!("/v1/sessions/{sid}/track?format=json"), key).await;
-    let whole = text(srv, &format!("/v1/sessions/{sid}/track?format=json&system=a"), key).await;
-    assert_eq!(served, whole, "{what}");
-    let served = text(srv, &format!("/v1/sessions/{sid}/track?format=csv"), key).await;
-    let whole = text(srv, &format!("/v1/sessions/{sid}/track?format=csv&system=a"), key).await;
-    assert_eq!(served, whole, "{what}");
-    served.lines().count()
+    let served_csv = text(srv, &format!("/v1/sessions/{sid}/track?format=csv"), key).await;
+    let (json, csv) = whole(r, batches).await;
+    assert_eq!(served, json, "{what}");
+    assert_eq!(served_csv, csv, "{what}");
+    served_csv.lines().count()
 }
 
 #[tokio::test]
 async fn a_live_track_extended_round_by_round_is_the_whole_track() {
     let srv = TestServer::start().await;
     let key = srv.tenant("rounds").await;
+    let refsrv = TestServer::start_with(tempfile::tempdir().expect("dir"), |c| krok_server::Config { evaluation_workers: 0, ..c }).await;
+    let r = Ref { key: refsrv.tenant("whole").await, srv: refsrv };
     let sid = srv.session(&key, json!({"device": "p", "start_lat": 49.2, "start_lon": 16.6})).await;
     let url = format!("/v1/sessions/{sid}/batches");
-    let post = |i: usize| {
-        let (srv, key, url) = (&srv, &key, &url);
-        async move { ok_json(srv.post_json(url, key, batch(i)).await, 200).await }
-    };
+    // What the session holds, in the order posted.
+    let mut posted: Vec<Value> = Vec::new();
     let (ext0, whole0) = (metric(&srv, "krok_live_tracks_extended_total").await, metric(&srv, "krok_live_tracks_recomputed_total").await);
     assert_eq!((ext0, whole0), (0, 0));
     let mut at = 0;
     let mut lines = 0;
     for (round, n) in [60usize, 1, 10, 100, 3, 126].into_iter().enumerate() {
         for i in at..at + n {
-            post(i).await;
+            ok_json(srv.post_json(&url, &key, batch(i)).await, 200).await;
+            posted.push(batch(i));
         }
         at += n;
-        let now = assert_track_is_whole(&srv, &key, &sid, &format!("round {round}, {at} batches")).await;
+        let now = assert_track_is_whole(&srv, &key, &sid, &r, &posted, &format!("round {round}, {at} batches")).await;
         assert!(now > lines, "round {round}: the track grew ({lines} -> {now} lines)");
         lines = now;
     }
@@ -85,31 +102,37 @@ async fn a_live_track_extended_round_by_round_is_the_whole_track() {
         b["seq"] = json!(at + 3);
         b
     };
-    ok_json(srv.post_json(&url, &key, late).await, 200).await;
-    assert_track_is_whole(&srv, &key, &sid, "before the late batch").await;
+    ok_json(srv.post_json(&url, &key, late.clone()).await, 200).await;
+    posted.push(late);
+    assert_track_is_whole(&srv, &key, &sid, &r, &posted, "before the late batch").await;
     let mut b = batch(at);
     b["seq"] = json!(at + 2);
-    ok_json(srv.post_json(&url, &key, b).await, 200).await;
-    assert_track_is_whole(&srv, &key, &sid, "after the late batch").await;
+    ok_json(srv.post_json(&url, &key, b.clone()).await, 200).await;
+    posted.push(b);
+    assert_track_is_whole(&srv, &key, &sid, &r, &posted, "after the late batch").await;
     assert!(metric(&srv, "krok_live_tracks_recomputed_total").await > recomputed, "the late batch made a whole recomputation");
 
     // A deleted batch too.
     let before = metric(&srv, "krok_live_tracks_recomputed_total").await;
-    let r = srv.req(Method::DELETE, &format!("{url}/{}", at + 3), Some(&key)).send().await.expect("delete");
-    assert!(r.status().is_success(), "{}", r.status());
-    assert_track_is_whole(&srv, &key, &sid, "after a deletion").await;
+    let deleted = srv.req(Method::DELETE, &format!("{url}/{}", at + 3), Some(&key)).send().await.expect("delete");
+    assert!(deleted.status().is_success(), "{}", deleted.status());
+    posted.retain(|b| b["seq"] != json!(at + 3));
+    assert_track_is_whole(&srv, &key, &sid, &r, &posted, "after a deletion").await;
     assert!(metric(&srv, "krok_live_tracks_recomputed_total").await > before, "the deletion made a whole recomputation");
 
     // After a restart there is no state: the next round is computed whole, then extended again.
     let srv = srv.restart().await;
     for i in at + 3..at + 20 {
         ok_json(srv.post_json(&url, &key, batch(i)).await, 200).await;
+        posted.push(batch(i));
     }
-    assert_track_is_whole(&srv, &key, &sid, "after a restart").await;
+    assert_track_is_whole(&srv, &key, &sid, &r, &posted, "after a restart").await;
+    let ext = metric(&srv, "krok_live_tracks_extended_total").await;
     for i in at + 20..at + 30 {
         ok_json(srv.post_json(&url, &key, batch(i)).await, 200).await;
+        posted.push(batch(i));
     }
-    assert_track_is_whole(&srv, &key, &sid, "extended after a restart").await;
+    assert_track_is_whole(&srv, &key, &sid, &r, &posted, "extended after a restart").await;
     assert!(metric(&srv, "krok_live_tracks_recomputed_total").await >= 1);
-    assert!(metric(&srv, "krok_live_tracks_extended_total").await >= 1);
+    assert!(metric(&srv, "krok_live_tracks_extended_total").await > ext);
 }
