@@ -178,3 +178,37 @@ fn prefix_stability() {
     assert!(steady[0].0 > 0.0);
     assert!(slow[4].0 > 0.01, "{slow:?}");
 }
+
+/// The engine's part of refreshing an hour-long live session after 10 more batches: whole
+/// (parse every batch body, rebuild the session, run the pipeline) against extended (parse
+/// the 10, extend). `cargo test --release -p krok-engine --lib cost_of_an_hour -- --ignored
+/// --nocapture`.
+#[test]
+#[ignore]
+fn cost_of_an_hour() {
+    let o = opts(Start::Geodetic { lat: 49.2, lon: 16.6 });
+    let bodies: Vec<String> = walk(3700).iter().map(|b| serde_json::to_string(b).unwrap()).collect();
+    let parse = |b: &[String]| b.iter().map(|s| serde_json::from_str::<Batch>(s).unwrap()).collect::<Vec<_>>();
+    let (mut st, _) = LiveTrack::start(&parse(&bodies[..3600]), &o).unwrap();
+    let (mut whole_ms, mut ext_ms) = (Vec::new(), Vec::new());
+    for k in 0..10 {
+        let to = 3600 + 10 * (k + 1);
+        let t = std::time::Instant::now();
+        let a = st.extend(&parse(&bodies[to - 10..to])).unwrap();
+        ext_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = std::time::Instant::now();
+        let b = pipeline::track(&to_session(&parse(&bodies[..to])), &o).unwrap();
+        whole_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        assert_eq!(format!("{a:?}"), format!("{b:?}"));
+    }
+    let med = |v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    eprintln!(
+        "hour + 10 batches, engine only: whole {:.1} ms, extended {:.1} ms (medians of 10; state {} KiB)",
+        med(&mut whole_ms),
+        med(&mut ext_ms),
+        st.approx_bytes() / 1024
+    );
+}
