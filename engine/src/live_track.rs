@@ -35,9 +35,9 @@ use std::collections::BTreeMap;
 /// How far before the end the heading is committed, seconds. The compass smoother's
 /// backward pass forgets the end within a second in exact arithmetic, but two runs ending
 /// apart reach the same bits only after a random stretch (rounding keeps their states a few
-/// ulps apart): 20 s back they still differed in about a fifth of the pairs probed, 69 s at
-/// worst (`dsp::butterworth` tests). Where they have not merged by the commit point the
-/// track is recomputed whole ([`Refused::NotSettled`]).
+/// ulps apart): 20 s back they still differed in a fifth to a quarter of the pairs probed,
+/// 70 s at worst (`dsp::butterworth` tests). Where they have not merged by the commit point
+/// the track is recomputed whole ([`Refused::NotSettled`]).
 pub const SETTLE_S: f64 = 150.0;
 /// Committed heading samples kept before the commit point: a step's window reaches at most
 /// 1 s (50 samples) back.
@@ -337,7 +337,7 @@ impl LiveTrack {
         let mean = |i: usize, lo: usize, hi: usize| -> f64 {
             match step_heads.get(i) {
                 Some(h) if i > 0 => *h,
-                _ => pipeline::mean_heading_by(n, &get, lo, hi),
+                _ => pipeline::mean_heading_by(n, get, lo, hi),
             }
         };
         let heading = Headings { idx_at: &idx_at, mean: &mean, at: &get };
@@ -374,7 +374,7 @@ impl LiveTrack {
                 if hi > new_r {
                     break;
                 }
-                heads.push(if i == 0 { f64::NAN } else { pipeline::mean_heading_by(n, &get, idx_at(st[i - 1].max(t - 1.0)), hi) });
+                heads.push(if i == 0 { f64::NAN } else { pipeline::mean_heading_by(n, get, idx_at(st[i - 1].max(t - 1.0)), hi) });
             }
             // Heading samples needed for good: the first step's window, the start's sample.
             let mut keep: Vec<usize> = Vec::new();

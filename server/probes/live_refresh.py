@@ -5,12 +5,13 @@
 
 defaults: $CARGO_TARGET_DIR/release/krok (or target/release/krok), 3600, 10, 5. Starts its own
 `krok serve` on a fresh SQLite file (--no-jobs: no background refresh
-runs meanwhile), posts BATCHES one-second batches (2 steps, 20 azimuths, 5
-pressures, a GNSS fix each), fetches the default track once (computed whole, its state kept),
-then per trial posts MORE batches and times `GET /track?format=json` of the default track
-(extended from the new batches) and of `system=a` (the same track computed whole from every
-batch, as every refresh did before), each in wall time and in the server's CPU time
-(/proc/PID/stat), and checks that both answers are the same bytes. Standard library only.
+runs meanwhile), posts the same BATCHES one-second batches (2 steps, 20 azimuths, 5
+pressures, a GNSS fix each) to two sessions, fetches X's default track once (computed whole,
+its state kept), then per trial posts MORE batches to both and times `GET /track?format=json`
+of X's default track (extended from the new batches) and of Y's `system=a` (the same track
+computed whole from every batch, as every refresh did before; on X it would be served from
+the row the default wrote), each in wall time and in the server's CPU time (/proc/PID/stat),
+and checks that both answers are the same bytes. Standard library only.
 """
 import json, os, subprocess, sys, tempfile, time, urllib.request
 
@@ -58,9 +59,10 @@ def main():
 
         tenant = json.loads(req("POST", "/v1/tenants", ADMIN, {"name": "probe"}))["id"]
         key = json.loads(req("POST", "/v1/keys", ADMIN, {"tenant_id": tenant}))["key"]
-        sid = json.loads(req("POST", "/v1/sessions", key, {"device": "p", "start_lat": 49.2, "start_lon": 16.6}))["id"]
+        sid, other = (json.loads(req("POST", "/v1/sessions", key, {"device": d, "start_lat": 49.2, "start_lon": 16.6}))["id"] for d in ["x", "y"])
         for i in range(N):
             req("POST", f"/v1/sessions/{sid}/batches", key, batch(i))
+            req("POST", f"/v1/sessions/{other}/batches", key, batch(i))
         at = N
 
         def timed(path):
@@ -74,14 +76,15 @@ def main():
         for trial in range(TRIALS):
             for i in range(at, at + MORE):
                 req("POST", f"/v1/sessions/{sid}/batches", key, batch(i))
+                req("POST", f"/v1/sessions/{other}/batches", key, batch(i))
             at += MORE
             time.sleep(0.3)
             # Alternating which goes first.
             if trial % 2 == 0:
                 a, wa, ca = timed(f"/v1/sessions/{sid}/track?format=json")
-                b, wb, cb = timed(f"/v1/sessions/{sid}/track?format=json&system=a")
+                b, wb, cb = timed(f"/v1/sessions/{other}/track?format=json&system=a")
             else:
-                b, wb, cb = timed(f"/v1/sessions/{sid}/track?format=json&system=a")
+                b, wb, cb = timed(f"/v1/sessions/{other}/track?format=json&system=a")
                 a, wa, ca = timed(f"/v1/sessions/{sid}/track?format=json")
             assert a == b, f"trial {trial}: the extended track differs from the whole one"
             rows.append((wa, ca, wb, cb))
