@@ -206,21 +206,28 @@ pub async fn corrected_with(
     let (ses, out) = track_with(state, rec, system, with).await?;
     let map = if strategy.uses_wifi() { radio_map(state, rec).await? } else { None };
     let plan = if strategy.uses_plan() { floor_plan(state, rec).await? } else { None };
-    let (s2, o2) = (ses.clone(), out.clone());
-    let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
-    let c = blocking(move || correct::correct_with(&s2, &o2.track, Aids { radio_map: map.as_deref(), floor_plan: plan.as_deref() }, &opts))
-        .await?
-        .map_err(|e| ApiError::invalid_field("strategy", format!("{strategy}: {e}")))?;
+    let c = correct_track(ses.clone(), out.clone(), strategy, map, plan).await?;
     Ok((ses, out, c))
 }
 
 /// The PDR "correction" of a track (its GNSS fixes' verdicts, none used), as
 /// [`corrected_with`] makes it for `pdr`, which needs no aid.
 pub async fn correct_pdr(ses: Arc<Session>, out: Arc<TrackOutput>) -> Result<Corrected, ApiError> {
-    let opts = CorrectOptions { strategy: Strategy::Pdr, ..CorrectOptions::default() };
-    blocking(move || correct::correct_with(&ses, &out.track, Aids { radio_map: None, floor_plan: None }, &opts))
+    correct_track(ses, out, Strategy::Pdr, None, None).await
+}
+
+/// `strategy` applied to a track with the aids at hand, off the async threads.
+async fn correct_track(
+    ses: Arc<Session>,
+    out: Arc<TrackOutput>,
+    strategy: Strategy,
+    map: Option<Arc<RadioMap>>,
+    plan: Option<Arc<FloorPlan>>,
+) -> Result<Corrected, ApiError> {
+    let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
+    blocking(move || correct::correct_with(&ses, &out.track, Aids { radio_map: map.as_deref(), floor_plan: plan.as_deref() }, &opts))
         .await?
-        .map_err(|e| ApiError::invalid_field("strategy", format!("{}: {e}", Strategy::Pdr)))
+        .map_err(|e| ApiError::invalid_field("strategy", format!("{strategy}: {e}")))
 }
 
 /// The plan of the session's floor (`site` and `floor`), if the tenant has one with walls.

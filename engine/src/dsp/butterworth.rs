@@ -238,10 +238,7 @@ fn run_in_place<'a>(sos: &[Biquad], z: &mut [[f64; 2]], buf: impl Iterator<Item 
 /// response is squared (edges at −6 dB) and the phase is zero.
 pub fn sosfiltfilt(sos: &[Biquad], x: &[f64]) -> Result<Vec<f64>, FilterError> {
     let n = x.len();
-    let bz = sos.iter().filter(|s| s.b[2] == 0.0).count();
-    let az = sos.iter().filter(|s| s.a[2] == 0.0).count();
-    let ntaps = 2 * sos.len() + 1 - bz.min(az);
-    let edge = 3 * ntaps;
+    let edge = padlen(sos);
     if n <= edge {
         return Err(FilterError::TooShort {
             len: n,
@@ -251,24 +248,38 @@ pub fn sosfiltfilt(sos: &[Biquad], x: &[f64]) -> Result<Vec<f64>, FilterError> {
     if sos.is_empty() {
         return Ok(x.to_vec());
     }
-    // Odd extension: mirror the ends about the end values so slope and value are continuous.
-    let (first, last) = (x[0], x[n - 1]);
     let mut ext = Vec::with_capacity(n + 2 * edge);
-    ext.extend((1..=edge).rev().map(|i| 2.0 * first - x[i]));
+    ext.extend(odd_head(x, edge));
     ext.extend_from_slice(x);
-    ext.extend((1..=edge).map(|i| 2.0 * last - x[n - 1 - i]));
+    ext.extend(odd_tail(x, edge));
 
     let zi = sosfilt_zi(sos);
-    let mut z: Vec<[f64; 2]> = zi.iter().map(|r| [r[0] * ext[0], r[1] * ext[0]]).collect();
+    let mut z = steady(&zi, ext[0]);
     run_in_place(sos, &mut z, ext.iter_mut());
-    let y_last = ext[ext.len() - 1];
-    for (zs, r) in z.iter_mut().zip(&zi) {
-        *zs = [r[0] * y_last, r[1] * y_last];
-    }
+    z = steady(&zi, ext[ext.len() - 1]);
     run_in_place(sos, &mut z, ext.iter_mut().rev());
     ext.truncate(edge + n);
     ext.drain(..edge);
     Ok(ext)
+}
+
+/// Odd extension before `x`: `edge` samples mirrored about `x[0]`, so slope and value are
+/// continuous.
+fn odd_head(x: &[f64], edge: usize) -> impl Iterator<Item = f64> + '_ {
+    let first = x[0];
+    (1..=edge).rev().map(move |i| 2.0 * first - x[i])
+}
+
+/// Odd extension after `x`, mirrored about its last sample.
+fn odd_tail(x: &[f64], edge: usize) -> impl Iterator<Item = f64> + '_ {
+    let (n, last) = (x.len(), x[x.len() - 1]);
+    (1..=edge).map(move |i| 2.0 * last - x[n - 1 - i])
+}
+
+/// The sections' steady state for a constant input `v` (`zi` from [`sosfilt_zi`]): where
+/// each pass of [`sosfiltfilt`] starts.
+fn steady(zi: &[[f64; 2]], v: f64) -> Vec<[f64; 2]> {
+    zi.iter().map(|r| [r[0] * v, r[1] * v]).collect()
 }
 
 /// The odd-extension length [`sosfiltfilt`] pads each end with.
@@ -312,20 +323,18 @@ pub fn sosfiltfilt_resume(sos: &[Biquad], tail: &[f64], n: usize, fwd: Option<&[
         return Err(FilterError::TooShort { len: n.min(tail.len()), padlen: edge });
     }
     let m = tail.len();
-    let last = tail[m - 1];
     // The same buffer as `sosfiltfilt` from the tail on: [start padding], tail, end padding.
     let head_pad = if fwd.is_none() { edge } else { 0 };
     let mut ext = Vec::with_capacity(m + head_pad + edge);
     if fwd.is_none() {
-        let first = tail[0];
-        ext.extend((1..=edge).rev().map(|i| 2.0 * first - tail[i]));
+        ext.extend(odd_head(tail, edge));
     }
     ext.extend_from_slice(tail);
-    ext.extend((1..=edge).map(|i| 2.0 * last - tail[m - 1 - i]));
+    ext.extend(odd_tail(tail, edge));
     let zi = sosfilt_zi(sos);
-    let mut z: Vec<[f64; 2]> = match fwd {
+    let mut z = match fwd {
         Some(f) => f.to_vec(),
-        None => zi.iter().map(|r| [r[0] * ext[0], r[1] * ext[0]]).collect(),
+        None => steady(&zi, ext[0]),
     };
     let mut fwd_mark = Vec::new();
     for (i, v) in ext.iter_mut().enumerate() {
@@ -338,10 +347,7 @@ pub fn sosfiltfilt_resume(sos: &[Biquad], tail: &[f64], n: usize, fwd: Option<&[
         }
         *v = y;
     }
-    let y_last = ext[ext.len() - 1];
-    for (zs, r) in z.iter_mut().zip(&zi) {
-        *zs = [r[0] * y_last, r[1] * y_last];
-    }
+    z = steady(&zi, ext[ext.len() - 1]);
     let (mut bwd_mark, mut bwd_at_from) = (Vec::new(), Vec::new());
     // Down to the tail's first sample: what lies before it is not recomputed.
     for i in (head_pad..ext.len()).rev() {
@@ -557,16 +563,13 @@ mod merge_tests {
     fn bwd_states(sos: &[Biquad], x: &[f64]) -> Vec<Vec<[f64; 2]>> {
         let n = x.len();
         let edge = padlen(sos);
-        let (first, last) = (x[0], x[n - 1]);
-        let mut ext = Vec::new();
-        ext.extend((1..=edge).rev().map(|i| 2.0 * first - x[i]));
+        let mut ext: Vec<f64> = odd_head(x, edge).collect();
         ext.extend_from_slice(x);
-        ext.extend((1..=edge).map(|i| 2.0 * last - x[n - 1 - i]));
+        ext.extend(odd_tail(x, edge));
         let zi = sosfilt_zi(sos);
-        let mut z: Vec<[f64; 2]> = zi.iter().map(|r| [r[0] * ext[0], r[1] * ext[0]]).collect();
+        let mut z = steady(&zi, ext[0]);
         run_in_place(sos, &mut z, ext.iter_mut());
-        let y_last = ext[ext.len() - 1];
-        for (zs, r) in z.iter_mut().zip(&zi) { *zs = [r[0] * y_last, r[1] * y_last]; }
+        z = steady(&zi, ext[ext.len() - 1]);
         let mut out = vec![Vec::new(); n];
         for i in (0..ext.len()).rev() {
             let mut y = ext[i];
