@@ -22,6 +22,14 @@
 //! claiming 15 m sit ~10 m off one way for the whole basement), so the GNSS bias may be as
 //! large as the fixes claim (`gnss_bias_from_claim`), and a minute of 1 Hz fixes weighs as
 //! about one fix, not sixty.
+//! A receiver can also jump to a new offset and stay there (walking indoors: fixes 20–40 m
+//! off that still claim 8 m). GNSS fixes landing over 10 m (plus 0.2 m/s) from where the
+//! last admitted fix lay relative to the track are refused while that lasts; a reflection
+//! ends within seconds. Held for 20 s, the new offset is taken as the receiver's bias (its
+//! variance raised by the jump, its correlation time 300 s from then on), so the fixes after
+//! it steer the track's shape more than its place; the fix is reported as a `receiver_jump`.
+//! A source whose fixes came back before that flips rather than jumps (a reflection, or
+//! noise between two levels), and for a minute its fixes are left to the gate and scatter.
 //! Uploaded sessions are smoothed backwards (RTS); live ones are not.
 
 use crate::track::TrackPoint;
@@ -56,6 +64,9 @@ pub struct EkfParams {
     /// The GNSS bias's variance is at least this times the newest fix's claimed variance
     /// (0: the fixed `gnss_bias_sd_m` alone). 1 = a fix's claimed error may be all bias.
     pub gnss_bias_from_claim: f64,
+    /// The GNSS bias's correlation time once the receiver has jumped to a new offset and
+    /// stayed there (a receiver indoors holds such an offset for minutes), seconds.
+    pub gnss_bias_tau_after_jump_s: f64,
     /// WiFi bias: standard deviation per axis (m) and correlation time (s). σ 1.5 m, chosen
     /// leave one IPIN trial out of 3 / 1.5 / 0.75 / 0.3 (docs/corrections.md): at 3 m the
     /// fixes' disagreement with a drifting PDR was taken for a bias for minutes.
@@ -79,6 +90,7 @@ impl Default for EkfParams {
             gnss_bias_sd_m: 3.0,
             gnss_bias_tau_s: 60.0,
             gnss_bias_from_claim: 1.0,
+            gnss_bias_tau_after_jump_s: 300.0,
             wifi_bias_sd_m: 1.5,
             wifi_bias_tau_s: 120.0,
             fit_drift: true,
@@ -133,6 +145,8 @@ pub struct Fusion {
     pub gated: Vec<bool>,
     /// Per measurement used: the standard deviation per axis the filter gave it, metres.
     pub effective_sd_m: Vec<Option<f64>>,
+    /// Per measurement: a GNSS fix at which the receiver jumped to a new offset.
+    pub jumps: Vec<bool>,
 }
 
 /// Gate settings the filter applies.
@@ -150,7 +164,7 @@ fn step_of(a: &TrackPoint, b: &TrackPoint) -> (f64, f64) {
 /// The innovation gate over a run: per source, the time of the first refusal since the
 /// last accepted fix (after `reopen_after_s` of refusals the filter, not the source, is
 /// probably lost, and the next fix is let in).
-#[derive(Debug, Default)]
+#[derive(Debug, Default, Clone)]
 pub(super) struct GateState {
     refused_since: [Option<f64>; 3],
 }
@@ -193,6 +207,17 @@ pub(super) fn buckets(points: &[TrackPoint], meas: &[Measurement]) -> Vec<Vec<us
     }
     buckets
 }
+
+/// A GNSS fix lands this much farther from the predicted position than the last admitted
+/// one did (plus a slow wander) when the receiver has jumped to a new offset, metres, m/s.
+const JUMP_M: f64 = 10.0;
+const JUMP_M_PER_S: f64 = 0.2;
+/// After fixes came back before a jump held, the source flips rather than jumps: no holding
+/// for this long, seconds.
+const JUMP_FLIP_MEMORY_S: f64 = 60.0;
+/// The new offset is the receiver's once it has held this long, seconds: a reflection in a
+/// street lasts seconds, a receiver indoors stays off for minutes.
+const JUMP_HOLD_S: f64 = 20.0;
 
 /// Weight of each new fix in a source's scatter estimate (≈ the last 20 fixes).
 const SCATTER_WEIGHT: f64 = 0.05;
@@ -263,7 +288,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
     let mut gated = vec![false; meas.len()];
     let mut effective_sd_m = vec![None; meas.len()];
     if n == 0 {
-        return Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m };
+        return Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m, jumps: vec![false; meas.len()] };
     }
     let buckets = buckets(points, meas);
 
@@ -300,6 +325,16 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
     let mut scatter = Scatter::default();
     // The newest GNSS fix's claimed variance per axis times `gnss_bias_from_claim`.
     let mut claimed_bias_m2 = 0.0f64;
+    // Whether the receiver has jumped to a new offset during the walk.
+    let mut jumped = false;
+    let mut jumps = vec![false; meas.len()];
+    // The last admitted GNSS fix and the newest one (time, where it lay from the predicted
+    // position), since when the fixes have been apart from it, and when they last came back.
+    let mut last_gnss: Option<(f64, Vector2<f64>)> = None;
+    let mut gnss_offset: Option<(f64, Vector2<f64>)> = None;
+    let mut apart_since: Option<f64> = None;
+    let mut held_apart = false;
+    let mut returned_at: Option<f64> = None;
     let mut h_pos = Mat2x6::zeros();
     h_pos[(0, 0)] = 1.0;
     h_pos[(1, 1)] = 1.0;
@@ -325,7 +360,8 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             let mut qk = if l > 1e-3 { q } else { Mat6::zeros() };
             // The GNSS bias decays towards zero with its correlation time.
             let dt = (points[k].t - points[k - 1].t).max(0.0);
-            let phi = (-dt / p.gnss_bias_tau_s.max(1e-3)).exp();
+            let tau = if jumped { p.gnss_bias_tau_after_jump_s } else { p.gnss_bias_tau_s };
+            let phi = (-dt / tau.max(1e-3)).exp();
             f[(4, 4)] = phi;
             f[(5, 5)] = phi;
             // A source that scatters more than its prior bias allows may be that far off
@@ -354,6 +390,40 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
                 pm[(i, i)] = pm[(i, i)].max(claimed_bias_m2);
             }
         }
+        // A receiver that jumped to a new offset and stayed there: once the filter takes such
+        // a fix in, the offset is the receiver's bias, not the walker's move, so the bias may
+        // be as far off as the fix lands from the prediction (likewise when it jumps back).
+        if let Some(&m) = buckets[k].iter().find(|&&m| meas[m].source == 0) {
+            let z = &meas[m];
+            let o = Vector2::new(z.east_m - x[0], z.north_m - x[1]);
+            // Apart from the last admitted fix, or nearer the run of fixes apart from it.
+            let apart = last_gnss.is_some_and(|(t0, o0): (f64, Vector2<f64>)| {
+                (o - o0).norm() > JUMP_M + JUMP_M_PER_S * (z.t - t0).max(0.0)
+                    || apart_since.is_some() && gnss_offset.is_some_and(|(_, p)| (o - p).norm() < (o - o0).norm())
+            });
+            if !apart && apart_since.is_some() {
+                // Back before the jump held: this source flips, and a flipping source's
+                // fixes are left to the gate and its scatter for a while.
+                returned_at = Some(z.t);
+            }
+            apart_since = if apart { apart_since.or(Some(z.t)) } else { None };
+            let flipping = returned_at.is_some_and(|t| z.t - t < JUMP_FLIP_MEMORY_S);
+            held_apart = !flipping && apart_since.is_some_and(|t| z.t - t < JUMP_HOLD_S);
+            if apart_since.is_some_and(|t| z.t - t >= JUMP_HOLD_S) {
+                let y = Vector2::new(z.east_m, z.north_m) - h_gnss * x;
+                let s = h_gnss * pm * h_gnss.transpose() + Matrix2::from_diagonal_element(scatter.variance(0, claimed_m2(z)));
+                let d2 = s.try_inverse().map_or(f64::INFINITY, |si| (y.transpose() * si * y)[(0, 0)]);
+                if gates.clone().admit(&gate, z, d2) {
+                    for i in [4, 5] {
+                        pm[(i, i)] += y.norm_squared();
+                    }
+                    jumped = true;
+                    jumps[m] = true;
+                    apart_since = None;
+                }
+            }
+            gnss_offset = Some((z.t, o));
+        }
         if smooth {
             xp.push(x);
             pp.push(pm);
@@ -377,7 +447,9 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
                 let gauss = (-0.5 * d2).exp() / (2.0 * std::f64::consts::PI * s.determinant().max(1e-12).sqrt());
                 *ll += ((1.0 - OUTLIER_SHARE) * gauss + OUTLIER_SHARE * OUTLIER_DENSITY).ln();
             }
-            if !gates.admit(&gate, z, d2) {
+            // The gate's clock runs through a held jump too.
+            let admitted = gates.admit(&gate, z, d2);
+            if !admitted || z.source == 0 && held_apart {
                 gated[m] = true;
                 continue;
             }
@@ -396,6 +468,9 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             x[3] = x[3].clamp(p.scale_band.0, p.scale_band.1);
             accepted[m] = true;
             effective_sd_m[m] = Some(r[(0, 0)].sqrt());
+        }
+        if buckets[k].iter().any(|&m| meas[m].source == 0 && accepted[m]) {
+            last_gnss = gnss_offset;
         }
         if smooth {
             xf.push(x);
@@ -422,7 +497,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             estimates[k] = estimate(points[k].t, &xs, &ps);
         }
     }
-    Fusion { estimates, accepted, gated, effective_sd_m }
+    Fusion { estimates, accepted, gated, effective_sd_m, jumps }
 }
 
 /// A measurement's claimed variance per axis, m².
@@ -470,7 +545,7 @@ mod tests {
     }
 
     #[test]
-    fn gate_refuses_a_jump_and_reopens_when_the_filter_is_lost() {
+    fn gate_refuses_a_jump_and_a_jump_that_stays_is_the_receivers() {
         let pdr: Vec<_> = (0..=400).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
         let mut meas: Vec<_> = (1..=200)
             .map(|i| Measurement { t: i as f64, east_m: 1.4 * i as f64, north_m: 0.0, sd_m: 1.5, gate: true, source: 0 })
@@ -482,13 +557,19 @@ mod tests {
         let f = fuse(&pdr, &meas, &EkfParams::default(), gate, Smoothing::ForwardOnly);
         assert!(f.gated[50..55].iter().all(|g| *g));
         assert!(f.accepted[..50].iter().all(|a| *a) && f.accepted[55..].iter().all(|a| *a));
-        // Lost: every fix 40 m off from t = 120 s on; after 30 s the gate opens.
+        // Every fix 40 m off from t = 120 s on (a receiver that jumped and stays there).
         for m in meas.iter_mut().skip(119) {
             m.north_m += 40.0;
         }
         let f = fuse(&pdr, &meas, &EkfParams::default(), gate, Smoothing::ForwardOnly);
         assert!(f.gated[119] && f.accepted[199], "reopened");
-        assert!((f.estimates.last().unwrap().north_m - 40.0).abs() < 3.0);
+        // A walker cannot be 40 m elsewhere from one second to the next: the receiver jumped,
+        // and once its new offset has held, it is taken as the receiver's bias.
+        let first_jump = f.jumps.iter().position(|j| *j).expect("a receiver jump");
+        assert!((119 + 20..=119 + 31).contains(&first_jump), "jump at fix {first_jump}");
+        // The bias's 300 s correlation time still hands part of it to the track: measured
+        // 8.4 m north 50 s after the jump (40 m, following the fixes, before the rule).
+        assert!(f.estimates.last().unwrap().north_m.abs() < 12.0, "{:?}", f.estimates.last());
     }
 
     #[test]

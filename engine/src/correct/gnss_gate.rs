@@ -99,6 +99,11 @@ pub struct FixVerdict {
     /// or more where the source's fixes scattered more than they claimed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub effective_sd_m: Option<f64>,
+    /// The receiver had jumped to a new offset and held it for 20 s (indoors, a reflection):
+    /// from this fix on the filter takes that offset as the receiver's bias, not as the
+    /// walker's move. The fixes of the jump before it were refused (`innovation`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub receiver_jump: bool,
 }
 
 impl FixVerdict {
@@ -136,6 +141,7 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
             used: true,
             reason: None,
             effective_sd_m: None,
+            receiver_jump: false,
         };
         let valid = f.lat.is_finite()
             && f.lon.is_finite()

@@ -375,7 +375,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                     // The fixes' verdicts and weights are those of the filter the track mostly
                     // follows.
                     if let Some(g) = without.filter(|_| tau < 0.5) {
-                        (f.accepted, f.gated, f.effective_sd_m) = (g.accepted, g.gated, g.effective_sd_m);
+                        (f.accepted, f.gated, f.effective_sd_m, f.jumps) = (g.accepted, g.gated, g.effective_sd_m, g.jumps);
                     }
                     wall_stats = Some(stats);
                     f
@@ -384,8 +384,14 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
             };
             for (j, &(src_kind, i)) in back.iter().enumerate() {
                 match src_kind {
-                    0 if !fusion.accepted[j] => gnss[i].reject(RejectReason::Innovation),
-                    0 => gnss[i].effective_sd_m = fusion.effective_sd_m[j],
+                    0 => {
+                        gnss[i].receiver_jump = fusion.jumps[j];
+                        if fusion.accepted[j] {
+                            gnss[i].effective_sd_m = fusion.effective_sd_m[j];
+                        } else {
+                            gnss[i].reject(RejectReason::Innovation);
+                        }
+                    }
                     1 => {
                         wifi[i].used = fusion.accepted[j];
                         wifi[i].effective_sd_m = fusion.effective_sd_m[j];

@@ -150,7 +150,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     // rather than unbounded memory (a 1-hour walk keeps all 1000).
     let np = if smooth { p.count.min(MAX_HISTORY / n_pts.max(1)) } else { p.count }.max(MIN_PARTICLES);
     let Some(first) = points.first() else {
-        return (Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m }, stats);
+        return (Fusion { estimates: Vec::new(), accepted, gated, effective_sd_m, jumps: vec![false; meas.len()] }, stats);
     };
     let scale_at = |k: usize| scale.get(k).copied().filter(|s| s.is_finite() && *s > 0.0).unwrap_or(1.0);
     let buckets = super::ekf::buckets(points, meas);
@@ -297,7 +297,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     }
     stats.plan_trust = plan_trust(stats.steps_contradicted, stats.steps_on_plan, p);
     stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
-    (Fusion { estimates, accepted, gated, effective_sd_m }, stats)
+    (Fusion { estimates, accepted, gated, effective_sd_m, jumps: vec![false; meas.len()] }, stats)
 }
 
 /// How much to trust a match whose walls stopped most of the cloud on `contradicted` of
