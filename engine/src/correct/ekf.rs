@@ -22,16 +22,17 @@
 //! claiming 15 m sit ~10 m off one way for the whole basement), so the GNSS bias may be as
 //! large as the fixes claim (`gnss_bias_from_claim`), and a minute of 1 Hz fixes weighs as
 //! about one fix, not sixty.
-//! A receiver can also jump to a new offset and stay there (walking indoors: fixes 20–40 m
-//! off that still claim 8 m). GNSS fixes landing over 10 m (plus 0.2 m/s) from where the
-//! last admitted fix lay relative to the track are refused while that lasts; a reflection
-//! ends within seconds. Held for 20 s, the new offset is taken as the receiver's bias (its
+//! A receiver can also jump to a new offset and stay there (indoors: fixes 20–40 m off that
+//! still claim 8 m; [`super::receiver_jump`]). GNSS fixes landing over 10 m (plus 0.2 m/s)
+//! from where the last admitted fix lay relative to the track are refused while that lasts;
+//! a reflection ends within seconds. Held for 20 s, the new offset is taken as the receiver's bias (its
 //! variance raised by the jump, its correlation time 300 s from then on), so the fixes after
 //! it steer the track's shape more than its place; the fix is reported as a `receiver_jump`.
 //! A source whose fixes came back before that flips rather than jumps (a reflection, or
 //! noise between two levels), and for a minute its fixes are left to the gate and scatter.
 //! Uploaded sessions are smoothed backwards (RTS); live ones are not.
 
+use super::receiver_jump::{JumpWatch, Look};
 use crate::track::TrackPoint;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
@@ -164,23 +165,32 @@ fn step_of(a: &TrackPoint, b: &TrackPoint) -> (f64, f64) {
 /// The innovation gate over a run: per source, the time of the first refusal since the
 /// last accepted fix (after `reopen_after_s` of refusals the filter, not the source, is
 /// probably lost, and the next fix is let in).
-#[derive(Debug, Default, Clone)]
+#[derive(Debug, Default)]
 pub(super) struct GateState {
     refused_since: [Option<f64>; 3],
 }
 
 impl GateState {
-    /// Whether measurement `z`, at squared Mahalanobis distance `d2`, is let in.
+    /// Whether measurement `z`, at squared Mahalanobis distance `d2`, is let in (the
+    /// gate's clock runs on).
     pub(super) fn admit(&mut self, gate: &Gate, z: &Measurement, d2: f64) -> bool {
         let src = (z.source as usize).min(2);
-        if z.gate && d2 > gate.chi2 {
-            let since = *self.refused_since[src].get_or_insert(z.t);
-            if z.t - since <= gate.reopen_after_s {
-                return false;
-            }
+        let ok = self.would_admit(gate, z, d2);
+        if ok {
+            self.refused_since[src] = None;
+        } else {
+            self.refused_since[src].get_or_insert(z.t);
         }
-        self.refused_since[src] = None;
-        true
+        ok
+    }
+
+    /// Whether `z` would be let in, the gate's clock left as it is.
+    pub(super) fn would_admit(&self, gate: &Gate, z: &Measurement, d2: f64) -> bool {
+        if !(z.gate && d2 > gate.chi2) {
+            return true;
+        }
+        let since = self.refused_since[(z.source as usize).min(2)].unwrap_or(z.t);
+        z.t - since > gate.reopen_after_s
     }
 }
 
@@ -207,17 +217,6 @@ pub(super) fn buckets(points: &[TrackPoint], meas: &[Measurement]) -> Vec<Vec<us
     }
     buckets
 }
-
-/// A GNSS fix lands this much farther from the predicted position than the last admitted
-/// one did (plus a slow wander) when the receiver has jumped to a new offset, metres, m/s.
-const JUMP_M: f64 = 10.0;
-const JUMP_M_PER_S: f64 = 0.2;
-/// After fixes came back before a jump held, the source flips rather than jumps: no holding
-/// for this long, seconds.
-const JUMP_FLIP_MEMORY_S: f64 = 60.0;
-/// The new offset is the receiver's once it has held this long, seconds: a reflection in a
-/// street lasts seconds, a receiver indoors stays off for minutes.
-const JUMP_HOLD_S: f64 = 20.0;
 
 /// Weight of each new fix in a source's scatter estimate (≈ the last 20 fixes).
 const SCATTER_WEIGHT: f64 = 0.05;
@@ -325,16 +324,8 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
     let mut scatter = Scatter::default();
     // The newest GNSS fix's claimed variance per axis times `gnss_bias_from_claim`.
     let mut claimed_bias_m2 = 0.0f64;
-    // Whether the receiver has jumped to a new offset during the walk.
-    let mut jumped = false;
+    let mut watch = JumpWatch::default();
     let mut jumps = vec![false; meas.len()];
-    // The last admitted GNSS fix and the newest one (time, where it lay from the predicted
-    // position), since when the fixes have been apart from it, and when they last came back.
-    let mut last_gnss: Option<(f64, Vector2<f64>)> = None;
-    let mut gnss_offset: Option<(f64, Vector2<f64>)> = None;
-    let mut apart_since: Option<f64> = None;
-    let mut held_apart = false;
-    let mut returned_at: Option<f64> = None;
     let mut h_pos = Mat2x6::zeros();
     h_pos[(0, 0)] = 1.0;
     h_pos[(1, 1)] = 1.0;
@@ -360,7 +351,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             let mut qk = if l > 1e-3 { q } else { Mat6::zeros() };
             // The GNSS bias decays towards zero with its correlation time.
             let dt = (points[k].t - points[k - 1].t).max(0.0);
-            let tau = if jumped { p.gnss_bias_tau_after_jump_s } else { p.gnss_bias_tau_s };
+            let tau = if watch.jumped() { p.gnss_bias_tau_after_jump_s } else { p.gnss_bias_tau_s };
             let phi = (-dt / tau.max(1e-3)).exp();
             f[(4, 4)] = phi;
             f[(5, 5)] = phi;
@@ -393,36 +384,23 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
         // A receiver that jumped to a new offset and stayed there: once the filter takes such
         // a fix in, the offset is the receiver's bias, not the walker's move, so the bias may
         // be as far off as the fix lands from the prediction (likewise when it jumps back).
+        let x_pred = x;
+        let offset = |z: &Measurement| Vector2::new(z.east_m - x_pred[0], z.north_m - x_pred[1]);
+        let mut look = Look::Gate;
         if let Some(&m) = buckets[k].iter().find(|&&m| meas[m].source == 0) {
             let z = &meas[m];
-            let o = Vector2::new(z.east_m - x[0], z.north_m - x[1]);
-            // Apart from the last admitted fix, or nearer the run of fixes apart from it.
-            let apart = last_gnss.is_some_and(|(t0, o0): (f64, Vector2<f64>)| {
-                (o - o0).norm() > JUMP_M + JUMP_M_PER_S * (z.t - t0).max(0.0)
-                    || apart_since.is_some() && gnss_offset.is_some_and(|(_, p)| (o - p).norm() < (o - o0).norm())
-            });
-            if !apart && apart_since.is_some() {
-                // Back before the jump held: this source flips, and a flipping source's
-                // fixes are left to the gate and its scatter for a while.
-                returned_at = Some(z.t);
-            }
-            apart_since = if apart { apart_since.or(Some(z.t)) } else { None };
-            let flipping = returned_at.is_some_and(|t| z.t - t < JUMP_FLIP_MEMORY_S);
-            held_apart = !flipping && apart_since.is_some_and(|t| z.t - t < JUMP_HOLD_S);
-            if apart_since.is_some_and(|t| z.t - t >= JUMP_HOLD_S) {
-                let y = Vector2::new(z.east_m, z.north_m) - h_gnss * x;
-                let s = h_gnss * pm * h_gnss.transpose() + Matrix2::from_diagonal_element(scatter.variance(0, claimed_m2(z)));
-                let d2 = s.try_inverse().map_or(f64::INFINITY, |si| (y.transpose() * si * y)[(0, 0)]);
-                if gates.clone().admit(&gate, z, d2) {
+            look = watch.look(z.t, offset(z));
+            if look == Look::Jumped {
+                let r = Matrix2::from_diagonal_element(scatter.variance(0, claimed_m2(z)));
+                let inn = innovation(z, &h_gnss, &x, &pm, &r);
+                if gates.would_admit(&gate, z, inn.d2) {
                     for i in [4, 5] {
-                        pm[(i, i)] += y.norm_squared();
+                        pm[(i, i)] += inn.y.norm_squared();
                     }
-                    jumped = true;
+                    watch.taken();
                     jumps[m] = true;
-                    apart_since = None;
                 }
             }
-            gnss_offset = Some((z.t, o));
         }
         if smooth {
             xp.push(x);
@@ -438,18 +416,15 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
                 1 => h_wifi,
                 _ => h_pos,
             };
-            let y = Vector2::new(z.east_m, z.north_m) - h * x;
-            let hph = h * pm * h.transpose();
-            let s = hph + r;
-            let Some(si) = s.try_inverse() else { continue };
-            let d2 = (y.transpose() * si * y)[(0, 0)];
+            let Innovation { y, hph, s, si, d2 } = innovation(z, &h, &x, &pm, &r);
+            let Some(si) = si else { continue };
             if let Some(ll) = ll.as_deref_mut() {
                 let gauss = (-0.5 * d2).exp() / (2.0 * std::f64::consts::PI * s.determinant().max(1e-12).sqrt());
                 *ll += ((1.0 - OUTLIER_SHARE) * gauss + OUTLIER_SHARE * OUTLIER_DENSITY).ln();
             }
             // The gate's clock runs through a held jump too.
             let admitted = gates.admit(&gate, z, d2);
-            if !admitted || z.source == 0 && held_apart {
+            if !admitted || z.source == 0 && look == Look::Hold {
                 gated[m] = true;
                 continue;
             }
@@ -468,9 +443,9 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             x[3] = x[3].clamp(p.scale_band.0, p.scale_band.1);
             accepted[m] = true;
             effective_sd_m[m] = Some(r[(0, 0)].sqrt());
-        }
-        if buckets[k].iter().any(|&m| meas[m].source == 0 && accepted[m]) {
-            last_gnss = gnss_offset;
+            if z.source == 0 {
+                watch.admitted(z.t, offset(z));
+            }
         }
         if smooth {
             xf.push(x);
@@ -498,6 +473,26 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
         }
     }
     Fusion { estimates, accepted, gated, effective_sd_m, jumps }
+}
+
+/// A fix against the prediction: the innovation `y` (fix − prediction through `h`), its
+/// covariance without the fix's noise `hph` and with it `s`, the inverse of `s`, and the
+/// squared Mahalanobis distance (infinite when `s` is singular).
+struct Innovation {
+    y: Vector2<f64>,
+    hph: Matrix2<f64>,
+    s: Matrix2<f64>,
+    si: Option<Matrix2<f64>>,
+    d2: f64,
+}
+
+fn innovation(z: &Measurement, h: &Mat2x6, x: &Vec6, pm: &Mat6, r: &Matrix2<f64>) -> Innovation {
+    let y = Vector2::new(z.east_m, z.north_m) - h * x;
+    let hph = h * pm * h.transpose();
+    let s = hph + r;
+    let si = s.try_inverse();
+    let d2 = si.map_or(f64::INFINITY, |si| (y.transpose() * si * y)[(0, 0)]);
+    Innovation { y, hph, s, si, d2 }
 }
 
 /// A measurement's claimed variance per axis, m².

@@ -63,6 +63,7 @@ impl Default for GnssGates {
 pub enum RejectReason {
     /// Zero, non-finite or out-of-range coordinates.
     InvalidCoordinates,
+    /// Its claimed accuracy is worse than `max_accuracy_m`.
     AccuracyOverLimit,
     /// Same position and fix time as an earlier fix.
     Duplicate,
@@ -86,14 +87,20 @@ pub enum RejectReason {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct FixVerdict {
+    /// When the log recorded it, seconds on the session clock.
     pub t: f64,
+    /// WGS84, degrees, as the receiver gave them.
     pub lat: f64,
     pub lon: f64,
+    /// The receiver's claim: radius of 68 % confidence, metres.
     pub accuracy_m: Option<f64>,
-    /// Position in the track's frame (when it could be placed).
+    /// Position in the track's frame (metres east and north of its origin), when it could
+    /// be placed.
     pub east_m: Option<f64>,
     pub north_m: Option<f64>,
+    /// Whether the track used it.
     pub used: bool,
+    /// Why it was not used (absent or null when used).
     pub reason: Option<RejectReason>,
     /// Used fixes: the standard deviation per axis the filter gave it, metres (its claim,
     /// or more where the source's fixes scattered more than they claimed).

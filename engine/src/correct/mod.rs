@@ -16,6 +16,7 @@ pub mod gnss_gate;
 pub mod note;
 pub mod particles;
 pub mod radiomap;
+mod receiver_jump;
 pub mod score;
 pub mod wknn;
 

@@ -24,6 +24,8 @@
 
 use super::ekf::{Estimate, Fusion, Gate, GateState, Measurement, Smoothing};
 use super::floor_plan::Walls;
+use super::receiver_jump::{JumpWatch, Look};
+use nalgebra::Vector2;
 use crate::track::TrackPoint;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
@@ -63,6 +65,10 @@ pub struct ParticleParams {
     /// above `trust_none_above` falls back to the track without the plan, linear between.
     pub trust_full_below: f64,
     pub trust_none_above: f64,
+    /// Once the GNSS receiver has jumped to a new offset and held it ([`super::receiver_jump`]),
+    /// the jump is taken off its later fixes, fading with this correlation time, seconds
+    /// (as the EKF's `gnss_bias_tau_after_jump_s`).
+    pub gnss_jump_tau_s: f64,
     /// Seed of the random numbers: the same inputs give the same track.
     pub seed: u64,
 }
@@ -82,6 +88,7 @@ impl Default for ParticleParams {
             respread_heading_sd_deg: 10.0,
             trust_full_below: 0.25,
             trust_none_above: 0.35,
+            gnss_jump_tau_s: 300.0,
             seed: 1,
         }
     }
@@ -174,6 +181,10 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     let mut history: Vec<Vec<(f32, f32, u32)>> = Vec::with_capacity(if smooth { n_pts } else { 0 });
     let mut estimates = Vec::with_capacity(n_pts);
     let mut gates = GateState::default();
+    // The receiver's jump taken off its fixes (east, north) as of `jump_t`.
+    let mut watch = JumpWatch::default();
+    let (mut jump, mut jump_t) = (Vector2::zeros(), 0.0);
+    let mut jumps = vec![false; meas.len()];
     let mut moved = cloud.clone();
     let mut blocked = vec![false; np];
     for k in 0..n_pts {
@@ -233,18 +244,42 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
             }
         }
         for &m in &buckets[k] {
-            let z = &meas[m];
+            let mut z = meas[m];
             let var = z.sd_m.max(0.05).powi(2);
             normalize(&mut w);
             let (me, mn, cov) = moments(&cloud, &w);
-            // Mahalanobis distance of the fix from the cloud (its spread plus the fix's).
+            // Mahalanobis distance of a fix from the cloud (its spread plus the fix's).
             let (sxx, syy, sxy) = (cov.0 + var, cov.1 + var, cov.2);
             let det = sxx * syy - sxy * sxy;
+            let d2_of = |z: &Measurement| {
+                let (dx, dy) = (z.east_m - me, z.north_m - mn);
+                if det > 0.0 { (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det } else { f64::INFINITY }
+            };
+            let mut look = Look::Gate;
+            if z.source == 0 {
+                // A receiver that jumped to a new offset and held it: its fixes are taken
+                // with the jump off them (the walker did not move with it).
+                jump *= (-(z.t - jump_t).max(0.0) / p.gnss_jump_tau_s.max(1e-3)).exp();
+                jump_t = z.t;
+                z.east_m -= jump.x;
+                z.north_m -= jump.y;
+                look = watch.look(z.t, Vector2::new(z.east_m - me, z.north_m - mn));
+                if look == Look::Jumped && gates.would_admit(&gate, &z, d2_of(&z)) {
+                    let j = watch.taken();
+                    jump += j;
+                    z.east_m -= j.x;
+                    z.north_m -= j.y;
+                    jumps[m] = true;
+                }
+            }
             let (dx, dy) = (z.east_m - me, z.north_m - mn);
-            let d2 = if det > 0.0 { (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det } else { f64::INFINITY };
-            if !gates.admit(&gate, z, d2) {
+            // The gate's clock runs through a held jump too.
+            if !gates.admit(&gate, &z, d2_of(&z)) || look == Look::Hold {
                 gated[m] = true;
                 continue;
+            }
+            if z.source == 0 {
+                watch.admitted(z.t, Vector2::new(dx, dy));
             }
             let lik = |q: &Particle| (-0.5 * ((q.e - z.east_m).powi(2) + (q.n - z.north_m).powi(2)) / var).exp();
             let explained: f64 = cloud.iter().zip(&w).map(|(q, wi)| wi * lik(q)).sum();
@@ -297,7 +332,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     }
     stats.plan_trust = plan_trust(stats.steps_contradicted, stats.steps_on_plan, p);
     stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
-    (Fusion { estimates, accepted, gated, effective_sd_m, jumps: vec![false; meas.len()] }, stats)
+    (Fusion { estimates, accepted, gated, effective_sd_m, jumps }, stats)
 }
 
 /// How much to trust a match whose walls stopped most of the cloud on `contradicted` of
@@ -486,6 +521,51 @@ mod tests {
         let (a, _) = match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
         let (b, _) = match_plan(&pdr, &meas[..10], &[], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
         assert_eq!(a.estimates[..20], b.estimates[..20]);
+    }
+
+    /// A corridor 300 m long, 2 m wide, walked due east at 1.4 m/s for 200 s (the PDR is
+    /// right); GNSS at 1 Hz on the truth, until at 60 s the receiver jumps 25 m ahead along
+    /// the corridor (where the walls cannot refute it) and stays there, claiming 3 m.
+    fn a_receiver_that_jumps_ahead(back_at: Option<usize>) -> (Fusion, Vec<(f64, f64)>) {
+        let walls = Walls::new([(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect());
+        let truth: Vec<(f64, f64)> = (0..=400).map(|i| (1.0 + 0.7 * i as f64, 1.0)).collect();
+        let pdr: Vec<_> = truth.iter().enumerate().map(|(i, &(e, n))| pt(i as f64 * 0.5, e, n)).collect();
+        let meas: Vec<Measurement> = (1..200)
+            .map(|s| {
+                let off = if s >= 60 && back_at.is_none_or(|b| s < b) { 25.0 } else { 0.0 };
+                Measurement { t: s as f64, east_m: truth[2 * s].0 + off, north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }
+            })
+            .collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        (match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, truth)
+    }
+
+    #[test]
+    fn a_receiver_that_jumps_and_stays_does_not_take_the_walker_with_it() {
+        // Measured: max error 6.91 m, at the end (the jump taken off the fixes fades with its
+        // 300 s correlation time, handing the track 7 m of it by then); 3.3 m until 125 s.
+        // Without the receiver-jump rule the gate reopened after 30 s, the cloud was re-spread
+        // towards the fixes and the track was 24.9 m ahead.
+        let (f, truth) = a_receiver_that_jumps_ahead(None);
+        let err = max_err(&f.estimates, &truth);
+        let jumps: Vec<usize> = (0..f.jumps.len()).filter(|&i| f.jumps[i]).collect();
+        assert_eq!(jumps.len(), 1, "{jumps:?}");
+        // The fixes of the jump before it was taken were refused.
+        assert!((59..jumps[0]).all(|i| f.gated[i]), "jump taken at fix {}", jumps[0]);
+        assert!(err < 8.0, "max error {err:.2} m");
+        let early = max_err(&f.estimates[..250], &truth[..250]);
+        assert!(early < 4.0, "max error until 125 s {early:.2} m");
+    }
+
+    #[test]
+    fn a_receiver_that_jumps_back_is_followed_back() {
+        // Measured: max error 4.88 m (25.2 m without the rule); the jumps were taken at 91 s
+        // and 181 s, when the gate reopened 30 s after each.
+        let (f, truth) = a_receiver_that_jumps_ahead(Some(150));
+        let err = max_err(&f.estimates, &truth);
+        let jumps: Vec<usize> = (0..f.jumps.len()).filter(|&i| f.jumps[i]).collect();
+        assert_eq!(jumps.len(), 2, "{jumps:?}");
+        assert!(err < 6.0, "max error {err:.2} m");
     }
 
     #[test]

@@ -124,7 +124,7 @@ pub struct Report {
     #[schema(value_type = Object)]
     pub diagnostics: serde_json::Value,
     /// Every raw GNSS fix with its verdict: used, or rejected and why.
-    #[schema(value_type = Vec<Object>)]
+    #[schema(value_type = Vec<krok_engine::correct::FixVerdict>)]
     pub gnss_fixes: serde_json::Value,
     /// Map-matched strategies (`plan`, `fused` on a floor with a plan): what the floor
     /// plan's walls did (steps constrained, steps through a wall, re-spreads) and the
