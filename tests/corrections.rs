@@ -164,6 +164,8 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
             let mut o = CorrectOptions { strategy: Strategy::Wifi, ..Default::default() };
             o.wknn.learn_device_offset = learn;
             let c = correct::correct(&l.session, &l.pdr, Some(&map), &o).unwrap();
+            // IPIN tracks are on Earth: every fix says where in WGS84, and why it was not used.
+            assert!(c.wifi.iter().all(|w| w.lat.is_some() && w.lon.is_some() && w.used == w.reason.is_none()), "{}", l.name);
             (evaluate(&c.track, &l.session.checkpoints).unwrap().ipin_score_m.unwrap(), c.wifi_device_offset_db)
         };
         let ((a, off_db), (b, _)) = (score(true), score(false));

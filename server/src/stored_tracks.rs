@@ -20,8 +20,9 @@ use std::sync::atomic::Ordering::Relaxed;
 use std::time::Duration;
 
 /// Bumped when what the server stores of a track changes (its layout or how it is made
-/// beyond the engine), so rows written before are recomputed. 2: the walls' plan check.
-const STORED_FORMAT: u32 = 2;
+/// beyond the engine), so rows written before are recomputed. 2: the walls' plan check;
+/// 3: the WiFi fixes' verdicts.
+const STORED_FORMAT: u32 = 3;
 
 /// What a stored row must have been made by to be served.
 pub fn engine_version() -> String {
@@ -40,6 +41,9 @@ pub struct Served {
     correction: Option<CorrectionNote>,
     pub diagnostics: serde_json::Value,
     pub gnss_fixes: serde_json::Value,
+    /// Rows of format 2 and before have none (they are recomputed before they are served).
+    #[serde(default)]
+    pub wifi_fixes: Vec<krok_engine::correct::WifiFix>,
     pub walls: Option<WallsUsed>,
     pub wifi_device_offset_db: Option<f64>,
     pub aids: Vec<AidUsed>,
@@ -51,7 +55,7 @@ pub struct Served {
 
 impl Served {
     fn approx_bytes(&self) -> usize {
-        std::mem::size_of::<Self>() + std::mem::size_of_val(&self.track.points[..]) * 2 + 4096
+        std::mem::size_of::<Self>() + std::mem::size_of_val(&self.track.points[..]) * 2 + std::mem::size_of_val(&self.wifi_fixes[..]) + 4096
     }
 }
 
@@ -139,6 +143,7 @@ async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system
         track: c.track,
         diagnostics: to_json(&pdr.diagnostics),
         gnss_fixes: to_json(&c.gnss),
+        wifi_fixes: c.wifi.clone(),
         walls: c.walls.map(|w| WallsUsed {
             steps_constrained: w.steps_constrained,
             steps_through_walls: w.steps_through_walls,

@@ -44,6 +44,20 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     assert!(aid["used"].as_u64().unwrap() > 0 && aid["used"].as_u64() <= aid["offered"].as_u64(), "{aid}");
     assert!(aid["median_sd_m"].as_f64().unwrap() >= 6.0, "{aid}");
     assert_eq!(pdr["aids"], json!([]), "pdr uses no aid");
+    // Each of those fixes is in the report with its verdict: used with the σ it was given
+    // (at least its claim), or refused and why.
+    let fixes = wifi["wifi_fixes"].as_array().unwrap();
+    assert_eq!(fixes.len() as u64, aid["offered"].as_u64().unwrap());
+    let used: Vec<_> = fixes.iter().filter(|f| f["used"] == true).collect();
+    assert_eq!(used.len() as u64, aid["used"].as_u64().unwrap());
+    for f in fixes {
+        if f["used"] == true {
+            assert!(f["effective_sd_m"].as_f64().unwrap() >= f["sd_m"].as_f64().unwrap() && f.get("reason").is_none(), "{f}");
+        } else {
+            assert_eq!(f["reason"], "innovation", "{f}");
+        }
+    }
+    assert_eq!(pdr["wifi_fixes"], json!([]));
     // The map reads back, and uploads as is to another site; junk is a 422.
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, info["fingerprints"].as_u64().unwrap());

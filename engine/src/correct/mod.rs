@@ -310,6 +310,9 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
             device_offset_db = loc.learn_device_offset(&scans, |t| pdr.floor_at(t));
         }
         wifi = scans.iter().filter_map(|w| loc.locate(w, pdr.floor_at(w.t))).collect();
+        for w in &mut wifi {
+            (w.lat, w.lon) = frame.to_geodetic(w.east_m, w.north_m).unzip();
+        }
     }
 
     let mut alternative = None;
@@ -396,6 +399,7 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
                     1 => {
                         wifi[i].used = fusion.accepted[j];
                         wifi[i].effective_sd_m = fusion.effective_sd_m[j];
+                        wifi[i].reason = (!fusion.accepted[j]).then_some(RejectReason::Innovation);
                     }
                     _ => {
                         checkpoint_use.1 += 1;

@@ -6,6 +6,7 @@
 //! position uncertainty is their weighted spread (plus a floor), the floor their weighted vote.
 
 use super::frame::TrackFrame;
+use super::gnss_gate::RejectReason;
 use super::radiomap::{RadioMap, scan_vector};
 use crate::session::WifiScan;
 use serde::{Deserialize, Serialize};
@@ -62,22 +63,35 @@ impl Default for WknnParams {
     }
 }
 
-/// A WiFi position estimate.
+/// A WiFi position estimate, and what the filter made of it.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct WifiFix {
+    /// The scan's time, seconds on the session clock.
     pub t: f64,
+    /// Position in the track's frame, metres east and north of its origin.
     pub east_m: f64,
     pub north_m: f64,
-    /// Standard deviation per axis, metres.
+    /// The same in WGS84 degrees, where the track's frame is on Earth.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lat: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lon: Option<f64>,
+    /// Standard deviation per axis the radio map claims for it, metres.
     pub sd_m: f64,
+    /// The floor its neighbours vote for, where the map has floors.
     pub floor: Option<i32>,
     /// Share of the neighbours' weight voting for `floor`.
     pub floor_confidence: f64,
     /// Signal distance of the nearest fingerprint, dB.
     pub best_distance_db: f64,
-    /// Used by the filter (false: gated out, or the strategy ignores WiFi positions).
+    /// Used by the filter.
     pub used: bool,
-    /// Used fixes: the standard deviation per axis the filter gave it, metres.
+    /// Why it was not used: `innovation` (too far from the filter's prediction).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub reason: Option<RejectReason>,
+    /// Used fixes: the standard deviation per axis the filter gave it, metres (the claim,
+    /// or more where the source's fixes scattered more than they claimed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub effective_sd_m: Option<f64>,
 }
@@ -324,7 +338,10 @@ impl<'a> Locator<'a> {
             floor: k.floor,
             floor_confidence: k.floor_confidence,
             best_distance_db: k.best_distance_db,
+            lat: None,
+            lon: None,
             used: false,
+            reason: None,
             effective_sd_m: None,
         })
     }

@@ -126,6 +126,9 @@ pub struct Report {
     /// Every raw GNSS fix with its verdict: used, or rejected and why.
     #[schema(value_type = Vec<krok_engine::correct::FixVerdict>)]
     pub gnss_fixes: serde_json::Value,
+    /// WiFi strategies: every fix the radio map gave (one per located scan), with whether
+    /// the filter used it, why not, and the σ it was given.
+    pub wifi_fixes: Vec<krok_engine::correct::WifiFix>,
     /// Map-matched strategies (`plan`, `fused` on a floor with a plan): what the floor
     /// plan's walls did (steps constrained, steps through a wall, re-spreads) and the
     /// distance walked before and after matching. Absent otherwise.
@@ -215,6 +218,7 @@ pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Pat
         evaluation,
         diagnostics: s.diagnostics.clone(),
         gnss_fixes: s.gnss_fixes.clone(),
+        wifi_fixes: s.wifi_fixes.clone(),
         walls: s.walls.clone(),
         wifi_device_offset_db: s.wifi_device_offset_db,
         aids: s.aids.clone(),
