@@ -21,6 +21,11 @@
 //!
 //! A Kalman filter cannot do this: walls make the position's distribution many-peaked (this
 //! corridor or the next), which is what a particle set represents and a Gaussian does not.
+//!
+//! GNSS fixes follow the EKF's receiver-jump rule ([`super::receiver_jump`]): fixes that jump
+//! from the cloud are refused while the jump lasts, and once it has held, the jump is the
+//! receiver's and is taken off its later fixes (fading over `gnss_jump_tau_s`), so a receiver
+//! that jumps along a corridor does not drag the cloud after it.
 
 use super::ekf::{Estimate, Fusion, Gate, GateState, Measurement, Smoothing};
 use super::floor_plan::Walls;
