@@ -689,7 +689,7 @@ mod simulated {
     /// track indoors within 1.05 × the PDR's error. Met since the filter tells a receiver's
     /// jump from the walker's move (`ekf`: fixes apart from the last admitted level are
     /// refused, and once held 20 s the new offset is the receiver's bias). Measured over
-    /// seeds 1–12, mean error indoors: pdr 2.77–5.33 m, fused 0.81–3.22 m (before: fused
+    /// seeds 1–12, mean error indoors: pdr 2.77–5.33 m, fused 1.29–3.22 m (before: fused
     /// 4.87–10.75 m, worse than pdr on every seed). The jump rule was shaped on these
     /// simulated seeds and the multipath test's (so these figures are fitted ones); the IPIN
     /// walks, not used for it, are unchanged (fused mean 2.086 -> 2.084 m).

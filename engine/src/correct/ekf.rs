@@ -25,9 +25,10 @@
 //! A receiver can also jump to a new offset and stay there (indoors: fixes 20–40 m off that
 //! still claim 8 m; [`super::receiver_jump`]). GNSS fixes landing over 10 m (plus 0.2 m/s)
 //! from where the last admitted fix lay relative to the track are refused while that lasts;
-//! a reflection ends within seconds. Held for 20 s, the new offset is taken as the receiver's bias (its
-//! variance raised by the jump, its correlation time 300 s from then on), so the fixes after
-//! it steer the track's shape more than its place; the fix is reported as a `receiver_jump`.
+//! a reflection ends within seconds. Held for 20 s, the new offset is taken as the
+//! receiver's bias (its variance raised by the jump, its correlation time 300 s from then
+//! on), so the fixes after it steer the track's shape more than its place; the fix is
+//! reported as a `receiver_jump`.
 //! A source whose fixes came back before that flips rather than jumps (a reflection, or
 //! noise between two levels), and for a minute its fixes are left to the gate and scatter.
 //! Uploaded sessions are smoothed backwards (RTS); live ones are not.
