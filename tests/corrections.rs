@@ -591,7 +591,9 @@ mod simulated {
     /// A simulated walk run through ingest, the PDR and `fused`, with its per-step truth in
     /// the track's frame.
     struct Fused {
+        session: Session,
         pdr: Track,
+        plan: Option<correct::FloorPlan>,
         c: correct::Corrected,
         /// (Unix time, east, north) per true step.
         truth: Vec<(f64, f64, f64)>,
@@ -599,11 +601,26 @@ mod simulated {
 
     impl Fused {
         fn of(sc: &krok_engine::simulate::Scenario, opts: &SimOptions) -> Self {
+            Self::with_plan(sc, opts, None)
+        }
+
+        /// With a floor plan whose walls are `walls` (polylines in the simulator's metres).
+        fn with_plan(sc: &krok_engine::simulate::Scenario, opts: &SimOptions, walls: Option<&[Vec<(f64, f64)>]>) -> Self {
             let sim = run(sc, opts).unwrap();
             let files = sim.files.iter().map(|(n, c)| LogFile { name: n.clone(), data: c.as_bytes().into() }).collect();
             let s = ingest(LogInput { files }, &IngestOptions::default()).unwrap().session;
             let pdr = track(&s, &TrackOptions::default()).unwrap().track;
-            let c = correct::correct(&s, &pdr, None, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
+            let plan = walls.map(|walls| {
+                let lines: Vec<String> = walls
+                    .iter()
+                    .map(|l| {
+                        let pts: Vec<String> = l.iter().map(|&(e, n)| { let (lat, lon) = sim.truth.site.to_geodetic(e, n); format!("[{lon},{lat}]") }).collect();
+                        format!(r#"{{"type":"Feature","properties":{{}},"geometry":{{"type":"LineString","coordinates":[{}]}}}}"#, pts.join(","))
+                    })
+                    .collect();
+                correct::FloorPlan::from_geojson(&format!(r#"{{"type":"FeatureCollection","features":[{}]}}"#, lines.join(",")), None).unwrap()
+            });
+            let c = correct::correct_with(&s, &pdr, correct::Aids { radio_map: None, floor_plan: plan.as_ref() }, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
             let frame = correct::TrackFrame::of(&pdr);
             let t0 = sim.truth.start_unix_ns as f64 / 1e9;
             let truth = sim
@@ -616,7 +633,15 @@ mod simulated {
                     (x.t + t0, e, n)
                 })
                 .collect();
-            Fused { pdr, c, truth }
+            Fused { session: s, pdr, plan, c, truth }
+        }
+
+        /// The same walk corrected with `strategy`, the map matcher's random numbers seeded
+        /// with `particle_seed`.
+        fn recorrect(&self, strategy: Strategy, particle_seed: u64) -> correct::Corrected {
+            let particles = correct::ParticleParams { seed: particle_seed, ..Default::default() };
+            let aids = correct::Aids { radio_map: None, floor_plan: self.plan.as_ref() };
+            correct::correct_with(&self.session, &self.pdr, aids, &CorrectOptions { strategy, particles, ..Default::default() }).unwrap()
         }
 
         /// Where the walker truly was at `t` (the last step at or before it).
@@ -684,6 +709,30 @@ mod simulated {
         assert!(worst_fused <= 7.0, "fused max error {worst_fused:.2} m (measured ≤ 6.14 m)");
     }
 
+    /// 60 m east outdoors, then three times round a 40 × 35 m loop inside a building
+    /// (x 20–60, y 5–40; the door at x = 60) whose GNSS fixes are 20–40 m off while claiming
+    /// 8 m (`IndoorFixes`).
+    fn lying_indoor_gnss(seed: u64) -> (krok_engine::simulate::Scenario, SimOptions) {
+        use krok_engine::simulate::IndoorFixes;
+        let opts = SimOptions { seed, duration_s: Some(700.0), ..SimOptions::default() };
+        let mut sc = scenario("walk", &opts).unwrap();
+        let mut r = Route::new(90.0, 0, 3.0);
+        r.mark("start");
+        r.walk_to(60.0, 0.0, 3.0).unwrap();
+        r.set_indoor(true);
+        for _ in 0..3 {
+            r.walk_to(60.0, 40.0, 3.0).unwrap();
+            r.walk_to(20.0, 40.0, 3.0).unwrap();
+            r.walk_to(20.0, 5.0, 3.0).unwrap();
+            r.walk_to(60.0, 5.0, 3.0).unwrap();
+        }
+        r.mark("end");
+        r.stop(1.0);
+        sc.route = r;
+        sc.gnss = Some(GnssOptions { indoor_fixes: Some(IndoorFixes::default()), ..GnssOptions::default() });
+        (sc, opts)
+    }
+
     /// Indoor GNSS that lies: 60 m outdoors (good fixes), then 8 minutes inside a building
     /// whose fixes keep coming 20–40 m off while claiming 8 m. Issue #11's target: the fused
     /// track indoors within 1.05 × the PDR's error. Met since the filter tells a receiver's
@@ -695,24 +744,8 @@ mod simulated {
     /// walks, not used for it, are unchanged (fused mean 2.086 -> 2.084 m).
     #[test]
     fn fused_is_not_dragged_by_indoor_fixes_that_claim_8_m_and_are_20_to_40_m_off() {
-        use krok_engine::simulate::IndoorFixes;
         for seed in 1..=12 {
-            let opts = SimOptions { seed, duration_s: Some(700.0), ..SimOptions::default() };
-            let mut sc = scenario("walk", &opts).unwrap();
-            let mut r = Route::new(90.0, 0, 3.0);
-            r.mark("start");
-            r.walk_to(60.0, 0.0, 3.0).unwrap();
-            r.set_indoor(true);
-            for _ in 0..3 {
-                r.walk_to(60.0, 40.0, 3.0).unwrap();
-                r.walk_to(20.0, 40.0, 3.0).unwrap();
-                r.walk_to(20.0, 5.0, 3.0).unwrap();
-                r.walk_to(60.0, 5.0, 3.0).unwrap();
-            }
-            r.mark("end");
-            r.stop(1.0);
-            sc.route = r;
-            sc.gnss = Some(GnssOptions { indoor_fixes: Some(IndoorFixes::default()), ..GnssOptions::default() });
+            let (sc, opts) = lying_indoor_gnss(seed);
             let run = Fused::of(&sc, &opts);
             let (pdr, c) = (&run.pdr, &run.c);
             let truth_at = |t: f64| run.truth_at(t);
@@ -739,6 +772,50 @@ mod simulated {
             );
             assert!(off.len() > 300, "the scenario must have indoor fixes");
             assert!(e_fused <= 1.05 * e_pdr, "seed {seed}: fused {e_fused:.2} m against pdr {e_pdr:.2} m");
+        }
+    }
+
+    /// The same lying indoor GNSS in a building with a floor plan: a corridor 5.5–8 m wide
+    /// round the loop the walker walks (which cuts its corners, so the corridors are as wide
+    /// as its path is), entered by a door 10 m wide. `fused` is then the map matcher with the
+    /// GNSS fixes; issue #11's target: its error indoors within 1.05 × the better of `plan`
+    /// (the walls alone) and `pdr`. A map matcher's error varies with its random numbers
+    /// (here `plan` 2.02–2.75 m over particle seeds 1–4 of one walk), so each figure is the
+    /// mean over particle seeds 1–4. Measured, simulator seeds 1–6: pdr 2.77–5.33 m, plan
+    /// 2.18–2.61 m, fused 2.10–2.44 m (fused ≤ plan on every seed). Before the map matcher
+    /// had the EKF's GNSS bias (fixes taken as independent): fused 3.19–23.41 m (particle
+    /// seed 1), worse than pdr on 5 of 6.
+    #[test]
+    fn the_map_matcher_is_not_dragged_by_indoor_fixes_that_claim_8_m_and_are_20_to_40_m_off() {
+        // Outer wall with the door (55–65 m on its south side), and the inner block.
+        let walls: Vec<Vec<(f64, f64)>> = vec![
+            vec![(55.0, 1.5), (16.0, 1.5), (16.0, 44.5), (65.0, 44.5), (65.0, 1.5)],
+            vec![(22.0, 7.0), (58.0, 7.0), (58.0, 36.5), (22.0, 36.5), (22.0, 7.0)],
+        ];
+        for seed in 1..=6 {
+            let (sc, opts) = lying_indoor_gnss(seed);
+            let (mut e_plan, mut e_fused, mut used) = (0.0, 0.0, 0);
+            let walk = Fused::with_plan(&sc, &opts, Some(&walls));
+            let t_in = walk.c.gnss.iter().find(|v| v.accuracy_m.is_some_and(|a| a > 6.0)).map(|v| v.t).expect("indoor fixes");
+            let mean_err = |tr: &Track| -> f64 {
+                let e: Vec<f64> = tr.points.iter().filter(|p| p.t >= t_in).map(|p| {
+                    let (e, n) = walk.truth_at(p.t);
+                    (p.east_m - e).hypot(p.north_m - n)
+                }).collect();
+                e.iter().sum::<f64>() / e.len() as f64
+            };
+            let e_pdr = mean_err(&walk.pdr);
+            const PARTICLE_SEEDS: u64 = 4;
+            for ps in 1..=PARTICLE_SEEDS {
+                let fused = walk.recorrect(Strategy::Fused, ps);
+                let n = PARTICLE_SEEDS as f64;
+                e_plan += mean_err(&walk.recorrect(Strategy::Plan, ps).track) / n;
+                e_fused += mean_err(&fused.track) / n;
+                used = fused.gnss.iter().filter(|v| v.t >= t_in && v.used).count();
+            }
+            println!("seed {seed}: indoors, mean error pdr {e_pdr:.2} m, plan {e_plan:.2} m, fused (plan + GNSS) {e_fused:.2} m; {used} indoor fixes used");
+            assert!(used > 100, "seed {seed}: the indoor fixes must reach the filter ({used} used)");
+            assert!(e_fused <= 1.05 * e_pdr.min(e_plan), "seed {seed}: fused {e_fused:.2} m against pdr {e_pdr:.2} m, plan {e_plan:.2} m");
         }
     }
 }

@@ -230,7 +230,7 @@ const SCATTER_MIN_FIXES: usize = 5;
 /// Per learning source (GNSS, WiFi; checkpoints are truth and learn nothing): what its
 /// fixes' scatter says their variance per axis is, m².
 #[derive(Debug, Default)]
-struct Scatter {
+pub(super) struct Scatter {
     var_m2: [f64; 2],
     fixes: [usize; 2],
 }
@@ -242,19 +242,19 @@ impl Scatter {
     }
 
     /// What the source's fixes have shown, once it has enough of them.
-    fn learned_m2(&self, source: u8) -> Option<f64> {
+    pub(super) fn learned_m2(&self, source: u8) -> Option<f64> {
         Self::slot(source).filter(|&s| self.fixes[s] >= SCATTER_MIN_FIXES).map(|s| self.var_m2[s])
     }
 
     /// The variance to use for a fix claiming `claimed_m2`: the claim, or what the
     /// source's earlier fixes showed if that is more.
-    fn variance(&self, source: u8, claimed_m2: f64) -> f64 {
+    pub(super) fn variance(&self, source: u8, claimed_m2: f64) -> f64 {
         self.learned_m2(source).map_or(claimed_m2, |v| claimed_m2.max(v))
     }
 
     /// Learn from a fix's innovation `y` whose predicted covariance (without the fix's
     /// noise) is `hph`.
-    fn learn(&mut self, source: u8, y: &Vector2<f64>, hph: &Matrix2<f64>, claimed_m2: f64) {
+    pub(super) fn learn(&mut self, source: u8, y: &Vector2<f64>, hph: &Matrix2<f64>, claimed_m2: f64) {
         let Some(s) = Self::slot(source) else { return };
         let excess = ((y.norm_squared() - hph.trace()) / 2.0).clamp(0.0, SCATTER_CAP_M2);
         self.var_m2[s] = if self.fixes[s] == 0 { excess.max(claimed_m2) } else { (1.0 - SCATTER_WEIGHT) * self.var_m2[s] + SCATTER_WEIGHT * excess };

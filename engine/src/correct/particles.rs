@@ -22,15 +22,21 @@
 //! A Kalman filter cannot do this: walls make the position's distribution many-peaked (this
 //! corridor or the next), which is what a particle set represents and a Gaussian does not.
 //!
-//! GNSS fixes follow the EKF's receiver-jump rule ([`super::receiver_jump`]): fixes that jump
-//! from the cloud are refused while the jump lasts, and once it has held, the jump is the
-//! receiver's and is taken off its later fixes (fading over `gnss_jump_tau_s`), so a receiver
-//! that jumps along a corridor does not drag the cloud after it.
+//! GNSS fixes are taken as the EKF takes them: the receiver has a bias, at least as uncertain
+//! as the newest fix's claim and correlated over `gnss_bias_tau_s`, so a minute of biased
+//! fixes weighs about as one, not as sixty independent ones. Each particle carries the bias's
+//! mean as its own path explains it (a Kalman filter per particle, Rao-Blackwellised: the
+//! bias is linear and Gaussian given the path, and its variance is the same for every
+//! particle, so it is kept once). Fixes that scatter more than they claim weigh less (the
+//! EKF's learned scatter, per source). And the receiver-jump rule ([`super::receiver_jump`]):
+//! fixes that jump from the cloud are refused while the jump lasts, and once it has held, the
+//! bias may be as far off as the jump (correlated over `gnss_jump_tau_s` from then on), so a
+//! receiver that jumps along a corridor does not drag the cloud after it.
 
-use super::ekf::{Estimate, Fusion, Gate, GateState, Measurement, Smoothing};
+use super::ekf::{Estimate, Fusion, Gate, GateState, Measurement, Scatter, Smoothing};
 use super::floor_plan::Walls;
 use super::receiver_jump::{JumpWatch, Look};
-use nalgebra::Vector2;
+use nalgebra::{Matrix2, Vector2};
 use crate::track::TrackPoint;
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
@@ -70,10 +76,15 @@ pub struct ParticleParams {
     /// above `trust_none_above` falls back to the track without the plan, linear between.
     pub trust_full_below: f64,
     pub trust_none_above: f64,
-    /// Once the GNSS receiver has jumped to a new offset and held it ([`super::receiver_jump`]),
-    /// the jump is taken off its later fixes, fading with this correlation time, seconds
-    /// (as the EKF's `gnss_bias_tau_after_jump_s`).
+    /// The GNSS bias's correlation time once the receiver has jumped to a new offset and
+    /// held it ([`super::receiver_jump`]), seconds (as the EKF's `gnss_bias_tau_after_jump_s`).
     pub gnss_jump_tau_s: f64,
+    /// The GNSS receiver's bias, as the EKF models it ([`super::ekf::EkfParams`]): standard
+    /// deviation per axis (m), correlation time (s), and its variance's floor as a multiple
+    /// of the newest fix's claimed variance.
+    pub gnss_bias_sd_m: f64,
+    pub gnss_bias_tau_s: f64,
+    pub gnss_bias_from_claim: f64,
     /// Seed of the random numbers: the same inputs give the same track.
     pub seed: u64,
 }
@@ -94,6 +105,9 @@ impl Default for ParticleParams {
             trust_full_below: 0.25,
             trust_none_above: 0.35,
             gnss_jump_tau_s: 300.0,
+            gnss_bias_sd_m: 3.0,
+            gnss_bias_tau_s: 60.0,
+            gnss_bias_from_claim: 1.0,
             seed: 1,
         }
     }
@@ -144,6 +158,10 @@ struct Particle {
     bias: f64,
     /// Step-length factor on the walker's scale.
     f: f64,
+    /// The GNSS receiver's bias as this particle's history explains it, east and north
+    /// (the mean of its Kalman filter; the variance is the same for every particle).
+    ge: f64,
+    gn: f64,
 }
 
 /// Run the particle filter over `points` (the PDR track) inside `walls`, with `meas`;
@@ -179,6 +197,8 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
             n: first.north_m + g_pos0.sample(&mut rng),
             bias: g_bias0.sample(&mut rng),
             f: (1.0 + g_f.sample(&mut rng)).clamp(0.5, 1.5),
+            ge: 0.0,
+            gn: 0.0,
         })
         .collect();
     let mut w = vec![1.0 / np as f64; np];
@@ -186,15 +206,35 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
     let mut history: Vec<Vec<(f32, f32, u32)>> = Vec::with_capacity(if smooth { n_pts } else { 0 });
     let mut estimates = Vec::with_capacity(n_pts);
     let mut gates = GateState::default();
-    // The receiver's jump taken off its fixes (east, north) as of `jump_t`.
     let mut watch = JumpWatch::default();
-    let (mut jump, mut jump_t) = (Vector2::zeros(), 0.0);
+    // The GNSS bias's variance per axis, shared by the particles' bias filters, and the
+    // newest fix's claimed variance times `gnss_bias_from_claim` (its floor).
+    let gb2 = p.gnss_bias_sd_m.powi(2);
+    let (mut pb, mut claimed_bias_m2) = (gb2, 0.0f64);
+    let has_gnss = meas.iter().any(|m| m.source == 0);
+    // What each source's fixes have shown their noise to be (the EKF's learned scatter).
+    let mut scatter = Scatter::default();
     let mut jumps = vec![false; meas.len()];
     let mut moved = cloud.clone();
     let mut blocked = vec![false; np];
     for k in 0..n_pts {
         let mut parent: Vec<u32> = (0..np as u32).collect();
         if k > 0 {
+            // The GNSS bias decays towards zero with its correlation time (longer once the
+            // receiver has jumped to an offset and held it), as in the EKF.
+            let dt = (points[k].t - points[k - 1].t).max(0.0);
+            let tau = if watch.jumped() { p.gnss_jump_tau_s } else { p.gnss_bias_tau_s };
+            let phi = (-dt / tau.max(1e-3)).exp();
+            // A source that scatters more than its prior bias allows may be that far off for
+            // a while too.
+            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0)).max(claimed_bias_m2);
+            pb = phi * phi * pb + (1.0 - phi * phi) * gb2k;
+            if phi < 1.0 && has_gnss {
+                for q in cloud.iter_mut() {
+                    q.ge *= phi;
+                    q.gn *= phi;
+                }
+            }
             let (a, b) = (&points[k - 1], &points[k]);
             stats.walked_before_m += (b.east_m - a.east_m).hypot(b.north_m - a.north_m);
             let (de, dn) = (b.east_m - a.east_m, b.north_m - a.north_m);
@@ -206,7 +246,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
                         let bias = q.bias + g_bias.sample(rng);
                         let len = l * q.f * (1.0 + g_len.sample(rng)).max(0.0);
                         let (s, c) = (h + bias).sin_cos();
-                        let to = Particle { e: q.e + len * s + g_step.sample(rng), n: q.n + len * c + g_step.sample(rng), bias, f: q.f };
+                        let to = Particle { e: q.e + len * s + g_step.sample(rng), n: q.n + len * c + g_step.sample(rng), bias, ..*q };
                         blocked[i] = on_plan && walls.crosses((q.e, q.n), (to.e, to.n));
                         moved[i] = to;
                     }
@@ -248,45 +288,70 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
                 std::mem::swap(&mut cloud, &mut moved);
             }
         }
+        // GNSS fixes here may be off by as much as they claim, and may stay so (the EKF's
+        // `gnss_bias_from_claim`): a minute of biased fixes then weighs about as one, not
+        // as sixty independent ones.
+        let claim = buckets[k].iter().filter(|&&m| meas[m].source == 0).map(|&m| meas[m].sd_m.max(0.05).powi(2)).reduce(f64::max);
+        if let Some(c) = claim.filter(|_| p.gnss_bias_from_claim > 0.0) {
+            claimed_bias_m2 = p.gnss_bias_from_claim * c;
+            pb = pb.max(claimed_bias_m2);
+        }
         for &m in &buckets[k] {
-            let mut z = meas[m];
-            let var = z.sd_m.max(0.05).powi(2);
+            let z = meas[m];
+            let gnss = z.source == 0;
+            let claimed = z.sd_m.max(0.05).powi(2);
+            let var = scatter.variance(z.source, claimed);
+            // What a particle predicts the fix to be: its position, plus its receiver bias
+            // for a GNSS fix, whose variance the fix's own adds to.
+            let pred = |q: &Particle| if gnss { (q.e + q.ge, q.n + q.gn) } else { (q.e, q.n) };
             normalize(&mut w);
-            let (me, mn, cov) = moments(&cloud, &w);
-            // Mahalanobis distance of a fix from the cloud (its spread plus the fix's).
-            let (sxx, syy, sxy) = (cov.0 + var, cov.1 + var, cov.2);
-            let det = sxx * syy - sxy * sxy;
-            let d2_of = |z: &Measurement| {
-                let (dx, dy) = (z.east_m - me, z.north_m - mn);
+            let (pe, pn, cov) = predicted_moments(&cloud, &w, pred);
+            // The cloud's own mean (the prediction's, less the mean bias for GNSS).
+            let (me, mn) = if gnss {
+                let (be, bn) = cloud.iter().zip(&w).fold((0.0, 0.0), |(e, n), (q, wi)| (e + wi * q.ge, n + wi * q.gn));
+                (pe - be, pn - bn)
+            } else {
+                (pe, pn)
+            };
+            let (dx, dy) = (z.east_m - pe, z.north_m - pn);
+            // Mahalanobis distance of the fix from the cloud's prediction: the cloud's spread
+            // plus the fix's variance `s_var`.
+            let d2_of = |s_var: f64| {
+                let (sxx, syy, sxy) = (cov.0 + s_var, cov.1 + s_var, cov.2);
+                let det = sxx * syy - sxy * sxy;
                 if det > 0.0 { (syy * dx * dx - 2.0 * sxy * dx * dy + sxx * dy * dy) / det } else { f64::INFINITY }
             };
+            let s_of = |pb: f64| if gnss { pb + var } else { var };
             let mut look = Look::Gate;
-            if z.source == 0 {
-                // A receiver that jumped to a new offset and held it: its fixes are taken
-                // with the jump off them (the walker did not move with it).
-                jump *= (-(z.t - jump_t).max(0.0) / p.gnss_jump_tau_s.max(1e-3)).exp();
-                jump_t = z.t;
-                z.east_m -= jump.x;
-                z.north_m -= jump.y;
-                look = watch.look(z.t, Vector2::new(z.east_m - me, z.north_m - mn));
-                if look == Look::Jumped && gates.would_admit(&gate, &z, d2_of(&z)) {
-                    let j = watch.taken();
-                    jump += j;
-                    z.east_m -= j.x;
-                    z.north_m -= j.y;
+            let offset = Vector2::new(z.east_m - me, z.north_m - mn);
+            if gnss {
+                // A receiver that jumped to a new offset and held it: once the filter takes
+                // such a fix in, the offset is the receiver's bias, not the walker's move, so
+                // the bias may be as far off as the fix lands from the cloud.
+                look = watch.look(z.t, offset);
+                if look == Look::Jumped && gates.would_admit(&gate, &z, d2_of(s_of(pb))) {
+                    pb += dx * dx + dy * dy;
+                    watch.taken();
                     jumps[m] = true;
                 }
             }
-            let (dx, dy) = (z.east_m - me, z.north_m - mn);
+            let s_var = s_of(pb);
             // The gate's clock runs through a held jump too.
-            if !gates.admit(&gate, &z, d2_of(&z)) || look == Look::Hold {
+            if !gates.admit(&gate, &z, d2_of(s_var)) || look == Look::Hold {
                 gated[m] = true;
                 continue;
             }
-            if z.source == 0 {
-                watch.admitted(z.t, Vector2::new(dx, dy));
+            if gnss {
+                watch.admitted(z.t, offset);
             }
-            let lik = |q: &Particle| (-0.5 * ((q.e - z.east_m).powi(2) + (q.n - z.north_m).powi(2)) / var).exp();
+            // Only admitted fixes teach the scatter (a refused jump must not widen the gate
+            // that refused it).
+            let bias = if gnss { pb } else { 0.0 };
+            scatter.learn(z.source, &Vector2::new(dx, dy), &Matrix2::new(cov.0 + bias, cov.2, cov.2, cov.1 + bias), claimed);
+            let lik = |q: &Particle| {
+                let (e, n) = pred(q);
+                (-0.5 * ((e - z.east_m).powi(2) + (n - z.north_m).powi(2)) / s_var).exp()
+            };
             let explained: f64 = cloud.iter().zip(&w).map(|(q, wi)| wi * lik(q)).sum();
             if z.gate && explained < (-0.5 * COLLAPSE_SIGMAS * COLLAPSE_SIGMAS).exp() {
                 // A fix the gate let in (it had been refusing them for a while) that no
@@ -298,6 +363,16 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
             }
             for (q, wi) in cloud.iter().zip(w.iter_mut()) {
                 *wi *= (1.0 - p.outlier_share) * lik(q) + p.outlier_share;
+            }
+            if gnss {
+                // Each particle's bias filter takes the fix in (Rao-Blackwellised: the bias is
+                // linear and Gaussian given the particle's path).
+                let gain = pb / s_var;
+                for q in cloud.iter_mut() {
+                    q.ge += gain * (z.east_m - q.e - q.ge);
+                    q.gn += gain * (z.north_m - q.n - q.gn);
+                }
+                pb *= 1.0 - gain;
             }
             accepted[m] = true;
             effective_sd_m[m] = Some(var.sqrt());
@@ -415,16 +490,23 @@ fn respread(cloud: &mut Vec<Particle>, w: &[f64], parent: &mut [u32], pos_sd_m: 
 
 /// Weighted mean and covariance (xx, yy, xy) of the positions.
 fn moments(cloud: &[Particle], w: &[f64]) -> (f64, f64, (f64, f64, f64)) {
+    predicted_moments(cloud, w, |q| (q.e, q.n))
+}
+
+/// Weighted mean and covariance (xx, yy, xy) of what the particles predict (`pred`).
+fn predicted_moments(cloud: &[Particle], w: &[f64], pred: impl Fn(&Particle) -> (f64, f64)) -> (f64, f64, (f64, f64, f64)) {
     let (mut e, mut n) = (0.0, 0.0);
     for (q, wi) in cloud.iter().zip(w) {
-        e += wi * q.e;
-        n += wi * q.n;
+        let (qe, qn) = pred(q);
+        e += wi * qe;
+        n += wi * qn;
     }
     let (mut xx, mut yy, mut xy) = (0.0, 0.0, 0.0);
     for (q, wi) in cloud.iter().zip(w) {
-        xx += wi * (q.e - e).powi(2);
-        yy += wi * (q.n - n).powi(2);
-        xy += wi * (q.e - e) * (q.n - n);
+        let (qe, qn) = pred(q);
+        xx += wi * (qe - e).powi(2);
+        yy += wi * (qn - n).powi(2);
+        xy += wi * (qe - e) * (qn - n);
     }
     (e, n, (xx, yy, xy))
 }
@@ -547,30 +629,51 @@ mod tests {
 
     #[test]
     fn a_receiver_that_jumps_and_stays_does_not_take_the_walker_with_it() {
-        // Measured: max error 6.91 m, at the end (the jump taken off the fixes fades with its
-        // 300 s correlation time, handing the track 7 m of it by then); 3.3 m until 125 s.
-        // Without the receiver-jump rule the gate reopened after 30 s, the cloud was re-spread
-        // towards the fixes and the track was 24.9 m ahead.
+        // Measured: max error 1.80 m, 1.12 m until 125 s; the jump was taken at 91 s. With
+        // the jump taken off the later fixes instead of into the receiver's bias (before the
+        // map matcher had one): 6.91 m and 3.3 m. Without the receiver-jump rule the gate
+        // reopened after 30 s, the cloud was re-spread towards the fixes and the track was
+        // 24.9 m ahead.
         let (f, truth) = a_receiver_that_jumps_ahead(None);
         let err = max_err(&f.estimates, &truth);
         let jumps: Vec<usize> = (0..f.jumps.len()).filter(|&i| f.jumps[i]).collect();
         assert_eq!(jumps.len(), 1, "{jumps:?}");
         // The fixes of the jump before it was taken were refused.
         assert!((59..jumps[0]).all(|i| f.gated[i]), "jump taken at fix {}", jumps[0]);
-        assert!(err < 8.0, "max error {err:.2} m");
+        assert!(err < 3.0, "max error {err:.2} m");
         let early = max_err(&f.estimates[..250], &truth[..250]);
-        assert!(early < 4.0, "max error until 125 s {early:.2} m");
+        assert!(early < 2.0, "max error until 125 s {early:.2} m");
     }
 
     #[test]
     fn a_receiver_that_jumps_back_is_followed_back() {
-        // Measured: max error 4.88 m (25.2 m without the rule); the jumps were taken at 91 s
-        // and 181 s, when the gate reopened 30 s after each.
+        // Measured: max error 2.52 m (4.88 m with the jump taken off the later fixes, 25.2 m
+        // without the rule); the jumps were taken at 91 s and 181 s, when the gate reopened
+        // 30 s after each.
         let (f, truth) = a_receiver_that_jumps_ahead(Some(150));
         let err = max_err(&f.estimates, &truth);
         let jumps: Vec<usize> = (0..f.jumps.len()).filter(|&i| f.jumps[i]).collect();
         assert_eq!(jumps.len(), 2, "{jumps:?}");
-        assert!(err < 6.0, "max error {err:.2} m");
+        assert!(err < 4.0, "max error {err:.2} m");
+    }
+
+    /// The same corridor with a receiver 8 m ahead of the walker from the first fix on,
+    /// claiming 3 m: 200 fixes that agree with each other, and the walls cannot refute them.
+    /// They are one biased receiver, not 200 independent witnesses: the walker's start is
+    /// known (the first checkpoint), the receiver's bias is not, so the offset is the bias.
+    /// Measured: max error 0.55 m; 15.5 m when the map matcher took the fixes as
+    /// independent (before it had the GNSS bias).
+    #[test]
+    fn a_receiver_biased_from_the_start_weighs_as_one_witness_not_two_hundred() {
+        let walls = Walls::new([(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect());
+        let truth: Vec<(f64, f64)> = (0..=400).map(|i| (1.0 + 0.7 * i as f64, 1.0)).collect();
+        let pdr: Vec<_> = truth.iter().enumerate().map(|(i, &(e, n))| pt(i as f64 * 0.5, e, n)).collect();
+        let meas: Vec<Measurement> = (1..200).map(|s| Measurement { t: s as f64, east_m: truth[2 * s].0 + 8.0, north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }).collect();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let f = match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0;
+        let err = max_err(&f.estimates, &truth);
+        assert!(f.accepted.iter().filter(|a| **a).count() > 150, "the fixes are used");
+        assert!(err < 3.0, "max error {err:.2} m");
     }
 
     #[test]
