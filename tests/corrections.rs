@@ -807,7 +807,9 @@ mod simulated {
             let e_pdr = mean_err(&walk.pdr);
             const PARTICLE_SEEDS: u64 = 4;
             for ps in 1..=PARTICLE_SEEDS {
-                let fused = walk.recorrect(Strategy::Fused, ps);
+                // Particle seed 1 is the default, which `with_plan` has run already.
+                let other;
+                let fused = if ps == 1 { &walk.c } else { other = walk.recorrect(Strategy::Fused, ps); &other };
                 let n = PARTICLE_SEEDS as f64;
                 e_plan += mean_err(&walk.recorrect(Strategy::Plan, ps).track) / n;
                 e_fused += mean_err(&fused.track) / n;

@@ -252,6 +252,14 @@ impl Scatter {
         self.learned_m2(source).map_or(claimed_m2, |v| claimed_m2.max(v))
     }
 
+    /// The GNSS bias's variance per axis to decay towards: its prior `prior_m2`, or as far
+    /// as the receiver's fixes have scattered, or the newest fix's claim share
+    /// (`claimed_bias_m2`), whichever is most. A source that scatters more than its prior
+    /// bias allows may be that far off for a while too.
+    pub(super) fn gnss_bias_m2(&self, prior_m2: f64, claimed_bias_m2: f64) -> f64 {
+        prior_m2.max(self.learned_m2(0).unwrap_or(0.0)).max(claimed_bias_m2)
+    }
+
     /// Learn from a fix's innovation `y` whose predicted covariance (without the fix's
     /// noise) is `hph`.
     pub(super) fn learn(&mut self, source: u8, y: &Vector2<f64>, hph: &Matrix2<f64>, claimed_m2: f64) {
@@ -356,9 +364,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             let phi = (-dt / tau.max(1e-3)).exp();
             f[(4, 4)] = phi;
             f[(5, 5)] = phi;
-            // A source that scatters more than its prior bias allows may be that far off
-            // for a while too: its bias may wander as far as its fixes scatter.
-            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0)).max(claimed_bias_m2);
+            let gb2k = scatter.gnss_bias_m2(gb2, claimed_bias_m2);
             qk[(4, 4)] = (1.0 - phi * phi) * gb2k;
             qk[(5, 5)] = (1.0 - phi * phi) * gb2k;
             x[4] *= phi;
@@ -375,7 +381,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
         // GNSS fixes at this point may be off by as much as they claim, and may stay so:
         // the bias is at least that uncertain before they are taken in (part of the
         // prediction, so the RTS pass sees it).
-        let claim = buckets[k].iter().filter(|&&m| meas[m].source == 0).map(|&m| claimed_m2(&meas[m])).reduce(f64::max);
+        let claim = gnss_claim_m2(&buckets[k], meas);
         if let Some(c) = claim.filter(|_| p.gnss_bias_from_claim > 0.0) {
             claimed_bias_m2 = p.gnss_bias_from_claim * c;
             for i in [4, 5] {
@@ -496,8 +502,13 @@ fn innovation(z: &Measurement, h: &Mat2x6, x: &Vec6, pm: &Mat6, r: &Matrix2<f64>
     Innovation { y, hph, s, si, d2 }
 }
 
+/// The largest claimed variance of the GNSS fixes among `bucket` (indices into `meas`).
+pub(super) fn gnss_claim_m2(bucket: &[usize], meas: &[Measurement]) -> Option<f64> {
+    bucket.iter().filter(|&&m| meas[m].source == 0).map(|&m| claimed_m2(&meas[m])).reduce(f64::max)
+}
+
 /// A measurement's claimed variance per axis, m².
-fn claimed_m2(z: &Measurement) -> f64 {
+pub(super) fn claimed_m2(z: &Measurement) -> f64 {
     z.sd_m.max(0.05).powi(2)
 }
 

@@ -33,7 +33,7 @@
 //! bias may be as far off as the jump (correlated over `gnss_jump_tau_s` from then on), so a
 //! receiver that jumps along a corridor does not drag the cloud after it.
 
-use super::ekf::{Estimate, Fusion, Gate, GateState, Measurement, Scatter, Smoothing};
+use super::ekf::{EkfParams, Estimate, Fusion, Gate, GateState, Measurement, Scatter, Smoothing, claimed_m2, gnss_claim_m2};
 use super::floor_plan::Walls;
 use super::receiver_jump::{JumpWatch, Look};
 use nalgebra::{Matrix2, Vector2};
@@ -91,6 +91,8 @@ pub struct ParticleParams {
 
 impl Default for ParticleParams {
     fn default() -> Self {
+        // The GNSS receiver's model is the EKF's.
+        let ekf = EkfParams::default();
         ParticleParams {
             count: 1000,
             init_pos_sd_m: 0.2,
@@ -104,10 +106,10 @@ impl Default for ParticleParams {
             respread_heading_sd_deg: 10.0,
             trust_full_below: 0.25,
             trust_none_above: 0.35,
-            gnss_jump_tau_s: 300.0,
-            gnss_bias_sd_m: 3.0,
-            gnss_bias_tau_s: 60.0,
-            gnss_bias_from_claim: 1.0,
+            gnss_jump_tau_s: ekf.gnss_bias_tau_after_jump_s,
+            gnss_bias_sd_m: ekf.gnss_bias_sd_m,
+            gnss_bias_tau_s: ekf.gnss_bias_tau_s,
+            gnss_bias_from_claim: ekf.gnss_bias_from_claim,
             seed: 1,
         }
     }
@@ -225,10 +227,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
             let dt = (points[k].t - points[k - 1].t).max(0.0);
             let tau = if watch.jumped() { p.gnss_jump_tau_s } else { p.gnss_bias_tau_s };
             let phi = (-dt / tau.max(1e-3)).exp();
-            // A source that scatters more than its prior bias allows may be that far off for
-            // a while too.
-            let gb2k = gb2.max(scatter.learned_m2(0).unwrap_or(0.0)).max(claimed_bias_m2);
-            pb = phi * phi * pb + (1.0 - phi * phi) * gb2k;
+            pb = phi * phi * pb + (1.0 - phi * phi) * scatter.gnss_bias_m2(gb2, claimed_bias_m2);
             if phi < 1.0 && has_gnss {
                 for q in cloud.iter_mut() {
                     q.ge *= phi;
@@ -291,7 +290,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
         // GNSS fixes here may be off by as much as they claim, and may stay so (the EKF's
         // `gnss_bias_from_claim`): a minute of biased fixes then weighs about as one, not
         // as sixty independent ones.
-        let claim = buckets[k].iter().filter(|&&m| meas[m].source == 0).map(|&m| meas[m].sd_m.max(0.05).powi(2)).reduce(f64::max);
+        let claim = gnss_claim_m2(&buckets[k], meas);
         if let Some(c) = claim.filter(|_| p.gnss_bias_from_claim > 0.0) {
             claimed_bias_m2 = p.gnss_bias_from_claim * c;
             pb = pb.max(claimed_bias_m2);
@@ -299,7 +298,7 @@ pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], wa
         for &m in &buckets[k] {
             let z = meas[m];
             let gnss = z.source == 0;
-            let claimed = z.sd_m.max(0.05).powi(2);
+            let claimed = claimed_m2(&z);
             let var = scatter.variance(z.source, claimed);
             // What a particle predicts the fix to be: its position, plus its receiver bias
             // for a GNSS fix, whose variance the fix's own adds to.
@@ -611,20 +610,21 @@ mod tests {
     }
 
     /// A corridor 300 m long, 2 m wide, walked due east at 1.4 m/s for 200 s (the PDR is
-    /// right); GNSS at 1 Hz on the truth, until at 60 s the receiver jumps 25 m ahead along
-    /// the corridor (where the walls cannot refute it) and stays there, claiming 3 m.
-    fn a_receiver_that_jumps_ahead(back_at: Option<usize>) -> (Fusion, Vec<(f64, f64)>) {
+    /// right); GNSS at 1 Hz claiming 3 m, each fix `ahead(s)` metres ahead of the truth along
+    /// the corridor (where the walls cannot refute it) at second `s`.
+    fn a_long_corridor_with_gnss(ahead: impl Fn(usize) -> f64) -> (Fusion, Vec<(f64, f64)>) {
         let walls = Walls::new([(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect());
         let truth: Vec<(f64, f64)> = (0..=400).map(|i| (1.0 + 0.7 * i as f64, 1.0)).collect();
         let pdr: Vec<_> = truth.iter().enumerate().map(|(i, &(e, n))| pt(i as f64 * 0.5, e, n)).collect();
-        let meas: Vec<Measurement> = (1..200)
-            .map(|s| {
-                let off = if s >= 60 && back_at.is_none_or(|b| s < b) { 25.0 } else { 0.0 };
-                Measurement { t: s as f64, east_m: truth[2 * s].0 + off, north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }
-            })
-            .collect();
+        let meas: Vec<Measurement> = (1..200).map(|s| Measurement { t: s as f64, east_m: truth[2 * s].0 + ahead(s), north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         (match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, truth)
+    }
+
+    /// The long corridor with fixes on the truth, until at 60 s the receiver jumps 25 m ahead
+    /// and stays there (until `back_at` seconds, if given).
+    fn a_receiver_that_jumps_ahead(back_at: Option<usize>) -> (Fusion, Vec<(f64, f64)>) {
+        a_long_corridor_with_gnss(|s| if s >= 60 && back_at.is_none_or(|b| s < b) { 25.0 } else { 0.0 })
     }
 
     #[test]
@@ -657,7 +657,7 @@ mod tests {
         assert!(err < 4.0, "max error {err:.2} m");
     }
 
-    /// The same corridor with a receiver 8 m ahead of the walker from the first fix on,
+    /// The long corridor with a receiver 8 m ahead of the walker from the first fix on,
     /// claiming 3 m: 200 fixes that agree with each other, and the walls cannot refute them.
     /// They are one biased receiver, not 200 independent witnesses: the walker's start is
     /// known (the first checkpoint), the receiver's bias is not, so the offset is the bias.
@@ -665,12 +665,7 @@ mod tests {
     /// independent (before it had the GNSS bias).
     #[test]
     fn a_receiver_biased_from_the_start_weighs_as_one_witness_not_two_hundred() {
-        let walls = Walls::new([(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect());
-        let truth: Vec<(f64, f64)> = (0..=400).map(|i| (1.0 + 0.7 * i as f64, 1.0)).collect();
-        let pdr: Vec<_> = truth.iter().enumerate().map(|(i, &(e, n))| pt(i as f64 * 0.5, e, n)).collect();
-        let meas: Vec<Measurement> = (1..200).map(|s| Measurement { t: s as f64, east_m: truth[2 * s].0 + 8.0, north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }).collect();
-        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
-        let f = match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0;
+        let (f, truth) = a_long_corridor_with_gnss(|_| 8.0);
         let err = max_err(&f.estimates, &truth);
         assert!(f.accepted.iter().filter(|a| **a).count() > 150, "the fixes are used");
         assert!(err < 3.0, "max error {err:.2} m");
