@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The leave-one-group-out accuracy tables of the README, PDR alone, Systems A and B:
 #   IPIN 2023 (37 walks: logs/ + more/)  leave one trial out
-#   MSFT (27 paths, 3 floors)            leave one floor out
+#   MSFT (27 paths, 3 floors)            leave one floor out (declination at the plan's site)
 #   HuMoLiRe (3 hand-held walks)         leave one walker out
 #   Oxford (36 step recordings)          leave one walker out (steps only)
 # Each `krok evaluate --folds` fits the step-length model on the other groups and scores
@@ -25,13 +25,15 @@ IPIN="$OUT/ipin-logs"
 rm -rf "$IPIN" && mkdir -p "$IPIN"
 for f in "$DATA"/ipin2023/logs/*.txt "$DATA"/ipin2023/more/*.txt.gz; do ln -s "$(cd "$(dirname "$f")" && pwd)/$(basename "$f")" "$IPIN/"; done
 
-run() {  # name, folds, path
+run() {  # name, folds, path, extra options
     # shellcheck disable=SC2086
-    "$KROK" evaluate "$3" --folds "$2" --systems a,b ${KROK_EVAL_ARGS:-} --out "$OUT/$1" >/dev/null
+    "$KROK" evaluate "$3" --folds "$2" --systems a,b ${4:-} ${KROK_EVAL_ARGS:-} --out "$OUT/$1" >/dev/null
     printf '\n# %s (leave one %s out)\n\n' "$1" "$2"
     sed -n '/^### /,/^## Whole run/p' "$OUT/$1/report.md" | grep -v '^## Whole run'
 }
 run ipin trial "$IPIN"
-run msft floor "$DATA/msft-indoor"
+# MSFT paths are in their floor plan's local metres: the plan beside them says where on
+# Earth the site is, for the declination (PDR alone; the walls are not used).
+run msft floor "$DATA/msft-indoor" --plans-beside-logs
 run humolire walker "$DATA/humolire/data"
 run oxford walker "$DATA/Oxford-step-counter-DataSet"

@@ -23,7 +23,9 @@ fn logs(data: &Path, sub: &str) -> Vec<Log> {
         .into_iter()
         .map(|p| {
             let session = load(&p).session;
-            let pdr = track(&session, &TrackOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", p.display())).track;
+            // An MSFT path heads by the declination at its plan's site, as `krok` does.
+            let plan = sub.starts_with("msft").then(|| msft_plan(data, &msft_site(&p)));
+            let pdr = track(&session, &TrackOptions::default().sited_by(plan.as_ref())).unwrap_or_else(|e| panic!("{}: {e}", p.display())).track;
             let name = stem(&p);
             Log { name: format!("{}{}", if sub.starts_with("msft") { format!("{} ", msft_site(&p)) } else { String::new() }, name), session, pdr }
         })
@@ -328,16 +330,17 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 }
 
 /// MSFT mean error at the waypoints per floor, leave-one-out radio maps (no GNSS indoors,
-/// so fused = wifi). Measured (m): pdr 3.06 / 4.11 / 4.21, wifi and fused 2.94 / 4.15 /
-/// 4.04 for site1/F1, site2/F4, site2/F8 (2.96 / 4.14 / 4.06 with the fixes' σ from the
-/// map's error model) (with the thesis's step detector, the default until
+/// so fused = wifi). Measured (m): pdr 3.03 / 3.73 / 4.49, wifi and fused 2.96 / 3.78 /
+/// 4.39 for site1/F1, site2/F4, site2/F8 (headings turned by the declination at the plan's
+/// site, −5.7°, since 2026-12-24; before: pdr 3.06 / 4.11 / 4.21, wifi 2.96 / 4.14 / 4.06)
+/// (with the thesis's step detector, the default until
 /// 2026-12-22: pdr 3.34 / 4.27 / 4.17, wifi 3.19 / 4.30 / 4.04). Issue target ≤ 3 m: MISSED, and out of reach of
 /// any fingerprinting on these maps: the other paths of a floor pass within 3 m of only a
 /// few paths, and even a perfect fix at every scan taken within 3 m of a fingerprint gives
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
 /// refuses the fixes it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.06, 2.94), ("site2/F4", 4.11, 4.15), ("site2/F8", 4.21, 4.04)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.03, 2.96), ("site2/F4", 3.73, 3.78), ("site2/F8", 4.49, 4.39)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -429,17 +432,19 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map), leave-one-path-out maps; the particle filter's
 /// defaults were chosen on these same paths (label: fitted). Measured (m), site1/F1,
-/// site2/F4, site2/F8, seed 1: plan 2.22 / 2.99 / 2.00, fused 2.16 / 3.01 / 1.99 (pdr 3.06 /
-/// 4.11 / 4.21; 2.15 / 3.00 / 1.94 with the WiFi fixes' σ from the map's error model).
-/// Over seeds 1–4 fused is 2.08–2.19 / 3.01–3.90 / 1.86–1.99
-/// (`KROK_PARTICLE_SEEDS=1,2,3,4` runs them). Before the walker's scale was shared (a free
+/// site2/F4, site2/F8, seed 1: plan 2.76 / 2.84 / 1.93, fused 2.25 / 2.87 / 1.85 (pdr 3.03 /
+/// 3.73 / 4.49). Over seeds 1–4 plan is 2.20–2.76 / 2.81–3.40 / 1.88–2.29, fused 2.00–2.25 /
+/// 2.84–3.43 / 1.85–2.01 (`KROK_PARTICLE_SEEDS=1,2,3,4` runs them). Before the headings
+/// took the declination at the plan's site (−5.7°, 2026-12-24): seed 1 plan 2.22 / 2.99 /
+/// 2.00, fused 2.16 / 3.01 / 1.99; seeds 1–4 fused 2.08–2.19 / 3.01–3.90 / 1.86–1.99.
+/// Before the walker's scale was shared (a free
 /// scale per particle, no re-spread): plan 2.76 / 3.24 / 1.92, fused 2.38 / 3.26 / 1.95, and
 /// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now 0 …
 /// −3.3 % (plan, per floor, seeds 1–4), asserted within 5 %. The ≤ 2.5 m per-floor target
 /// of issue #11 is met on F1 and F8 on every seed and MISSED on F4 (two short paths start
 /// 40° and 63° off in heading, beyond what the walls undo; a wider heading prior made other
 /// paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.22, 2.16), ("site2/F4", 2.99, 3.01), ("site2/F8", 2.00, 1.99)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.25), ("site2/F4", 2.84, 2.87), ("site2/F8", 1.93, 1.85)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

@@ -60,9 +60,9 @@ struct Report {
 }
 
 pub fn run(a: &EvalArgs) -> Result<()> {
-    let opts = a.engine.track_options()?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
+    let opts = a.engine.track_options()?.sited_by(plan.as_ref());
     let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
     let mut logs = Vec::new();
     for path in &a.logs {

@@ -263,7 +263,7 @@ fn runs_of(log: &Path, opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync), a:
         return Ok(rs);
     }
     for &system in &a.systems {
-        let out = pipeline::track(ses, &opts(log, system))?;
+        let out = pipeline::track(ses, &opts(log, system).sited_by(aids.floor_plan))?;
         let step_count = eval::step_count(&out.diagnostics.step_times, &ses.true_steps);
         for strategy in &a.strategies {
             let st: Strategy = strategy.parse().map_err(anyhow::Error::msg)?;

@@ -6,7 +6,7 @@ use krok_engine::ingest::{self, IngestOptions, Ingested, LogFile, LogInput};
 use krok_engine::attitude::AttitudeMode;
 use krok_engine::correct::Strategy;
 use krok_engine::output::OutputError;
-use krok_engine::pipeline::{self, PipelineError, Start, TrackOptions, TrackOutput};
+use krok_engine::pipeline::{self, Declination, PipelineError, Start, TrackOptions, TrackOutput};
 use krok_engine::Session;
 use krok_engine::step_length::StepLengthModel;
 use krok_engine::steps::StepDetector;
@@ -42,6 +42,10 @@ pub struct EngineArgs {
     /// The walker's height in metres: step lengths scale with it (the model is for 1.75 m).
     #[arg(long, value_name = "METRES")]
     pub walker_height: Option<f64>,
+    /// Magnetic declination: auto (the World Magnetic Model at the log's position, else at
+    /// its floor plan's; magnetic headings when neither is known), off, or degrees east.
+    #[arg(long, default_value = "auto", allow_hyphen_values = true)]
+    pub declination: Declination,
     /// Attitude filter for System B: auto (default: chosen per log, the gyro debiased at rest), ahrs (raw gyro), ahrs-rest-bias (Fusion's rest estimator), madgwick (the thesis's) or lowpass.
     #[arg(long, default_value = "auto")]
     pub attitude: AttitudeMode,
@@ -106,6 +110,7 @@ impl EngineArgs {
             start: self.start,
             step_length,
             attitude: self.attitude,
+            declination: self.declination,
             step_detector: self.step_detector,
             walker_height_m: self.walker_height,
             start_alt_m: self.start_alt,

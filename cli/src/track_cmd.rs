@@ -66,9 +66,9 @@ fn out_name(log: &Path, format: OutputFormat) -> String {
 
 fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     let ing = load(log, &a.engine)?;
-    let out = make_track(&ing.session, &a.engine.track_options()?, log)?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
+    let out = make_track(&ing.session, &a.engine.track_options()?.sited_by(plan.as_ref()), log)?;
     let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
     for w in &out.diagnostics.warnings {
         eprintln!("krok: warning: {}: {w}", log.display());

@@ -343,7 +343,7 @@ impl LiveTrack {
         let heading = Headings { idx_at: &idx_at, mean: &mean, at: &get };
         let span = (self.t0, self.grid_t(n - 1));
         let org = pipeline::origin(&self.slim, &self.opts.start, span)?;
-        let decl = pipeline::declination(&self.opts.declination, org.anchor.as_ref(), &self.slim);
+        let decl = pipeline::declination(&self.opts.declination, org.anchor.as_ref(), self.opts.site_location.as_ref(), &self.slim);
         let steps = self.slim.step_events.clone();
         let walked = Walked {
             ranges: vec![f64::NAN; steps.len()],

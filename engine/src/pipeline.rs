@@ -56,6 +56,21 @@ pub enum Declination {
     Off,
 }
 
+impl std::str::FromStr for Declination {
+    type Err = String;
+    /// `auto`, `off`, or degrees east of true north (west negative).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "auto" => Ok(Declination::Auto),
+            "off" => Ok(Declination::Off),
+            d => match d.parse::<f64>() {
+                Ok(deg) if deg.is_finite() && (-180.0..=180.0).contains(&deg) => Ok(Declination::Fixed { deg }),
+                _ => Err(format!("bad declination `{s}`: expected auto, off, or degrees east (west negative), −180–180")),
+            },
+        }
+    }
+}
+
 /// Everything the pipeline can be told.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackOptions {
@@ -83,6 +98,20 @@ pub struct TrackOptions {
     /// change it gives the exports' absolute elevation. `None`: from GNSS altitudes if any.
     #[serde(default)]
     pub start_alt_m: Option<f64>,
+    /// Where on Earth the site is, roughly, for a log with no geodetic position of its own
+    /// (one in a floor plan's local metres, MSFT): the declination there turns the compass's
+    /// magnetic north into the plan's true north. Nothing else uses it. Set from the floor
+    /// plan by [`TrackOptions::sited_by`].
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub site_location: Option<Geodetic>,
+}
+
+impl TrackOptions {
+    /// These options with the site's location taken from its floor plan, unless given.
+    pub fn sited_by(mut self, plan: Option<&crate::correct::FloorPlan>) -> Self {
+        self.site_location = self.site_location.or_else(|| plan.and_then(crate::correct::FloorPlan::site));
+        self
+    }
 }
 
 impl Default for TrackOptions {
@@ -101,6 +130,7 @@ impl Default for TrackOptions {
             walker_height_m: None,
             rest: RestSettings::default(),
             start_alt_m: None,
+            site_location: None,
         }
     }
 }
@@ -244,13 +274,13 @@ pub(crate) fn mean_heading_by(len: usize, get: impl Fn(usize) -> f64, lo: usize,
     crate::orientation::quat::wrap_360(s.atan2(c).to_degrees())
 }
 
-/// Declination at the anchor, if asked for and possible.
-pub(crate) fn declination(opts: &Declination, anchor: Option<&Geodetic>, session: &Session) -> Option<f64> {
+/// Declination at the anchor (else at the site), if asked for and possible.
+pub(crate) fn declination(opts: &Declination, anchor: Option<&Geodetic>, site: Option<&Geodetic>, session: &Session) -> Option<f64> {
     match *opts {
         Declination::Off => None,
         Declination::Fixed { deg } => Some(deg),
         Declination::Auto => {
-            let a = anchor?;
+            let a = anchor.or(site)?;
             let year = session_year(session).unwrap_or(2025.0);
             crate::geodesy::declination_deg(a.lat_deg, a.lon_deg, a.height_m, crate::geodesy::wmm_date(year)).ok()
         }
@@ -291,7 +321,7 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     // frame, where magnetic declination has no meaning.
     let compassless = imu.mag.is_empty() && session.orientation.is_empty();
     let start_heading = session.meta.start_heading_deg.filter(|h| compassless && h.is_finite());
-    let decl = if start_heading.is_some() { None } else { declination(&opts.declination, org.anchor.as_ref(), session) };
+    let decl = if start_heading.is_some() { None } else { declination(&opts.declination, org.anchor.as_ref(), opts.site_location.as_ref(), session) };
     let mut warnings = Vec::new();
 
     let att = attitude::estimate_with(&imu, opts.attitude, &opts.rest).map_err(|e| PipelineError::Filter(e.to_string()))?;
@@ -576,4 +606,33 @@ fn typical_period(times: &[f64]) -> f64 {
     let m = d.len() / 2;
     d.select_nth_unstable_by(m, f64::total_cmp);
     d[m]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn declination_comes_from_the_anchor_else_the_site_else_none() {
+        let ses = Session::default();
+        let at = |lat_deg: f64, lon_deg: f64| Geodetic { lat_deg, lon_deg, height_m: 0.0 };
+        let (prague, hangzhou) = (at(50.08, 14.42), at(30.30, 120.13));
+        let auto = |anchor: Option<&Geodetic>, site: Option<&Geodetic>| declination(&Declination::Auto, anchor, site, &ses);
+        // Prague is east of magnetic north (+4…+5°), Hangzhou west (−5…−6°; WMM2025 here).
+        assert!(auto(Some(&prague), Some(&hangzhou)).is_some_and(|d| (3.0..7.0).contains(&d)), "the anchor wins");
+        assert!(auto(None, Some(&hangzhou)).is_some_and(|d| (-7.0..-4.0).contains(&d)), "{:?}", auto(None, Some(&hangzhou)));
+        assert_eq!(auto(None, None), None);
+        assert_eq!(declination(&Declination::Off, None, Some(&hangzhou), &ses), None);
+        assert_eq!(declination(&Declination::Fixed { deg: 2.5 }, None, None, &ses), Some(2.5));
+    }
+
+    #[test]
+    fn declination_parses_auto_off_and_degrees() {
+        assert_eq!("auto".parse::<Declination>(), Ok(Declination::Auto));
+        assert_eq!("OFF".parse::<Declination>(), Ok(Declination::Off));
+        assert_eq!("-5.7".parse::<Declination>(), Ok(Declination::Fixed { deg: -5.7 }));
+        for bad in ["east", "200", "NaN", ""] {
+            assert!(bad.parse::<Declination>().unwrap_err().contains("bad declination"), "{bad}");
+        }
+    }
 }

@@ -134,6 +134,8 @@ async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Re
         opts.start = Start::Geodetic { lat, lon };
     }
     opts.start_alt_m = rec.start_alt_m;
+    // A session in its plan's local metres heads by the declination at the plan's site.
+    opts = opts.sited_by(floor_plan(state, rec).await?.as_deref());
     if let Some(w) = &rec.walker_id {
         // A deleted walker leaves the default profile.
         if let Ok(w) = state.store.get_walker(&rec.tenant_id, w).await {

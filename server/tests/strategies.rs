@@ -71,17 +71,25 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     ok_json(r, 200).await;
     let p = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 422).await;
     assert_eq!(p["field"], "strategy");
+    let declination = |j: serde_json::Value| j["diagnostics"]["declination_deg"].as_f64();
+    // Local metres and no plan: nothing says where on Earth this is, so magnetic headings.
+    assert_eq!(declination(ok_json(srv.get(&format!("/v1/sessions/{sid}/track?format=json"), &key).await, 200).await), None);
     // floor_info.json: 236.71 × 219.75 m, so the plan is in the waypoints' frame.
     let url = "/v1/sites/site2/floors/F8/plan?width_m=236.71181213998395&height_m=219.74676479990106";
     let plan = common::real_text(&format!("{dir}/geojson_map.json"));
     let r = srv.req(Method::PUT, url, Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.unwrap();
     assert_eq!(r.status(), 204);
+    // The plan's coordinates place the site (Hangzhou): its declination, −5.7°, turns the headings.
+    let d = declination(ok_json(srv.get(&format!("/v1/sessions/{sid}/track?format=json"), &key).await, 200).await);
+    assert!(d.is_some_and(|d| (d + 5.7).abs() < 0.1), "declination {d:?}");
     let mean = |v: &serde_json::Value| v["evaluation"]["errors"]["mean"].as_f64().unwrap();
     let pdr = ok_json(srv.get(&format!("/v1/sessions/{sid}/report"), &key).await, 200).await;
     let plan = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 200).await;
     let fused = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=fused"), &key).await, 200).await;
     println!("mean error pdr {:.2} m, plan {:.2} m, fused {:.2} m", mean(&pdr), mean(&plan), mean(&fused));
-    // Measured: pdr 7.77 m, plan 1.56 m (no radio map: fused = plan).
+    // Measured: pdr 9.41 m, plan 1.66 m (no radio map: fused = plan); with the plan stored
+    // the headings take the declination at its site, −5.7° (before: pdr 7.77, plan 1.56 m:
+    // this floor's field is turned ~9° west, which the declination no longer offsets).
     assert!(mean(&plan) < 2.1 && mean(&pdr) > 7.0, "pdr {} plan {}", mean(&pdr), mean(&plan));
     assert_eq!(mean(&fused), mean(&plan));
     // The report says what the walls did; a strategy without a plan has no such field.

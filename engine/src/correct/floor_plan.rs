@@ -112,6 +112,15 @@ impl FloorPlan {
         self.bbox
     }
 
+    /// Where on Earth the plan is (its bounding box's centre), for the magnetic model. A
+    /// local plan's coordinates are WGS84 too (module docs), but one drawn in anything else
+    /// shows itself by a box no building has (wider than 0.1°) or off the globe: `None`.
+    pub fn site(&self) -> Option<crate::geodesy::Geodetic> {
+        let [w, s, e, n] = self.bbox;
+        let on_earth = (-180.0..=180.0).contains(&w) && (-180.0..=180.0).contains(&e) && (-90.0..=90.0).contains(&s) && (-90.0..=90.0).contains(&n);
+        (on_earth && e - w <= 0.1 && n - s <= 0.1).then_some(crate::geodesy::Geodetic { lat_deg: 0.5 * (s + n), lon_deg: 0.5 * (w + e), height_m: 0.0 })
+    }
+
     /// The walls in a track's frame; `None` when the frames do not meet (a local plan on a
     /// geodetic track or the reverse). Indexed once per frame and shared after.
     pub fn place(&self, frame: &TrackFrame) -> Option<Arc<Walls>> {
@@ -279,6 +288,14 @@ mod tests {
     }
 
     #[test]
+    fn a_plan_in_degrees_says_where_its_site_is() {
+        // MSFT's site2 outline: its box's centre, as latitude/longitude.
+        let gj = r#"{"type":"LineString","coordinates":[[120.1301,30.3011],[120.1326,30.3011],[120.1326,30.3031]]}"#;
+        let site = FloorPlan::from_geojson(gj, Some((236.7, 219.7))).unwrap().site().expect("a building-sized box");
+        assert!((site.lat_deg - 30.3021).abs() < 1e-9 && (site.lon_deg - 120.13135).abs() < 1e-9, "{site:?}");
+    }
+
+    #[test]
     fn walls_from_a_local_plan_block_crossings_only() {
         // A 100 × 50 "degree" box placed as 200 × 100 m; a shop from (20,10) to (40,30) degrees.
         let gj = r#"{"type":"FeatureCollection","features":[
@@ -287,6 +304,7 @@ mod tests {
           {"type":"Feature","properties":{},"geometry":{"type":"Point","coordinates":[5,5]}}]}"#;
         let plan = FloorPlan::from_geojson(gj, Some((200.0, 100.0))).unwrap();
         assert_eq!(plan.bbox(), [0.0, 0.0, 100.0, 50.0]);
+        assert_eq!(plan.site(), None, "a 100° box is no building: no place for the magnetic model");
         // A point outside the walls widens the extent (the frame), not the walls.
         let wider = gj.replace("[5,5]", "[-100,5]");
         assert_eq!(FloorPlan::from_geojson(&wider, Some((200.0, 100.0))).unwrap().bbox(), [-100.0, 0.0, 100.0, 50.0]);
