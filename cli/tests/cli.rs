@@ -274,6 +274,40 @@ fn evaluate_leave_one_trial_out_fits_on_the_other_trials() {
     assert!(err.contains("walker"), "{err}");
 }
 
+/// MSFT's waypoints are metres in the frame of a WGS84 plan (true north); with the plans
+/// beside the logs the headings take the declination at the plan's site (−5.7°). Leave one
+/// floor out, System B, pooled median at the waypoints F4 / F8 / F1, measured 2026-12-24:
+/// 1.99 / 3.07 / 2.63 m with it, 2.67 / 3.02 / 2.79 m with magnetic headings (`--declination
+/// off`, the same as without the plans). Issue #10's ≤ 3 m per floor: missed on F8, whose
+/// field is turned ~9° west over the floor (docs/corrections.md). Bars: measured + ~10 %.
+#[test]
+fn evaluate_msft_leave_one_floor_out_heads_by_the_plans_declination() {
+    let d = krok_testdata::data_or_skip!();
+    let msft = d.join("msft-indoor");
+    let run = |name: &str, extra: &[&str]| {
+        let out = tmp(name);
+        let mut args = vec!["evaluate", msft.to_str().unwrap(), "--folds", "floor", "--systems", "b", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let md = stdout(&krok(&args));
+        // Rows `| site/F4 | logs | model | fit | steps | step error | distance error | median / P75 | score |`.
+        let median = |floor: &str| -> f64 {
+            let row = md.lines().find(|l| l.split('|').nth(1).is_some_and(|c| c.trim().ends_with(floor))).unwrap_or_else(|| panic!("{floor} missing:\n{md}"));
+            row.split('|').nth(8).and_then(|c| c.split('/').next()).and_then(|v| v.trim().parse().ok()).unwrap_or_else(|| panic!("{row}"))
+        };
+        (["/F4", "/F8", "/F1"].map(median), std::fs::read_to_string(out.join("runs.csv")).unwrap())
+    };
+    let (sited, sited_runs) = run("msft-sited", &["--plans-beside-logs"]);
+    let (magnetic, magnetic_runs) = run("msft-magnetic", &["--plans-beside-logs", "--declination", "off"]);
+    let (_, plain_runs) = run("msft-plain", &[]);
+    println!("F4 / F8 / F1 median: declination at the plan's site {sited:.2?}, magnetic {magnetic:.2?}");
+    assert_eq!(magnetic_runs, plain_runs, "without the declination the plans change nothing (PDR alone)");
+    assert_ne!(sited_runs, plain_runs);
+    for (floor, m, bar) in [("F4", sited[0], 2.2), ("F8", sited[1], 3.4), ("F1", sited[2], 2.9)] {
+        assert!(m <= bar, "{floor}: median {m:.2} m, bar {bar} m");
+    }
+    assert!(sited[0] < magnetic[0] && sited[2] < magnetic[2], "F4 and F1 gain: {sited:?} vs {magnetic:?}");
+}
+
 #[test]
 fn simulate_a_poor_gyro_and_eval_says_how_the_heading_was_made() {
     let sim = tmp("poor-gyro");
