@@ -70,9 +70,7 @@ fn one(a: &TrackArgs, log: &Path, out_path: Option<&Path>) -> Result<()> {
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
     let out = make_track(&ing.session, &a.engine.track_options()?.sited_by(plan.as_ref()), log)?;
     let aids = krok_engine::correct::Aids { radio_map: map.as_ref(), floor_plan: plan.as_ref() };
-    for w in &out.diagnostics.warnings {
-        eprintln!("krok: warning: {}: {w}", log.display());
-    }
+    // make_track has logged the track's warnings (once: they were printed twice here).
     let mut out = out;
     out.track = crate::radiomap_cmd::apply(&a.engine, aids, &ing.session, out.track).with_context(|| log.display().to_string())?;
     tracing::info!(log = %log.display(), steps = out.track.steps(), distance_m = out.track.distance_m(), "track made");

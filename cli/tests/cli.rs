@@ -306,6 +306,19 @@ fn evaluate_msft_leave_one_floor_out_heads_by_the_plans_declination() {
         assert!(m <= bar, "{floor}: median {m:.2} m, bar {bar} m");
     }
     assert!(sited[0] < magnetic[0] && sited[2] < magnetic[2], "F4 and F1 gain: {sited:?} vs {magnetic:?}");
+    // Without a plan the track says its headings are magnetic; with one, it does not.
+    let floor = msft.join("site2/F8");
+    let log = data(&d, "msft-indoor/site2/F8/path_data_files/5dd5f976d48f840006f14b95.txt");
+    let plan = floor.join("geojson_map.json");
+    let warned = |extra: &[&str]| {
+        let mut args = vec!["eval", log.as_str(), "--json"];
+        args.extend_from_slice(extra);
+        let v: serde_json::Value = serde_json::from_str(&stdout(&krok(&args))).unwrap();
+        v["logs"][0]["warnings"].as_array().expect("warnings").iter().any(|w| w.as_str().is_some_and(|w| w.starts_with("headings are magnetic")))
+    };
+    assert!(warned(&[]), "no plan: magnetic headings are said");
+    assert!(!warned(&["--floor-plan", plan.to_str().unwrap()]), "the plan's site gives the declination");
+    assert!(!warned(&["--declination", "off"]), "asked for magnetic headings: nothing to warn of");
 }
 
 #[test]

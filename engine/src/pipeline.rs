@@ -323,6 +323,10 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let start_heading = session.meta.start_heading_deg.filter(|h| compassless && h.is_finite());
     let decl = if start_heading.is_some() { None } else { declination(&opts.declination, org.anchor.as_ref(), opts.site_location.as_ref(), session) };
     let mut warnings = Vec::new();
+    if decl.is_none() && opts.declination == Declination::Auto && start_heading.is_none() && !compassless {
+        // A local frame (MSFT) is usually true-north up; magnetic north may be degrees off it.
+        warnings.push("headings are magnetic: nothing says where on Earth the log is, so no declination was applied (a floor plan in WGS84, a start LAT,LON or --declination DEG gives it)".to_string());
+    }
 
     let att = attitude::estimate_with(&imu, opts.attitude, &opts.rest).map_err(|e| PipelineError::Filter(e.to_string()))?;
 
