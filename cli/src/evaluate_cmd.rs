@@ -63,15 +63,16 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
     if logs.is_empty() {
         bail!("no logs found under the given paths");
     }
-    let loo = if a.leave_one_out_maps { leave_one_out_maps(&logs, &a.engine) } else { Vec::new() };
     let plans = if a.plans_beside_logs { plans_beside(&logs)? } else { Vec::new() };
+    // Each log's plan (beside it, else the one given) places its walk on Earth (declination).
+    let plan_of_log = |i: usize| if a.plans_beside_logs { plans.get(i).and_then(Option::as_ref) } else { plan.as_ref() };
+    let loo = if a.leave_one_out_maps { leave_one_out_maps(&logs, &a.engine, &plan_of_log) } else { Vec::new() };
     let bar = ProgressBar::new((logs.len() * a.systems.len() * a.strategies.len()) as u64);
     bar.set_style(ProgressStyle::with_template("{bar:40} {pos}/{len} runs {elapsed} {msg}").unwrap_or_else(|_| ProgressStyle::default_bar()));
     let base = a.engine.track_options()?;
     let aids_of = |i: usize| {
         let map = if a.leave_one_out_maps { loo.get(i).and_then(Option::as_ref) } else { map.as_ref() };
-        let own_plan = if a.plans_beside_logs { plans.get(i).and_then(Option::as_ref) } else { plan.as_ref() };
-        krok_engine::correct::Aids { radio_map: map, floor_plan: own_plan }
+        krok_engine::correct::Aids { radio_map: map, floor_plan: plan_of_log(i) }
     };
     let (runs, failures, fold_md) = match a.folds {
         None => {
@@ -297,15 +298,15 @@ fn plans_beside(logs: &[PathBuf]) -> Result<Vec<Option<krok_engine::correct::Flo
 
 /// For each log, a radio map from the other logs with the same site and floor (format,
 /// site and floor name from the log's header); `None` where no other log shares them.
-fn leave_one_out_maps(logs: &[PathBuf], engine: &EngineArgs) -> Vec<Option<krok_engine::correct::RadioMap>> {
-    let opts = TrackOptions::default();
+fn leave_one_out_maps<'p>(logs: &[PathBuf], engine: &EngineArgs, plan_of: &dyn Fn(usize) -> Option<&'p krok_engine::correct::FloorPlan>) -> Vec<Option<krok_engine::correct::RadioMap>> {
     let prepared: Vec<Option<(String, krok_engine::Session, krok_engine::Track)>> = logs
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(i, p)| {
             let ing = crate::radiomap_cmd::load_with_radio(p, engine).ok()?;
             let s = ing.session;
             let key = format!("{:?}/{:?}/{:?}", s.meta.format, s.meta.site, s.meta.floor_name);
-            let t = pipeline::track(&s, &opts).ok()?.track;
+            let t = pipeline::track(&s, &TrackOptions::default().sited_by(plan_of(i))).ok()?.track;
             Some((key, s, t))
         })
         .collect();

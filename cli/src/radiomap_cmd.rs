@@ -90,13 +90,13 @@ pub fn load_with_radio(path: &Path, args: &EngineArgs) -> Result<Ingested> {
 }
 
 fn build(b: &BuildArgs) -> Result<()> {
-    let opts = b.engine.track_options()?;
     let build = b.build_options();
     let mut map = map_of(&b.engine)?.unwrap_or_else(|| RadioMap::new(b.site.clone()));
     if b.site.is_some() {
         map.site = b.site.clone();
     }
     let plan = plan_of(&b.engine)?;
+    let opts = b.engine.track_options()?.sited_by(plan.as_ref());
     for path in &b.logs {
         let ing = load_with_radio(path, &b.engine)?;
         let out = crate::logfile::make_track(&ing.session, &opts, path)?;
