@@ -1,17 +1,14 @@
 //! The `krok` command line contract, driven as a user would.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
 fn krok(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_krok")).args(args).output().expect("run krok")
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("krok-cli-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> krok_testdata::Scratch {
+    krok_testdata::scratch(&format!("cli-{name}"))
 }
 
 /// A real log in the data directory (`KROK_DATA_DIR`), as stored (`.txt` or `.txt.gz`).

@@ -9,11 +9,8 @@ fn krok(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_krok")).args(args).output().expect("run krok")
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("krok-cli2-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> krok_testdata::Scratch {
+    krok_testdata::scratch(&format!("cli2-{name}"))
 }
 
 fn ok(o: &Output) -> String {

@@ -116,8 +116,7 @@ mod tests {
 
     #[test]
     fn a_folder_zips_with_every_file_and_reads_back() {
-        let d = std::env::temp_dir().join(format!("krok-client-zip-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
+        let d = krok_testdata::scratch("client-zip");
         std::fs::create_dir_all(d.join("sub")).unwrap();
         std::fs::write(d.join("b.csv"), b"2,3\n").unwrap();
         std::fs::write(d.join("a.csv"), b"1,2\n").unwrap();
@@ -136,9 +135,7 @@ mod tests {
 
     #[test]
     fn empty_folder_and_missing_file_are_errors() {
-        let d = std::env::temp_dir().join(format!("krok-client-empty-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
+        let d = krok_testdata::scratch("client-empty");
         assert!(matches!(read_upload(&d), Err(LogError::EmptyFolder(_))));
         assert!(matches!(read_upload(&d.join("nope")), Err(LogError::Io { .. })));
     }

@@ -77,11 +77,8 @@ pub fn default_path(log: &Path) -> PathBuf {
 mod tests {
     use super::*;
 
-    fn tmpdir(tag: &str) -> PathBuf {
-        let d = std::env::temp_dir().join(format!("krok-client-state-{tag}-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&d);
-        std::fs::create_dir_all(&d).unwrap();
-        d
+    fn tmpdir(tag: &str) -> krok_testdata::Scratch {
+        krok_testdata::scratch(&format!("client-state-{tag}"))
     }
 
     #[test]

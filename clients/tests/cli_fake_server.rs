@@ -17,11 +17,8 @@ fn log_path(d: &Path) -> PathBuf {
     krok_testdata::find(d, LOG)
 }
 
-fn tmp(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("krok-client-cli-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d
+fn tmp(tag: &str) -> krok_testdata::Scratch {
+    krok_testdata::scratch(&format!("client-cli-{tag}"))
 }
 
 fn cmd(server: &str) -> Command {

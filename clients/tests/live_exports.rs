@@ -19,14 +19,12 @@ async fn a_live_session_replayed_from_an_ipin_log_exports_utc_times() {
     let raw = String::from_utf8(krok_testdata::read_plain(&log)).unwrap();
     let want = krok_testdata::ipin_first_checkpoint_utc(&raw).expect("IPIN logs have POSI and GNSS lines");
 
-    let dir = std::env::temp_dir().join(format!("krok-live-exports-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = krok_testdata::scratch("live-exports");
     let running = krok_server::start(krok_server::Config {
         addr: "127.0.0.1:0".into(),
         database_url: format!("sqlite://{}", dir.join("krok.db").display()),
         admin_key: Some(ADMIN_KEY.into()),
-        spool_dir: Some(dir.clone()),
+        spool_dir: Some(dir.to_path_buf()),
         ..krok_server::Config::default()
     })
     .await

@@ -28,11 +28,11 @@ fn plan(d: &Path) -> Vec<Planned> {
     p.plan
 }
 
-fn tmp_state(tag: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("krok-client-it-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).expect("temp dir");
-    d.join("walk.replay.json")
+/// A scratch directory (removed when dropped) and the replay state's path in it.
+fn tmp_state(tag: &str) -> (krok_testdata::Scratch, PathBuf) {
+    let d = krok_testdata::scratch(&format!("client-it-{tag}"));
+    let st = d.join("walk.replay.json");
+    (d, st)
 }
 
 fn job(server: &str, state_path: PathBuf, batch_seconds: f64) -> ReplayJob {
@@ -75,7 +75,7 @@ async fn retries_and_a_dropped_connection_deliver_every_batch_exactly_once() {
     f.drop_at_seq.store(5, Ordering::SeqCst);
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let st = tmp_state("retry");
+    let (_dir, st) = tmp_state("retry");
     let j = job(&server, st.clone(), 0.5);
     let s = replay::run(&c, &plan, &j, &indicatif::ProgressBar::hidden()).await.expect("replay");
 
@@ -101,7 +101,7 @@ async fn a_restart_resumes_from_the_first_unacknowledged_batch() {
     f.refuse_seq_once.store(crash_at, Ordering::SeqCst);
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let st = tmp_state("resume");
+    let (_dir, st) = tmp_state("resume");
     let j = job(&server, st.clone(), 0.5);
     let pb = indicatif::ProgressBar::hidden();
 
@@ -145,7 +145,7 @@ async fn a_state_file_for_other_settings_is_refused() {
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let st = tmp_state("mismatch");
+    let (_dir, st) = tmp_state("mismatch");
     let pb = indicatif::ProgressBar::hidden();
     replay::run(&c, &plan, &job(&server, st.clone(), 0.5), &pb).await.expect("first run");
     let other = job(&server, st.clone(), 1.0);
@@ -164,7 +164,8 @@ async fn a_wrong_key_fails_at_once_without_retrying() {
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, "wrong");
-    let mut j = job(&server, tmp_state("auth"), 0.5);
+    let (_dir, st) = tmp_state("auth");
+    let mut j = job(&server, st, 0.5);
     j.session = Some("s1".into());
     let started = std::time::Instant::now();
     let e = replay::run(&c, &plan, &j, &indicatif::ProgressBar::hidden()).await.expect_err("401");
@@ -185,7 +186,8 @@ async fn replay_is_paced_at_session_time_over_speed() {
     let f = Arc::new(Fake::default());
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let mut j = job(&server, tmp_state("pace"), 1.0);
+    let (_dir, st) = tmp_state("pace");
+    let mut j = job(&server, st, 1.0);
     j.speed = 10.0;
     let started = std::time::Instant::now();
     let s = replay::run(&c, &plan, &j, &indicatif::ProgressBar::hidden()).await.expect("replay");
@@ -218,7 +220,8 @@ async fn upload_sends_the_file_bytes_and_a_folder_as_a_zip() {
         assert_eq!(uploads[0].2, up.data);
     }
 
-    let dir = tmp_state("folder").with_file_name("native");
+    let (_dir, st) = tmp_state("folder");
+    let dir = st.with_file_name("native");
     std::fs::create_dir_all(&dir).unwrap();
     std::fs::write(dir.join("2024-01-01--00-00-00-ACC.csv"), b"1,2,3\n").unwrap();
     std::fs::write(dir.join("2024-01-01--00-00-00-GYRO.csv"), b"4,5,6\n").unwrap();
@@ -238,7 +241,8 @@ async fn a_429_with_retry_after_is_waited_out() {
     f.throttle_once.store(true, Ordering::SeqCst);
     let server = format!("http://{}", fake::serve(f.clone()).await);
     let c = client(&server, KEY);
-    let mut j = job(&server, tmp_state("429"), 0.5);
+    let (_dir, st) = tmp_state("429");
+    let mut j = job(&server, st, 0.5);
     // A cap above Retry-After, so the server's 1 s is what the client waits.
     j.retry.backoff.cap = Duration::from_secs(5);
     let started = std::time::Instant::now();

@@ -11,8 +11,8 @@ fn a_short_run_finds_nothing() {
     // CI=true its absence fails.
     let data = krok_testdata::require("krok-fuzz short run");
     let seeds = Seeds::load(data.as_deref());
-    let out = std::env::temp_dir().join(format!("krok-fuzz-test-{}", std::process::id()));
-    let cfg = Config { secs: None, iters: Some(ITERS), seed: 0x6b726f6b, only: None, hang_secs: 120.0, out_dir: out.clone(), progress: false };
+    let out = krok_testdata::scratch("fuzz-test");
+    let cfg = Config { secs: None, iters: Some(ITERS), seed: 0x6b726f6b, only: None, hang_secs: 120.0, out_dir: out.to_path_buf(), progress: false };
     let s = run(&cfg, &seeds);
     println!("{s}");
     assert_eq!(s.findings(), 0, "{s}(inputs saved in {})", out.display());

@@ -114,28 +114,37 @@ pub struct MadeWith {
     /// FNV-1a of the options' JSON with the site and floor: stable across builds and
     /// processes (unlike `std`'s hasher), so it keys the memory cache and the stored rows alike.
     pub hash: String,
+    /// The floor plan of the session's site and floor, if any: it sites the track (the
+    /// declination) and is the `plan` strategies' walls, read once for both.
+    plan: Option<Arc<FloorPlan>>,
 }
 
 impl MadeWith {
     pub fn options(&self, system: System) -> TrackOptions {
         TrackOptions { system, ..self.opts.clone() }
     }
+
+    /// The session's floor plan, as read with the options.
+    pub fn plan(&self) -> Option<Arc<FloorPlan>> {
+        self.plan.clone()
+    }
 }
 
 pub async fn made_with(state: &AppState, rec: &SessionRec) -> Result<MadeWith, ApiError> {
-    let opts = track_options(state, rec, System::B).await?;
+    let plan = floor_plan(state, rec).await?;
+    let opts = track_options(state, rec, System::B, plan.as_deref()).await?;
     let json = serde_json::to_string(&(&opts, &rec.site, &rec.floor)).map_err(|e| ApiError::Internal(e.to_string()))?;
-    Ok(MadeWith { opts, hash: format!("{:016x}", krok_engine::fnv::fnv1a(json.bytes())) })
+    Ok(MadeWith { opts, hash: format!("{:016x}", krok_engine::fnv::fnv1a(json.bytes())), plan })
 }
 
-async fn track_options(state: &AppState, rec: &SessionRec, system: System) -> Result<TrackOptions, ApiError> {
+async fn track_options(state: &AppState, rec: &SessionRec, system: System, plan: Option<&FloorPlan>) -> Result<TrackOptions, ApiError> {
     let mut opts = TrackOptions { system, ..Default::default() };
     if let (Some(lat), Some(lon)) = (rec.start_lat, rec.start_lon) {
         opts.start = Start::Geodetic { lat, lon };
     }
     opts.start_alt_m = rec.start_alt_m;
     // A session in its plan's local metres heads by the declination at the plan's site.
-    opts = opts.sited_by(floor_plan(state, rec).await?.as_deref());
+    opts = opts.sited_by(plan);
     if let Some(w) = &rec.walker_id {
         // A deleted walker leaves the default profile.
         if let Ok(w) = state.store.get_walker(&rec.tenant_id, w).await {
@@ -207,7 +216,7 @@ pub async fn corrected_with(
 ) -> Result<(Arc<Session>, Arc<TrackOutput>, Corrected), ApiError> {
     let (ses, out) = track_with(state, rec, system, with).await?;
     let map = if strategy.uses_wifi() { radio_map(state, rec).await? } else { None };
-    let plan = if strategy.uses_plan() { floor_plan(state, rec).await? } else { None };
+    let plan = if strategy.uses_plan() { with.plan() } else { None };
     let c = correct_track(ses.clone(), out.clone(), strategy, map, plan).await?;
     Ok((ses, out, c))
 }
@@ -235,7 +244,7 @@ async fn correct_track(
 /// The plan of the session's floor (`site` and `floor`), if the tenant has one with walls.
 /// Parsed plans are cached by their version, so a plan is read and its walls indexed once
 /// per change, not once per request.
-pub async fn floor_plan(state: &AppState, rec: &SessionRec) -> Result<Option<Arc<FloorPlan>>, ApiError> {
+async fn floor_plan(state: &AppState, rec: &SessionRec) -> Result<Option<Arc<FloorPlan>>, ApiError> {
     let (Some(site), Some(floor)) = (rec.site.as_deref(), rec.floor.as_deref()) else { return Ok(None) };
     let Some(version) = state.store.floor_plan_version(&rec.tenant_id, site, floor).await? else { return Ok(None) };
     let key = (rec.tenant_id.clone(), site.to_string(), floor.to_string(), version);

@@ -39,10 +39,16 @@ async fn keys_are_listed_and_revoked_within_their_tenant() {
 
     // A tenant sees its own keys only, whatever it asks for; never a key itself.
     let mine = ok_json(srv.get("/v1/keys", a1k).await, 200).await;
-    assert_eq!(ids(&mine), vec![a1["id"].as_str().unwrap(), a2["id"].as_str().unwrap()], "{mine}");
-    assert!(mine["items"][0].get("key").is_none() && mine["items"][0].get("hash").is_none(), "{mine}");
-    assert_eq!(mine["items"][0]["label"], "phone");
-    assert_eq!(mine["items"][0]["expired"], false);
+    // Listed by creation time, then id: two keys made in the same millisecond come in id order.
+    let (a1id, a2id) = (a1["id"].as_str().unwrap(), a2["id"].as_str().unwrap());
+    let listed = mine["items"].as_array().unwrap();
+    let same_ms = listed.len() == 2 && listed[0]["created_at"] == listed[1]["created_at"];
+    let want = if same_ms && a2id < a1id { vec![a2id, a1id] } else { vec![a1id, a2id] };
+    assert_eq!(ids(&mine), want, "{mine}");
+    let phone = listed.iter().find(|k| k["id"] == a1id).unwrap();
+    assert!(phone.get("key").is_none() && phone.get("hash").is_none(), "{mine}");
+    assert_eq!(phone["label"], "phone");
+    assert_eq!(phone["expired"], false);
     let sneaky = ok_json(srv.get(&format!("/v1/keys?tenant_id={tb}"), a1k).await, 200).await;
     assert_eq!(ids(&sneaky), ids(&mine));
     // The admin sees every tenant's (the bootstrap key too), or one tenant's.

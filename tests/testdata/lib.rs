@@ -11,7 +11,9 @@ use std::io::{Read, Write};
 use std::path::{Path, PathBuf};
 
 mod kaggle;
+mod scratch;
 pub use kaggle::msft_as_kaggle;
+pub use scratch::{Scratch, scratch};
 
 /// The environment variable naming the data directory.
 pub const VAR: &str = "KROK_DATA_DIR";
@@ -150,8 +152,7 @@ mod tests {
 
     #[test]
     fn gzip_round_trip_and_stem() {
-        let d = std::env::temp_dir().join(format!("krok-testdata-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
+        let d = scratch("testdata");
         let p = d.join("a.txt");
         std::fs::write(&p, b"hello").unwrap();
         let gz = read_gzip(&p);
@@ -165,7 +166,6 @@ mod tests {
         assert_eq!(find(&d, "a.txt"), p);
         std::fs::remove_file(&p).unwrap();
         assert_eq!(find(&d, "a.txt"), q);
-        std::fs::remove_dir_all(&d).unwrap();
     }
 }
 

@@ -141,8 +141,9 @@ pub async fn build_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Pa
     for sid in &req.sessions {
         let rec = st.store.get_session(&g.tenant_id, sid).await?;
         let inputs = async {
-            let (ses, out) = compute::track(&st, &rec, Some(System::B)).await?;
-            let plan = if opts.from_fused { compute::floor_plan(&st, &rec).await? } else { None };
+            let with = compute::made_with(&st, &rec).await?;
+            let (ses, out) = compute::track_with(&st, &rec, Some(System::B), &with).await?;
+            let plan = if opts.from_fused { with.plan() } else { None };
             Ok::<_, ApiError>((ses, out, plan))
         }
         .await;
