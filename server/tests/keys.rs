@@ -41,11 +41,10 @@ async fn keys_are_listed_and_revoked_within_their_tenant() {
     let mine = ok_json(srv.get("/v1/keys", a1k).await, 200).await;
     // Listed by creation time, then id: two keys made in the same millisecond come in id order.
     let (a1id, a2id) = (a1["id"].as_str().unwrap(), a2["id"].as_str().unwrap());
-    let listed = mine["items"].as_array().unwrap();
-    let same_ms = listed.len() == 2 && listed[0]["created_at"] == listed[1]["created_at"];
+    let same_ms = a1["created_at"] == a2["created_at"];
     let want = if same_ms && a2id < a1id { vec![a2id, a1id] } else { vec![a1id, a2id] };
     assert_eq!(ids(&mine), want, "{mine}");
-    let phone = listed.iter().find(|k| k["id"] == a1id).unwrap();
+    let phone = mine["items"].as_array().unwrap().iter().find(|k| k["id"] == a1id).unwrap();
     assert!(phone.get("key").is_none() && phone.get("hash").is_none(), "{mine}");
     assert_eq!(phone["label"], "phone");
     assert_eq!(phone["expired"], false);

@@ -5,18 +5,17 @@ use std::ops::Deref;
 use std::path::Path;
 
 /// A fresh directory under the system's temp directory; derefs to its path.
-pub struct Scratch(Option<tempfile::TempDir>);
+pub struct Scratch(tempfile::TempDir);
 
 /// A new scratch directory whose name starts with `krok-{name}-`.
 pub fn scratch(name: &str) -> Scratch {
-    let dir = tempfile::Builder::new().prefix(&format!("krok-{name}-")).tempdir().expect("create a scratch directory");
-    Scratch(Some(dir))
+    Scratch(tempfile::Builder::new().prefix(&format!("krok-{name}-")).tempdir().expect("create a scratch directory"))
 }
 
 impl Deref for Scratch {
     type Target = Path;
     fn deref(&self) -> &Path {
-        self.0.as_ref().map_or(Path::new(""), |d| d.path())
+        self.0.path()
     }
 }
 
@@ -29,10 +28,9 @@ impl AsRef<Path> for Scratch {
 impl Drop for Scratch {
     fn drop(&mut self) {
         // A failing test's files are what one needs to see why.
-        if std::thread::panicking()
-            && let Some(d) = self.0.take()
-        {
-            eprintln!("kept the failing test's files in {}", d.keep().display());
+        if std::thread::panicking() {
+            self.0.disable_cleanup(true);
+            eprintln!("kept the failing test's files in {}", self.0.path().display());
         }
     }
 }
