@@ -100,6 +100,8 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
 }
 
 type Aids<'a> = krok_engine::correct::Aids<'a>;
+/// Names a log's held-out group.
+type FoldOf<'f> = &'f (dyn Fn(&Path) -> Option<String> + Sync);
 
 /// Every log × strategy × system, in parallel; `opts` gives each log's and system's track
 /// options, `fold` each log's held-out group. Runs sorted by log, strategy as given, system.
@@ -108,7 +110,7 @@ fn run_all<'m>(
     a: &EvaluateArgs,
     aids_of: &(dyn Fn(usize) -> Aids<'m> + Sync),
     opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync),
-    fold: Option<&(dyn Fn(&Path) -> Option<String> + Sync)>,
+    fold: Option<FoldOf<'_>>,
     bar: &ProgressBar,
 ) -> (Vec<Run>, Vec<String>) {
     let runs = Mutex::new(Vec::new());
@@ -149,7 +151,9 @@ fn leave_one_group_out<'m>(
     // its training walks best).
     let candidates = a.engine.step_model_candidates()?;
     type Rows = Vec<krok_engine::correct::calibrate::Stretch>;
-    let prepared: Vec<Result<(String, Vec<(System, usize, Rows)>)>> = {
+    /// A log's name and, per system, its step count and stretches of known length.
+    type Prepared = Result<(String, Vec<(System, usize, Rows)>)>;
+    let prepared: Vec<Prepared> = {
         let out = Mutex::new(vec![]);
         crate::parallel::for_each(logs.len(), a.jobs, |i| {
             let r = (|| {

@@ -45,9 +45,7 @@ pub fn start_altitude(session: &Session, track: &Track, given: Option<f64>) -> O
         return Some(StartAltitude { m, source: AltitudeSource::Given });
     }
     let (first, last) = (track.points.first()?, track.points.last()?);
-    if track.anchor.is_none() {
-        return None;
-    }
+    track.anchor?;
     // Only the first minute's fixes are gated (a gate looks back, never ahead: their
     // verdicts are those the whole log would give them).
     let window = &session.gnss[..session.gnss.partition_point(|f| f.t <= first.t + GNSS_WINDOW_S)];

@@ -128,7 +128,7 @@ mod tests {
 
     #[test]
     fn formats_utc_with_milliseconds() {
-        assert_eq!(iso_utc(1_686_729_678.9633).as_deref(), Some("2023-06-14T08:01:18.963Z"));
+        assert_eq!(iso_utc(1_686_729_678.963_3).as_deref(), Some("2023-06-14T08:01:18.963Z"));
         assert_eq!(iso_utc(0.0).as_deref(), Some("1970-01-01T00:00:00.000Z"));
         assert_eq!(iso_utc(f64::NAN), None);
     }

@@ -384,13 +384,11 @@ pub fn system_a_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session
     // The thesis smoothed with a 50th-order FIR at its compass rate; at a 100 Hz grid a
     // 51-tap FIR cannot hold a 0.5 Hz pass band (its DC gain drifts from 1), so this is a
     // zero-phase Butterworth instead.
-    if comp.iter().all(|c| c.is_finite()) {
-        if let Ok(sos) = dsp::butter_lowpass(2, COMPASS_CUTOFF_HZ, imu.fs) {
-            let sin: Vec<f64> = comp.iter().map(|c| c.to_radians().sin()).collect();
-            let cos: Vec<f64> = comp.iter().map(|c| c.to_radians().cos()).collect();
-            if let (Ok(s), Ok(c)) = (dsp::sosfiltfilt(&sos, &sin), dsp::sosfiltfilt(&sos, &cos)) {
-                comp = s.iter().zip(&c).map(|(s, c)| wrap_360(s.atan2(*c).to_degrees())).collect();
-            }
+    if comp.iter().all(|c| c.is_finite()) && let Ok(sos) = dsp::butter_lowpass(2, COMPASS_CUTOFF_HZ, imu.fs) {
+        let sin: Vec<f64> = comp.iter().map(|c| c.to_radians().sin()).collect();
+        let cos: Vec<f64> = comp.iter().map(|c| c.to_radians().cos()).collect();
+        if let (Ok(s), Ok(c)) = (dsp::sosfiltfilt(&sos, &sin), dsp::sosfiltfilt(&sos, &cos)) {
+            comp = s.iter().zip(&c).map(|(s, c)| wrap_360(s.atan2(*c).to_degrees())).collect();
         }
     }
     let dt = 1.0 / imu.fs;
@@ -473,7 +471,7 @@ mod tests {
         // reads 2 % too much turn. κ = 1/1.02 − 1 = −1.96 %; with no turning, no correction.
         let fs = 50.0;
         let n = (fs * 300.0) as usize;
-        let truth: Vec<f64> = (0..n).map(|i| if (i as f64 / fs / 20.0) as usize % 2 == 0 { 0.0 } else { 180.0 }).collect();
+        let truth: Vec<f64> = (0..n).map(|i| if ((i as f64 / fs / 20.0) as usize).is_multiple_of(2) { 0.0 } else { 180.0 }).collect();
         let rel: Vec<f64> = truth.iter().map(|h| h * 1.02).collect();
         let comp: Vec<_> = truth.iter().map(|h| compass(&field_flat(40.0 + h, 46.0, 63.0), &Vector3::z())).collect();
         let w = vec![1.0; n];

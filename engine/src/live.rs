@@ -333,7 +333,10 @@ mod tests {
         let ns: i64 = 1_700_000_000_123_456_789;
         let native = ns.div_euclid(1_000_000_000) as f64 + ns.rem_euclid(1_000_000_000) as f64 * 1e-9;
         assert_eq!(snap_t(native), native);
-        assert_eq!(snap_t(1_700_000_000.123_456_789), native);
+        // Written to the nanosecond as a client would; the f64 holds less.
+        #[allow(clippy::excessive_precision)]
+        let written = 1_700_000_000.123_456_789;
+        assert_eq!(snap_t(written), native);
         for ns in [1_700_000_000_000_000_000i64, 1_700_000_000_120_000_000, 1_574_559_495_263_000_000, 999_999_999, 5] {
             let native = ns.div_euclid(1_000_000_000) as f64 + ns.rem_euclid(1_000_000_000) as f64 * 1e-9;
             assert_eq!(snap_t(native), native, "{ns}");

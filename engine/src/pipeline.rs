@@ -293,7 +293,7 @@ fn session_year(session: &Session) -> Option<f64> {
         .gnss
         .iter()
         .find_map(|f| f.fix_time_unix)
-        .or_else(|| session.meta.clock_unix_offset_s)
+        .or(session.meta.clock_unix_offset_s)
         .or_else(|| session.accel.first().map(|s| s.t).filter(|t| *t > 946_684_800.0))?;
     Some(1970.0 + unix / (365.2425 * 86400.0))
 }

@@ -170,12 +170,10 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec, with: &Ma
         None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
     };
     // Else what the site's radio map and floor plan made of the walk.
-    if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) {
-        if let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, with).await {
-            let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
-            if moved {
-                found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));
-            }
+    if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) && let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, with).await {
+        let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
+        if moved {
+            found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));
         }
     }
     let Some((cal, source)) = found else { return Ok(false) };

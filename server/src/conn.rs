@@ -98,7 +98,7 @@ fn raise_fd_limit() -> u64 {
             }
         }
     }
-    lim.rlim_cur as u64
+    lim.rlim_cur
 }
 
 /// Paths an overflow connection is answered on.
@@ -319,12 +319,10 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for ProblemIo<T> {
     fn poll_write_vectored(mut self: Pin<&mut Self>, cx: &mut Context<'_>, bufs: &[io::IoSlice<'_>]) -> Poll<io::Result<usize>> {
         ready!(self.drive_pending(cx))?;
         // Hyper's head is a buffer of its own, ahead of any body.
-        if let Some(first) = bufs.iter().find(|b| !b.is_empty()) {
-            if let Some(r) = replacement(first) {
-                self.pending = Some((r, 0));
-                let _ = self.drive_pending(cx)?;
-                return Poll::Ready(Ok(first.len()));
-            }
+        if let Some(first) = bufs.iter().find(|b| !b.is_empty()) && let Some(r) = replacement(first) {
+            self.pending = Some((r, 0));
+            let _ = self.drive_pending(cx)?;
+            return Poll::Ready(Ok(first.len()));
         }
         Pin::new(&mut self.inner).poll_write_vectored(cx, bufs)
     }

@@ -37,10 +37,8 @@ const DEVICE: &str = "demo-fel-simulated";
 pub async fn seed(state: &AppState) -> Result<Demo, DemoError> {
     let d = seed_store(state.store.as_ref()).await?;
     let rec = state.store.get_session(&d.tenant_id, &d.session_id).await?;
-    if rec.summary.as_ref().is_none_or(|s| s.rev != rec.rev) {
-        if let Err(e) = crate::compute::track(state, &rec, None).await {
-            tracing::warn!("demo session has no track: {e}");
-        }
+    if rec.summary.as_ref().is_none_or(|s| s.rev != rec.rev) && let Err(e) = crate::compute::track(state, &rec, None).await {
+        tracing::warn!("demo session has no track: {e}");
     }
     Ok(d)
 }

@@ -24,8 +24,6 @@ pub struct EvaluationRequest {
     pub systems: Vec<System>,
 }
 
-/// Strategies the server can run (`wifi` needs a radio map of the session's site).
-
 /// A finished job's tables and plots.
 #[derive(Debug, Serialize, Deserialize)]
 pub struct EvaluationResult {

@@ -69,10 +69,8 @@ fn batch_times(b: &Batch) -> impl Iterator<Item = At> + '_ {
 /// without it, times at or after 2000 are Unix times and must not be in the future (earlier
 /// ones are a relative clock, judged by the span). The batch alone must fit in `max_span_s`.
 pub fn check_batch(b: &Batch, now: f64, max_span_s: f64) -> Result<Option<(At, At)>, ApiError> {
-    if let Some(o) = b.clock_unix_offset_s {
-        if o > now + FUTURE_SLACK_S {
-            return Err(ApiError::invalid_field("clock_unix_offset_s", format!("clock_unix_offset_s {o} s is more than a day in the future")));
-        }
+    if let Some(o) = b.clock_unix_offset_s && o > now + FUTURE_SLACK_S {
+        return Err(ApiError::invalid_field("clock_unix_offset_s", format!("clock_unix_offset_s {o} s is more than a day in the future")));
     }
     let mut range: Option<(At, At)> = None;
     for at in batch_times(b) {
@@ -88,10 +86,8 @@ pub fn check_batch(b: &Batch, now: f64, max_span_s: f64) -> Result<Option<(At, A
             Some((lo, hi)) => (if at.t < lo.t { at } else { lo }, if at.t > hi.t { at } else { hi }),
         });
     }
-    if let Some((lo, hi)) = range {
-        if hi.t - lo.t > max_span_s {
-            return Err(span_error(&hi, lo.t, hi.t, max_span_s));
-        }
+    if let Some((lo, hi)) = range && hi.t - lo.t > max_span_s {
+        return Err(span_error(&hi, lo.t, hi.t, max_span_s));
     }
     Ok(range)
 }
@@ -207,7 +203,7 @@ fn log_window(s: &Session, now: f64, max_span_s: f64) -> Option<(f64, f64, bool)
 /// is); `file` names the log in the report.
 pub fn drop_implausible(
     s: &mut Session,
-    mut report: Option<&mut ParseReport>,
+    report: Option<&mut ParseReport>,
     file: &str,
     strict: bool,
     now: f64,
@@ -257,7 +253,7 @@ pub fn drop_implausible(
         // The line is not known here (records are judged after parsing).
         return Err(IngestError::Invalid { file: file.to_string(), reason });
     }
-    if let Some(r) = report.as_deref_mut() {
+    if let Some(r) = report {
         r.malformed += dropped;
         let streams: Vec<String> = per_stream.iter().map(|(k, n)| format!("{n} {k}")).collect();
         r.notes.push(format!(

@@ -146,6 +146,19 @@ pub fn stem(path: &Path) -> String {
     n.trim_end_matches(".gz").trim_end_matches(".txt").to_string()
 }
 
+/// The UTC time (Unix s) of an IPIN GetSensorData log's first checkpoint, computed from the
+/// log's own lines: the first `POSI` line's AppTimestamp plus the median of the `GNSS` lines'
+/// `UTC − AppTimestamp` (the median: some phones log stale cached fixes). `None` without
+/// either kind of line.
+pub fn ipin_first_checkpoint_utc(log: &str) -> Option<f64> {
+    let field = |l: &str, i: usize| l.split(';').nth(i).and_then(|v| v.trim().parse::<f64>().ok());
+    let mut d: Vec<f64> =
+        log.lines().filter(|l| l.starts_with("GNSS;")).filter_map(|l| Some(field(l, 2)? - field(l, 1)?)).collect();
+    d.sort_by(f64::total_cmp);
+    let posi = log.lines().find(|l| l.starts_with("POSI;")).and_then(|l| field(l, 1))?;
+    Some(posi + *d.get(d.len() / 2)?)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -167,17 +180,4 @@ mod tests {
         std::fs::remove_file(&p).unwrap();
         assert_eq!(find(&d, "a.txt"), q);
     }
-}
-
-/// The UTC time (Unix s) of an IPIN GetSensorData log's first checkpoint, computed from the
-/// log's own lines: the first `POSI` line's AppTimestamp plus the median of the `GNSS` lines'
-/// `UTC − AppTimestamp` (the median: some phones log stale cached fixes). `None` without
-/// either kind of line.
-pub fn ipin_first_checkpoint_utc(log: &str) -> Option<f64> {
-    let field = |l: &str, i: usize| l.split(';').nth(i).and_then(|v| v.trim().parse::<f64>().ok());
-    let mut d: Vec<f64> =
-        log.lines().filter(|l| l.starts_with("GNSS;")).filter_map(|l| Some(field(l, 2)? - field(l, 1)?)).collect();
-    d.sort_by(f64::total_cmp);
-    let posi = log.lines().find(|l| l.starts_with("POSI;")).and_then(|l| field(l, 1))?;
-    Some(posi + *d.get(d.len() / 2)?)
 }

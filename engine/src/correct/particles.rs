@@ -582,7 +582,7 @@ mod tests {
         // A walk that agrees with its plan keeps the whole match.
         assert!(stats.steps_on_plan == 80 && stats.contradicted_share() < 0.2 && stats.plan_trust == 1.0, "{stats:?}");
         // Every smoothed point is inside the corridor.
-        assert!(f.estimates.iter().all(|e| (e.north_m <= 2.2 && e.east_m <= 30.2) || (e.east_m >= 27.8 && e.east_m <= 30.2)));
+        assert!(f.estimates.iter().all(|e| e.east_m <= 30.2 && (e.north_m <= 2.2 || e.east_m >= 27.8)));
         // The same inputs give the same track.
         assert_eq!(match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, f);
     }

@@ -125,7 +125,7 @@ mod tests {
     #[test]
     fn a_reflection_that_ends_is_held_and_a_flipping_source_is_left_to_the_gate() {
         // 5 s of a 25 m reflection, back for 5 s, then flipping every 5 s.
-        let off = |i: usize| if (10..15).contains(&i) || i >= 20 && (i / 5) % 2 == 0 { 25.0 } else { 0.0 };
+        let off = |i: usize| if (10..15).contains(&i) || i >= 20 && (i / 5).is_multiple_of(2) { 25.0 } else { 0.0 };
         let looks = watch_over((0..60).map(|i| (i as f64, Vector2::new(0.0, off(i)))));
         assert!(looks[10..15].iter().all(|&l| l == Look::Hold), "{:?}", &looks[10..15]);
         // Once it came back, the flips are not held (and never held long enough to be taken).

@@ -36,7 +36,8 @@ const COLOURS: [&str; 8] = ["#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd
 
 /// A "nice" tick step (1, 2 or 5 × 10^k) for about `n` ticks over `span`.
 fn tick_step(span: f64, n: f64) -> f64 {
-    if !(span > 0.0) {
+    // Also catches NaN.
+    if span.is_nan() || span <= 0.0 {
         return 1.0;
     }
     let raw = span / n;

@@ -210,7 +210,7 @@ pub fn estimate_rest(
     }
     let scale = SCALE_ERR * turned / t;
     var += scale * scale;
-    if !bias.iter().all(|b| b.is_finite()) || !(var > 0.0) {
+    if !bias.iter().all(|b| b.is_finite()) || var.is_nan() || var <= 0.0 {
         return None;
     }
     let weight = 1.0 / var;
@@ -274,9 +274,12 @@ pub fn rest_bias(
 mod tests {
     use super::*;
 
+    /// Accelerometer, gyro and magnetometer samples.
+    type Streams = (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<Vector3<f64>>);
+
     /// A still phone tilted by `pitch` about X, field of 46 µT at 63° dip pointing at azimuth
     /// `az` of device +Y, with a slow yaw wander, sampled at `fs` with the given gyro bias.
-    fn still_phone(fs: f64, secs: f64, bias: Vector3<f64>, wander_deg: f64, with_mag: bool) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<Vector3<f64>>) {
+    fn still_phone(fs: f64, secs: f64, bias: Vector3<f64>, wander_deg: f64, with_mag: bool) -> Streams {
         let n = (fs * secs) as usize;
         let pitch = 30f64.to_radians();
         let (mut acc, mut gyro, mut mag) = (Vec::new(), Vec::new(), Vec::new());

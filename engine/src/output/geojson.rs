@@ -59,7 +59,7 @@ pub fn to_geojson(track: &Track) -> Result<FeatureCollection, OutputError> {
             serde_json::json!({ "gnss_used": gu, "gnss_rejected": gr, "wifi_used": wu, "wifi_rejected": wr }),
         );
     }
-    let mut features = vec![feature(Geometry::new_line_string(coords.iter().map(|c| c.clone())), line_props)];
+    let mut features = vec![feature(Geometry::new_line_string(coords.iter().cloned()), line_props)];
     for (i, (p, c)) in track.points.iter().zip(coords).enumerate() {
         let mut props = JsonObject::new();
         props.insert("kind".into(), if i == 0 { "start" } else { "step" }.into());

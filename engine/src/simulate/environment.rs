@@ -102,8 +102,8 @@ pub(crate) fn field_at(earth: &[f64; 3], patches: &[MagPatch], p: [f64; 3]) -> [
         let r2 = m.radius_m * m.radius_m;
         if d2 < 25.0 * r2 {
             let g = (-0.5 * d2 / r2).exp();
-            for k in 0..3 {
-                b[k] += g * m.delta_ut[k];
+            for (bk, dk) in b.iter_mut().zip(&m.delta_ut) {
+                *bk += g * dk;
             }
         }
     }

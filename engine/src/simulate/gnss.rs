@@ -154,7 +154,7 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
         }
         let (lat, lon) = w.site.to_geodetic(pose.pos[0] + err[0], pose.pos[1] + err[1]);
         let before = w.plan.pose((t - 1.0).max(0.0), &mut cur_prev);
-        let speed = (pose.pos[0] - before.pos[0]).hypot(pose.pos[1] - before.pos[1]) / t.min(1.0).max(1e-3);
+        let speed = (pose.pos[0] - before.pos[0]).hypot(pose.pos[1] - before.pos[1]) / t.clamp(1e-3, 1.0);
         let speed_meas = (speed + 0.15 * gauss(&mut rng)).max(0.0);
         in_view = (in_view + rng.random_range(-1..=1)).clamp(14, 30);
         let used = (in_view / 2 + rng.random_range(-2..=2)).clamp(4, in_view);

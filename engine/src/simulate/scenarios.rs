@@ -59,10 +59,8 @@ fn turn_radius(w: &WalkerParams) -> f64 {
 /// Build the named scenario.
 pub fn scenario(name: &str, opts: &SimOptions) -> Result<Scenario, SimError> {
     let info = SCENARIOS.iter().find(|s| s.name.eq_ignore_ascii_case(name)).ok_or_else(|| SimError::UnknownScenario(name.to_string()))?;
-    if let Some(d) = opts.duration_s {
-        if !d.is_finite() || d <= 0.0 {
-            return Err(SimError::Duration(format!("--duration must be a positive number of seconds, got {d}")));
-        }
+    if let Some(d) = opts.duration_s && (!d.is_finite() || d <= 0.0) {
+        return Err(SimError::Duration(format!("--duration must be a positive number of seconds, got {d}")));
     }
     let mut rng = stream(opts.seed, "scenario");
     // Drawn even when overridden, so the rest of the scenario's random stream is unchanged.

@@ -344,8 +344,8 @@ fn gnss_is_metres_off_outdoors_and_silent_indoors() {
     assert!((0.9..=1.05).contains(&rate), "{rate} Hz");
     let p = csv(&s, "truthpose");
     let site = s.truth.site;
-    for i in 0..g.len() {
-        let j = ((t[i] * 10.0).round() as usize).min(p.len() - 1);
+    for (i, ti) in t.iter().enumerate() {
+        let j = ((ti * 10.0).round() as usize).min(p.len() - 1);
         let (lat, lon) = site.to_geodetic(p.col("east_m")[j], p.col("north_m")[j]);
         let dn = (g.col("latitude")[i] - lat).to_radians() * 6.371e6;
         let de = (g.col("longitude")[i] - lon).to_radians() * 6.371e6 * site.lat_deg.to_radians().cos();
@@ -367,8 +367,8 @@ fn indoor_fixes_are_tens_of_metres_off_and_claim_a_few() {
     assert!(f.len() as f64 > 0.9 * s.truth.duration_s, "{} fixes in {} s", f.len(), s.truth.duration_s);
     let p = csv(&s, "truthpose");
     let site = s.truth.site;
-    for i in 0..f.len() {
-        let j = ((t[i] * 10.0).round() as usize).min(p.len() - 1);
+    for (i, ti) in t.iter().enumerate() {
+        let j = ((ti * 10.0).round() as usize).min(p.len() - 1);
         let (lat, lon) = site.to_geodetic(p.col("east_m")[j], p.col("north_m")[j]);
         let dn = (f.col("latitude")[i] - lat).to_radians() * 6.371e6;
         let de = (f.col("longitude")[i] - lon).to_radians() * 6.371e6 * site.lat_deg.to_radians().cos();

@@ -70,12 +70,10 @@ impl StreamSlots {
 
 impl Drop for Slot {
     fn drop(&mut self) {
-        if let Ok(mut m) = self.slots.open.lock() {
-            if let Some(n) = m.get_mut(&self.tenant) {
-                *n = n.saturating_sub(1);
-                if *n == 0 {
-                    m.remove(&self.tenant);
-                }
+        if let Ok(mut m) = self.slots.open.lock() && let Some(n) = m.get_mut(&self.tenant) {
+            *n = n.saturating_sub(1);
+            if *n == 0 {
+                m.remove(&self.tenant);
             }
         }
     }
