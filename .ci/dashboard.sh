@@ -15,5 +15,5 @@ if ! command -v node >/dev/null || ! command -v npm >/dev/null; then
 fi
 (cd server/dashboard/e2e && npm ci --no-audit --no-fund)
 
-cargo build -q --locked -p krok
+cargo build -q --locked --workspace --bin krok
 KROK_BIN=target/debug/krok node --test server/dashboard/e2e/dashboard.test.mjs

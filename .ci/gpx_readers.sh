@@ -27,12 +27,12 @@ trap cleanup EXIT
 
 # Every log format the data directory has, plus the simulator (the test skips real logs
 # without the data directory, and fails under CI=true).
-KROK_EXPORT_DIR="$OUT" cargo test -q --locked -p krok-engine --test export_readers
+KROK_EXPORT_DIR="$OUT" cargo test -q --locked --workspace --test export_readers
 
 if [ -d "$DATA" ]; then
     IPIN="$DATA/$IPIN_LOG"
     [ -f "$IPIN" ] || IPIN="$IPIN.gz"
-    cargo build -q --locked -p krok -p krok-client
+    cargo build -q --locked --workspace --bin krok --bin krok-client
     # The CLI's export of an uploaded-style IPIN log.
     ./target/debug/krok track "$IPIN" --output gpx --out "$OUT/cli_ipin.gpx"
     ./target/debug/krok track "$IPIN" --output geojson --out "$OUT/cli_ipin.geojson"

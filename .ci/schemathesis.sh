@@ -16,7 +16,7 @@ if [ ! -x "$VENV/bin/schemathesis" ]; then
     "$VENV/bin/pip" install -q schemathesis
 fi
 
-cargo build -q -p krok
+cargo build -q --locked --workspace --bin krok
 TMP=$(mktemp -d)
 # The fuzzer sends thousands of requests with bad keys from one address: with the failed-auth
 # limit on, most would be answered 429 and the 401 checks would see no 401 (the limit itself

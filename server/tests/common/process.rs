@@ -5,7 +5,9 @@ use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 
-/// The `krok` binary: $KROK_BIN, or target/<profile>/krok (built if missing).
+/// The `krok` binary: $KROK_BIN, or target/<profile>/krok (built if missing). Built with the
+/// workspace's features (`--workspace --bin`), as `cargo test --workspace` already built it: `-p krok`
+/// unifies features differently and would rebuild it (and half its dependencies).
 pub fn krok_bin() -> PathBuf {
     if let Some(p) = std::env::var_os("KROK_BIN") {
         return p.into();
@@ -16,7 +18,7 @@ pub fn krok_bin() -> PathBuf {
     let bin = dir.join("krok");
     let release = dir.file_name().is_some_and(|n| n == "release");
     let mut cmd = Command::new(env!("CARGO"));
-    cmd.args(["build", "-q", "-p", "krok"]).current_dir(super::repo_root());
+    cmd.args(["build", "-q", "--workspace", "--bin", "krok"]).current_dir(super::repo_root());
     if release {
         cmd.arg("--release");
     }
