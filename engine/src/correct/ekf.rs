@@ -9,7 +9,8 @@
 //! treating 1 Hz fixes as independent would let a biased minute of fixes drag the track.
 //! WiFi fixes likewise carry a bias: where the radio map has no point near the walker, kNN
 //! lands consistently on the nearest mapped area. Checkpoint fixes measure position alone.
-//! Every fix but a checkpoint passes a Mahalanobis gate.
+//! Every fix but a checkpoint passes a Mahalanobis gate, and inside it counts less the farther
+//! it lands from the prediction (Student-t noise, `robust_dof`), rather than fully up to the gate.
 //! A source's noise is not taken at its word: per source, the fixes' innovations (how far
 //! each lands from where the filter expected it, beyond what the filter's own uncertainty
 //! explains) are averaged over its last ~20 fixes, and a source whose fixes scatter more
@@ -77,6 +78,11 @@ pub struct EkfParams {
     /// Uploaded sessions with both GNSS and WiFi fixes: scale `heading_rw_deg` to what the
     /// walk's fixes make most likely ([`super::drift_fit`]).
     pub fit_drift: bool,
+    /// Robust updates: a gated fix's noise is taken as Student-t with this many degrees of
+    /// freedom, so a fix far from the prediction counts less, smoothly, instead of fully until
+    /// the gate refuses it (0: Gaussian, the gate alone). 4, the usual textbook choice, not
+    /// fitted (1, 4 and 16 gave the same IPIN and MSFT figures; docs/corrections.md).
+    pub robust_dof: f64,
 }
 
 impl Default for EkfParams {
@@ -96,6 +102,7 @@ impl Default for EkfParams {
             wifi_bias_sd_m: 1.5,
             wifi_bias_tau_s: 120.0,
             fit_drift: true,
+            robust_dof: 4.0,
         }
     }
 }
@@ -424,7 +431,7 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
                 _ => h_pos,
             };
             let Innovation { y, hph, s, si, d2 } = innovation(z, &h, &x, &pm, &r);
-            let Some(si) = si else { continue };
+            let Some(mut si) = si else { continue };
             if let Some(ll) = ll.as_deref_mut() {
                 let gauss = (-0.5 * d2).exp() / (2.0 * std::f64::consts::PI * s.determinant().max(1e-12).sqrt());
                 *ll += ((1.0 - OUTLIER_SHARE) * gauss + OUTLIER_SHARE * OUTLIER_DENSITY).ln();
@@ -441,6 +448,12 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
             // would let a setting that fits badly raise its fixes' noise and look better.
             if ll.is_none() {
                 scatter.learn(z.source, &y, &hph, claimed);
+            }
+            let mut r = r;
+            if let Some(w) = robust_weight(p.robust_dof, d2).filter(|_| z.gate) {
+                r *= w;
+                let Some(i) = (hph + r).try_inverse() else { continue };
+                si = i;
             }
             let kg = pm * h.transpose() * si;
             x += kg * y;
@@ -480,6 +493,14 @@ fn run(points: &[TrackPoint], meas: &[Measurement], p: &EkfParams, gate: Gate, s
         }
     }
     Fusion { estimates, accepted, gated, effective_sd_m, jumps }
+}
+
+/// How much a fix's noise is raised under a Student-t noise model with `dof` degrees of freedom
+/// (2 dimensions), given its squared Mahalanobis distance `d2`: the expected precision scale
+/// (ν + 2) / (ν + d²) inverted, and never below 1 (a fix is not trusted more than it claims).
+/// `None` when the model is off or the fix lands where expected.
+fn robust_weight(dof: f64, d2: f64) -> Option<f64> {
+    (dof > 0.0 && d2 > 2.0 && d2.is_finite()).then(|| (dof + d2) / (dof + 2.0))
 }
 
 /// A fix against the prediction: the innovation `y` (fix − prediction through `h`), its
@@ -592,7 +613,8 @@ mod tests {
             })
             .collect();
         let gate = Gate { chi2: 1e9, reopen_after_s: 30.0 };
-        let f = fuse(&pdr, &meas, &EkfParams::default(), gate, Smoothing::ForwardOnly);
+        // The scatter alone (the robust update, tested below, would down-weight the first fixes too).
+        let f = fuse(&pdr, &meas, &EkfParams { robust_dof: 0.0, ..EkfParams::default() }, gate, Smoothing::ForwardOnly);
         let mean_off = f.estimates[50..].iter().map(|e| e.north_m.abs()).sum::<f64>() / 150.0;
         // Measured: 3.43 m (without the adaptation the same filter averages 5.47 m off).
         assert!(mean_off < 4.5, "mean |north| {mean_off:.2} m");
@@ -605,6 +627,30 @@ mod tests {
             s.learn(0, &y, &hph, 4.0);
         }
         assert!(s.variance(0, 4.0) > 50.0 && s.variance(2, 4.0) == 4.0, "{s:?}");
+    }
+
+    #[test]
+    fn a_fix_far_from_the_prediction_counts_less_without_a_cliff() {
+        // The PDR walks east along north = 0 (the truth); WiFi fixes claim σ 2 m and lie on
+        // the truth, but for 100 s, one lands 8 m north: inside the gate (d² ≈ 12 < 13.8).
+        let pdr: Vec<TrackPoint> = (0..200).map(|i| pt(i as f64 * 0.5, i as f64 * 0.7, 0.0)).collect();
+        let mut meas: Vec<Measurement> =
+            (0..100).map(|i| Measurement { t: i as f64, east_m: i as f64 * 1.4, north_m: 0.0, sd_m: 2.0, gate: true, source: 1 }).collect();
+        meas[60].north_m = 8.0;
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let run = |dof: f64| fuse(&pdr, &meas, &EkfParams { robust_dof: dof, ..EkfParams::default() }, gate, Smoothing::ForwardOnly);
+        let (gauss, robust) = (run(0.0), run(4.0));
+        assert!(gauss.accepted[60] && robust.accepted[60]);
+        // Step 120 is the fix's (t = 60 s): how far north it pulled the track.
+        let (pg, pr) = (gauss.estimates[120].north_m, robust.estimates[120].north_m);
+        // Measured: 1.20 m Gaussian, 0.45 m Student-t (σ 2 → 3.43 m).
+        assert!(pr > 0.0 && pr < 0.6 * pg, "Gaussian {pg:.2} m, Student-t {pr:.2} m");
+        // The report says why: its σ was raised; a fix where it was expected keeps its claim.
+        assert!(robust.effective_sd_m[60].is_some_and(|s| s > 2.5), "{:?}", robust.effective_sd_m[60]);
+        assert_eq!(robust.effective_sd_m[80], Some(2.0));
+        assert_eq!(robust_weight(4.0, 1.5), None);
+        assert_eq!(robust_weight(0.0, 30.0), None);
+        assert!((robust_weight(4.0, 8.0).unwrap() - 2.0).abs() < 1e-12);
     }
 
     #[test]
