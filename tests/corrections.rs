@@ -9,8 +9,8 @@ use krok_engine::eval::evaluate;
 use krok_engine::pipeline::{TrackOptions, track};
 use krok_engine::{Session, Track};
 use krok_tests::{data_files, data_or_skip, load, msft_site, stem};
-use std::path::Path;
 use std::collections::BTreeMap;
+use std::path::Path;
 
 struct Log {
     name: String,
@@ -171,7 +171,12 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
             (evaluate(&c.track, &l.session.checkpoints).unwrap().ipin_score_m.unwrap(), c.wifi_device_offset_db)
         };
         let ((a, off_db), (b, _)) = (score(true), score(false));
-        println!("{:<44} {:>14} wifi {a:.2} m (offset {:+.1} dB), without {b:.2} m", l.name, l.session.meta.device.clone().unwrap_or_default(), off_db.unwrap_or(f64::NAN));
+        println!(
+            "{:<44} {:>14} wifi {a:.2} m (offset {:+.1} dB), without {b:.2} m",
+            l.name,
+            l.session.meta.device.clone().unwrap_or_default(),
+            off_db.unwrap_or(f64::NAN)
+        );
         on.push(a);
         off.push(b);
         by_phone.entry(l.session.meta.device.clone().unwrap_or_default()).or_default().extend(off_db);
@@ -520,7 +525,8 @@ fn msft_paths_floor_plan_map_matching() {
                 v[v.len() / 2]
             };
             let (ch_plan, ch_fused) = (med(changes.iter().map(|c| c.0).collect()), med(changes.iter().map(|c| c.1).collect()));
-            let (t_pdr, t_plan, t_fused) = (med(vs_truth.iter().map(|c| c.0).collect()), med(vs_truth.iter().map(|c| c.1).collect()), med(vs_truth.iter().map(|c| c.2).collect()));
+            let (t_pdr, t_plan, t_fused) =
+                (med(vs_truth.iter().map(|c| c.0).collect()), med(vs_truth.iter().map(|c| c.1).collect()), med(vs_truth.iter().map(|c| c.2).collect()));
             println!(
                 "seed {seed} {site}: mean error pdr {p:.2} m, plan {pl:.2} m, fused (plan + wifi) {f:.2} m ({} paths); walked distance change, median: plan {ch_plan:+.1} %, fused {ch_fused:+.1} %; against the waypoints: pdr {t_pdr:+.1} %, plan {t_plan:+.1} %, fused {t_fused:+.1} %",
                 ls.len()
@@ -572,8 +578,12 @@ fn sweep_gnss() {
     o.ekf.wifi_bias_tau_s = envf("WTAU", o.ekf.wifi_bias_tau_s);
     o.wknn.max_distance_db = envf("WDB", o.wknn.max_distance_db);
     o.wknn.offset_invariant = std::env::var("OFFINV").is_ok();
-    if std::env::var("FUSED").is_ok() { o.strategy = Strategy::Fused; }
-    if std::env::var("WIFI").is_ok() { o.strategy = Strategy::Wifi; }
+    if std::env::var("FUSED").is_ok() {
+        o.strategy = Strategy::Fused;
+    }
+    if std::env::var("WIFI").is_ok() {
+        o.strategy = Strategy::Wifi;
+    }
     let mut v = vec![];
     for (i, l) in all.iter().enumerate() {
         let mut f = correct::ScanFilter::default();
@@ -619,13 +629,25 @@ mod simulated {
                 let lines: Vec<String> = walls
                     .iter()
                     .map(|l| {
-                        let pts: Vec<String> = l.iter().map(|&(e, n)| { let (lat, lon) = sim.truth.site.to_geodetic(e, n); format!("[{lon},{lat}]") }).collect();
+                        let pts: Vec<String> = l
+                            .iter()
+                            .map(|&(e, n)| {
+                                let (lat, lon) = sim.truth.site.to_geodetic(e, n);
+                                format!("[{lon},{lat}]")
+                            })
+                            .collect();
                         format!(r#"{{"type":"Feature","properties":{{}},"geometry":{{"type":"LineString","coordinates":[{}]}}}}"#, pts.join(","))
                     })
                     .collect();
                 correct::FloorPlan::from_geojson(&format!(r#"{{"type":"FeatureCollection","features":[{}]}}"#, lines.join(",")), None).unwrap()
             });
-            let c = correct::correct_with(&s, &pdr, correct::Aids { radio_map: None, floor_plan: plan.as_ref() }, &CorrectOptions { strategy: Strategy::Fused, ..Default::default() }).unwrap();
+            let c = correct::correct_with(
+                &s,
+                &pdr,
+                correct::Aids { radio_map: None, floor_plan: plan.as_ref() },
+                &CorrectOptions { strategy: Strategy::Fused, ..Default::default() },
+            )
+            .unwrap();
             let frame = correct::TrackFrame::of(&pdr);
             let t0 = sim.truth.start_unix_ns as f64 / 1e9;
             let truth = sim
@@ -676,15 +698,19 @@ mod simulated {
             r.mark("end");
             r.stop(1.0);
             sc.route = r;
-            sc.gnss = Some(GnssOptions {
-                multipath: Some(Multipath { mean_interval_s: 40.0, ..Multipath::default() }),
-                ..GnssOptions::default()
-            });
+            sc.gnss = Some(GnssOptions { multipath: Some(Multipath { mean_interval_s: 40.0, ..Multipath::default() }), ..GnssOptions::default() });
             let run = Fused::of(&sc, &opts);
             let (pdr, c) = (&run.pdr, &run.c);
             let truth_at = |t: f64| run.truth_at(t);
             let err = |tr: &Track| -> f64 {
-                tr.points.iter().skip(1).map(|p| { let (e, n) = truth_at(p.t); (p.east_m - e).hypot(p.north_m - n) }).fold(0.0, f64::max)
+                tr.points
+                    .iter()
+                    .skip(1)
+                    .map(|p| {
+                        let (e, n) = truth_at(p.t);
+                        (p.east_m - e).hypot(p.north_m - n)
+                    })
+                    .fold(0.0, f64::max)
             };
             let (e_pdr, e_fused) = (err(pdr), err(&c.track));
             // Verdicts: a jumped fix is one more than 12 m from the truth (the receiver's own
@@ -757,16 +783,26 @@ mod simulated {
             // Indoors: from the first indoor fix's time on (the building's door at x = 60).
             let t_in = c.gnss.iter().find(|v| v.accuracy_m.is_some_and(|a| a > 6.0)).map(|v| v.t).expect("indoor fixes");
             let mean_err = |tr: &Track| -> f64 {
-                let e: Vec<f64> = tr.points.iter().filter(|p| p.t >= t_in).map(|p| {
-                    let (e, n) = truth_at(p.t);
-                    (p.east_m - e).hypot(p.north_m - n)
-                }).collect();
+                let e: Vec<f64> = tr
+                    .points
+                    .iter()
+                    .filter(|p| p.t >= t_in)
+                    .map(|p| {
+                        let (e, n) = truth_at(p.t);
+                        (p.east_m - e).hypot(p.north_m - n)
+                    })
+                    .collect();
                 e.iter().sum::<f64>() / e.len() as f64
             };
-            let off: Vec<f64> = c.gnss.iter().filter(|v| v.t >= t_in).filter_map(|v| {
-                let (e, n) = truth_at(v.t);
-                Some((v.east_m? - e).hypot(v.north_m? - n))
-            }).collect();
+            let off: Vec<f64> = c
+                .gnss
+                .iter()
+                .filter(|v| v.t >= t_in)
+                .filter_map(|v| {
+                    let (e, n) = truth_at(v.t);
+                    Some((v.east_m? - e).hypot(v.north_m? - n))
+                })
+                .collect();
             let used = c.gnss.iter().filter(|v| v.t >= t_in && v.used).count();
             let (e_pdr, e_fused) = (mean_err(pdr), mean_err(&c.track));
             println!(
@@ -803,10 +839,15 @@ mod simulated {
             let walk = Fused::with_plan(&sc, &opts, Some(&walls));
             let t_in = walk.c.gnss.iter().find(|v| v.accuracy_m.is_some_and(|a| a > 6.0)).map(|v| v.t).expect("indoor fixes");
             let mean_err = |tr: &Track| -> f64 {
-                let e: Vec<f64> = tr.points.iter().filter(|p| p.t >= t_in).map(|p| {
-                    let (e, n) = walk.truth_at(p.t);
-                    (p.east_m - e).hypot(p.north_m - n)
-                }).collect();
+                let e: Vec<f64> = tr
+                    .points
+                    .iter()
+                    .filter(|p| p.t >= t_in)
+                    .map(|p| {
+                        let (e, n) = walk.truth_at(p.t);
+                        (p.east_m - e).hypot(p.north_m - n)
+                    })
+                    .collect();
                 e.iter().sum::<f64>() / e.len() as f64
             };
             let e_pdr = mean_err(&walk.pdr);
@@ -814,7 +855,12 @@ mod simulated {
             for ps in 1..=PARTICLE_SEEDS {
                 // Particle seed 1 is the default, which `with_plan` has run already.
                 let other;
-                let fused = if ps == 1 { &walk.c } else { other = walk.recorrect(Strategy::Fused, ps); &other };
+                let fused = if ps == 1 {
+                    &walk.c
+                } else {
+                    other = walk.recorrect(Strategy::Fused, ps);
+                    &other
+                };
                 let n = PARTICLE_SEEDS as f64;
                 e_plan += mean_err(&walk.recorrect(Strategy::Plan, ps).track) / n;
                 e_fused += mean_err(&fused.track) / n;

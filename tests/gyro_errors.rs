@@ -5,11 +5,11 @@
 //! errors. The bar is the issue's: default options, end error ≤ 3 % of the distance walked on
 //! every seed, for biases 0.5 and 1 °/s and scale errors 1 % and 2 %, 6 s still at the start.
 
+use krok_engine::Session;
 use krok_engine::eval::evaluate;
 use krok_engine::ingest::{IngestOptions, LogFile, LogInput, ingest};
 use krok_engine::pipeline::{TrackOptions, track};
 use krok_engine::simulate::{SimOptions, Simulation, simulate};
-use krok_engine::Session;
 
 fn session_of(sim: &Simulation, skip: &[&str]) -> Session {
     let files = sim

@@ -47,10 +47,13 @@ fn every_keypoint_is_scored_from_the_starting_position() {
         assert!(out.diagnostics.warnings.is_empty(), "{seq}: {:?}", out.diagnostics.warnings);
         // Starts at the starting position, in the map's frame, without lat/lon.
         let start = &t.points[0];
-        assert_eq!(Some((start.east_m, start.north_m)), match s.checkpoints[0].pos {
-            CheckpointPos::Local { east_m, north_m } => Some((east_m, north_m)),
-            _ => None,
-        });
+        assert_eq!(
+            Some((start.east_m, start.north_m)),
+            match s.checkpoints[0].pos {
+                CheckpointPos::Local { east_m, north_m } => Some((east_m, north_m)),
+                _ => None,
+            }
+        );
         assert!(t.anchor.is_none());
         let e = evaluate(t, &s.checkpoints).unwrap();
         assert_eq!(e.checkpoints.len(), keypoints, "{seq}: every keypoint scored");

@@ -41,12 +41,8 @@ struct Rec {
 
 fn recordings(root: &Path) -> Vec<PathBuf> {
     let dir = root.join("Oxford-step-counter-DataSet/optimisation/data");
-    let mut v: Vec<PathBuf> = std::fs::read_dir(&dir)
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.is_dir())
-        .collect();
+    let mut v: Vec<PathBuf> =
+        std::fs::read_dir(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display())).flatten().map(|e| e.path()).filter(|p| p.is_dir()).collect();
     v.sort();
     v
 }
@@ -57,7 +53,10 @@ fn load(dir: &Path) -> krok_engine::Session {
     let files = std::fs::read_dir(dir)
         .unwrap_or_else(|e| panic!("{}: {e}", dir.display()))
         .flatten()
-        .map(|e| LogFile { name: e.file_name().to_string_lossy().into_owned(), data: std::fs::read(e.path()).unwrap_or_else(|err| panic!("{}: {err}", e.path().display())).into() })
+        .map(|e| LogFile {
+            name: e.file_name().to_string_lossy().into_owned(),
+            data: std::fs::read(e.path()).unwrap_or_else(|err| panic!("{}: {err}", e.path().display())).into(),
+        })
         .collect();
     let ing = ingest(LogInput { files }, &IngestOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     assert_eq!(ing.report.format, Some(krok_engine::Format::Oxford), "{}", dir.display());

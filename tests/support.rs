@@ -15,8 +15,7 @@ pub fn data_files(data: &Path, sub: &str) -> Vec<PathBuf> {
 pub fn load(path: &Path) -> Ingested {
     let data = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-    ingest::ingest(LogInput::single(name, data), &IngestOptions::default())
-        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+    ingest::ingest(LogInput::single(name, data), &IngestOptions::default()).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 /// `site1/F1`-style key of an MSFT path file.

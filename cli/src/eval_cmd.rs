@@ -76,13 +76,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             for w in &st.warnings {
                 tracing::warn!("{}: {w}", path.display());
             }
-            LogResult {
-                log: ctx(),
-                heading_source: String::new(),
-                eval: None,
-                step_count: eval::step_count(&st.times, &s.true_steps),
-                warnings: st.warnings,
-            }
+            LogResult { log: ctx(), heading_source: String::new(), eval: None, step_count: eval::step_count(&st.times, &s.true_steps), warnings: st.warnings }
         } else {
             // make_track shows the track's warnings.
             let out = make_track(s, &opts, path)?;
@@ -102,13 +96,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         mean_abs_error_pct: counts.iter().map(|c| c.error_pct.abs()).sum::<f64>() / counts.len() as f64,
         max_abs_error_pct: counts.iter().map(|c| c.error_pct.abs()).fold(0.0, f64::max),
     });
-    let report = Report {
-        system: opts.system.to_string(),
-        strategy: a.engine.strategy.to_string(),
-        all_checkpoints: Summary::of(&all),
-        all_steps,
-        logs,
-    };
+    let report = Report { system: opts.system.to_string(), strategy: a.engine.strategy.to_string(), all_checkpoints: Summary::of(&all), all_steps, logs };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -121,10 +109,7 @@ fn print_text(r: &Report) {
     for l in &r.logs {
         println!("{} (system {}, strategy {})", l.log, r.system, r.strategy);
         if let Some(c) = &l.step_count {
-            println!(
-                "  steps detected {} of {} true ({:+}, {:+.2} %) over t {:.2}–{:.2}",
-                c.detected, c.truth, c.error, c.error_pct, c.from_t, c.to_t
-            );
+            println!("  steps detected {} of {} true ({:+}, {:+.2} %) over t {:.2}–{:.2}", c.detected, c.truth, c.error, c.error_pct, c.from_t, c.to_t);
         }
         for w in &l.warnings {
             println!("  warning: {w}");
@@ -147,8 +132,21 @@ fn print_text(r: &Report) {
         // where the walked length is known or the segment was walked straight.
         println!(
             "  {:>7} {:>5} {:>10} {:>14} {:>10} {:>8} {:>8} {:>8} {:>8} {:>8} {:>7} {:>7} {:>9} {:>7} {:>5}",
-            "segment", "steps", "measured_m", "truth_walked_m", "straight_m", "walk/str", "vs", "dist_err%", "az_deg", "true_az", "dh_m",
-            "true_dh", "end_err_m", "end%", "floor"
+            "segment",
+            "steps",
+            "measured_m",
+            "truth_walked_m",
+            "straight_m",
+            "walk/str",
+            "vs",
+            "dist_err%",
+            "az_deg",
+            "true_az",
+            "dh_m",
+            "true_dh",
+            "end_err_m",
+            "end%",
+            "floor"
         );
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.2}"));
         for g in &e.segments {
@@ -172,10 +170,7 @@ fn print_text(r: &Report) {
             );
         }
         if let Some(d) = &e.distance {
-            println!(
-                "  distance over {} segment(s) of known length: measured {:.2} m of {:.2} m ({:+.2} %)",
-                d.segments, d.measured_m, d.truth_m, d.error_pct
-            );
+            println!("  distance over {} segment(s) of known length: measured {:.2} m of {:.2} m ({:+.2} %)", d.segments, d.measured_m, d.truth_m, d.error_pct);
         }
         print_summary("  checkpoints", &e.errors);
         if let Some(s) = e.ipin_score_m {
@@ -205,8 +200,5 @@ fn basis_name(b: Option<eval::DistanceBasis>) -> &'static str {
 }
 
 fn print_summary(label: &str, s: &Summary) {
-    println!(
-        "{label}: n {}  mean {:.2} m  median {:.2} m  P75 {:.2} m  P95 {:.2} m  RMSE {:.2} m",
-        s.n, s.mean, s.median, s.p75, s.p95, s.rmse
-    );
+    println!("{label}: n {}  mean {:.2} m  median {:.2} m  P75 {:.2} m  P95 {:.2} m  RMSE {:.2} m", s.n, s.mean, s.median, s.p75, s.p95, s.rmse);
 }

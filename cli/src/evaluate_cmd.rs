@@ -5,10 +5,10 @@ use crate::logfile::{EngineArgs, load};
 use anyhow::{Context, Result, bail};
 use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
+use krok_engine::correct::Strategy;
 use krok_engine::evaluation::folds::{self, FoldBy, FoldReport, StepFit};
 use krok_engine::evaluation::{self, Run};
 use krok_engine::pipeline::{self, TrackOptions};
-use krok_engine::correct::Strategy;
 use krok_engine::{System, eval};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
@@ -159,8 +159,7 @@ fn leave_one_group_out<'m>(
             let r = (|| {
                 let log = &logs[i];
                 let ing = load(log, &a.engine)?;
-                let key = folds::group_key(by, &log.display().to_string(), &ing.session)
-                    .with_context(|| format!("the log does not say its {by}"))?;
+                let key = folds::group_key(by, &log.display().to_string(), &ing.session).with_context(|| format!("the log does not say its {by}"))?;
                 let mut rows = Vec::new();
                 for &system in &a.systems {
                     for (m, &model) in candidates.iter().enumerate() {
@@ -279,7 +278,16 @@ fn runs_of(log: &Path, opts: &(dyn Fn(&Path, System) -> TrackOptions + Sync), a:
             }
             let track = crate::radiomap_cmd::correct_with(st, aids, &ing.session, out.track.clone())?;
             let ev = eval::evaluate(&track, &ses.checkpoints)?;
-            rs.push(Run { log: name.clone(), strategy: strategy.clone(), system, track, checkpoints: ses.checkpoints.clone(), eval: Some(ev), step_count: step_count.clone(), fold: None });
+            rs.push(Run {
+                log: name.clone(),
+                strategy: strategy.clone(),
+                system,
+                track,
+                checkpoints: ses.checkpoints.clone(),
+                eval: Some(ev),
+                step_count: step_count.clone(),
+                fold: None,
+            });
             bar.inc(1);
         }
     }
@@ -302,7 +310,11 @@ fn plans_beside(logs: &[PathBuf]) -> Result<Vec<Option<krok_engine::correct::Flo
 
 /// For each log, a radio map from the other logs with the same site and floor (format,
 /// site and floor name from the log's header); `None` where no other log shares them.
-fn leave_one_out_maps<'p>(logs: &[PathBuf], engine: &EngineArgs, plan_of: &dyn Fn(usize) -> Option<&'p krok_engine::correct::FloorPlan>) -> Vec<Option<krok_engine::correct::RadioMap>> {
+fn leave_one_out_maps<'p>(
+    logs: &[PathBuf],
+    engine: &EngineArgs,
+    plan_of: &dyn Fn(usize) -> Option<&'p krok_engine::correct::FloorPlan>,
+) -> Vec<Option<krok_engine::correct::RadioMap>> {
     let prepared: Vec<Option<(String, krok_engine::Session, krok_engine::Track)>> = logs
         .iter()
         .enumerate()
@@ -375,7 +387,8 @@ fn write_outputs(dir: &Path, runs: &[Run], folds_md: Option<&str>) -> Result<()>
     names.dedup();
     for name in names {
         let of_log: Vec<&Run> = runs.iter().filter(|r| r.log == name).collect();
-        let stem: String = name.split('.').next().unwrap_or(name).chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+        let stem: String =
+            name.split('.').next().unwrap_or(name).chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
         write(plots.join(format!("track-{stem}.svg")), evaluation::tracks_svg(name, &of_log))?;
     }
     Ok(())

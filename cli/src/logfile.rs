@@ -2,12 +2,12 @@
 
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
-use krok_engine::ingest::{self, IngestOptions, Ingested, LogFile, LogInput};
+use krok_engine::Session;
 use krok_engine::attitude::AttitudeMode;
 use krok_engine::correct::Strategy;
+use krok_engine::ingest::{self, IngestOptions, Ingested, LogFile, LogInput};
 use krok_engine::output::OutputError;
 use krok_engine::pipeline::{self, Declination, PipelineError, Start, TrackOptions, TrackOutput};
-use krok_engine::Session;
 use krok_engine::step_length::StepLengthModel;
 use krok_engine::steps::StepDetector;
 use krok_engine::{Format, System};

@@ -3,15 +3,15 @@
 mod atomic;
 mod backup_cmd;
 mod eval_cmd;
-mod floor_plan_file;
 mod evaluate_cmd;
+mod floor_plan_file;
 mod logfile;
 mod parallel;
 mod radiomap_cmd;
 mod serve_cmd;
-mod worker_cmd;
 mod simulate_cmd;
 mod track_cmd;
+mod worker_cmd;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -48,8 +48,7 @@ enum Command {
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log_level));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(&cli.log_level));
     tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
     let result = match cli.command {
         Command::Track(a) => track_cmd::run(&a),

@@ -57,7 +57,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     if !(0.0..=0.5).contains(&args.out_of_order) {
         bail!("--out-of-order must be between 0 and 0.5");
     }
-    let mut opts = SimOptions { seed: args.seed, duration_s: args.duration, out_of_order_fraction: args.out_of_order,
+    let mut opts = SimOptions {
+        seed: args.seed,
+        duration_s: args.duration,
+        out_of_order_fraction: args.out_of_order,
         gyro_bias_z_dps: args.gyro_bias_dps,
         gyro_scale: args.gyro_scale,
         still_s: args.still,

@@ -85,7 +85,12 @@ fn an_output_that_fails_while_written_leaves_the_old_file() {
     for (name, text) in &sim.files {
         let text = if name.ends_with("-checkpoints.csv") {
             // Keep east_m/north_m only: a log whose ground truth is in its own frame.
-            text.lines().map(|l| { let f: Vec<&str> = l.split(',').collect(); format!("{},{},{}\n", f[0], f[3], f[4]) }).collect()
+            text.lines()
+                .map(|l| {
+                    let f: Vec<&str> = l.split(',').collect();
+                    format!("{},{},{}\n", f[0], f[3], f[4])
+                })
+                .collect()
         } else if name.ends_with("-gnss.csv") {
             continue;
         } else {

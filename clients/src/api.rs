@@ -35,14 +35,7 @@ pub enum ApiError {
     #[error("{method} {url}: {detail}")]
     Transport { method: &'static str, url: String, detail: String, retryable: bool },
     #[error("{method} {url}: {status} {message}")]
-    Status {
-        method: &'static str,
-        url: String,
-        status: u16,
-        message: String,
-        problem: Option<Box<Problem>>,
-        retry_after: Option<Duration>,
-    },
+    Status { method: &'static str, url: String, status: u16, message: String, problem: Option<Box<Problem>>, retry_after: Option<Duration> },
     #[error("{method} {url}: unexpected response body: {reason}")]
     Decode { method: &'static str, url: String, reason: String },
 }
@@ -180,12 +173,8 @@ impl Client {
         if status.is_success() {
             return Ok(resp);
         }
-        let retry_after = resp
-            .headers()
-            .get(header::RETRY_AFTER)
-            .and_then(|v| v.to_str().ok())
-            .and_then(|v| v.trim().parse::<u64>().ok())
-            .map(Duration::from_secs);
+        let retry_after =
+            resp.headers().get(header::RETRY_AFTER).and_then(|v| v.to_str().ok()).and_then(|v| v.trim().parse::<u64>().ok()).map(Duration::from_secs);
         // A body we cannot read still leaves a useful status.
         let text = resp.text().await.unwrap_or_default();
         let problem = serde_json::from_str::<Problem>(&text).ok().filter(|p| p.title.is_some() || p.detail.is_some()).map(Box::new);
@@ -218,25 +207,14 @@ impl Client {
     /// body per attempt, so a retry streams the bytes again (and a progress bar follows them).
     /// `name` (the file name) goes in `?name=` for the server's report; servers that do not
     /// know the parameter ignore it.
-    pub async fn upload_log(
-        &self,
-        id: &str,
-        name: Option<&str>,
-        len: u64,
-        content_type: &str,
-        body: reqwest::Body,
-    ) -> Result<serde_json::Value, ApiError> {
+    pub async fn upload_log(&self, id: &str, name: Option<&str>, len: u64, content_type: &str, body: reqwest::Body) -> Result<serde_json::Value, ApiError> {
         let mut url = self.url(&["sessions", id, "log"]);
         if let Some(n) = name {
             url.query_pairs_mut().append_pair("name", n);
         }
         let timeout = self.timeouts.request + Duration::from_secs(len / self.timeouts.min_upload_rate.max(1));
-        let rb = self
-            .request(reqwest::Method::POST, url)
-            .timeout(timeout)
-            .header(header::CONTENT_TYPE, content_type)
-            .header(header::CONTENT_LENGTH, len)
-            .body(body);
+        let rb =
+            self.request(reqwest::Method::POST, url).timeout(timeout).header(header::CONTENT_TYPE, content_type).header(header::CONTENT_LENGTH, len).body(body);
         let resp = self.send("POST", rb).await?;
         Self::json("POST", resp).await
     }

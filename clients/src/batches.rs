@@ -100,12 +100,7 @@ pub struct Batch {
 impl Batch {
     /// Records of every stream together.
     pub fn len(&self) -> usize {
-        self.steps.len()
-            + self.azimuth.len()
-            + self.pressure.len()
-            + self.gnss.len()
-            + self.wifi.len()
-            + self.checkpoints.len()
+        self.steps.len() + self.azimuth.len() + self.pressure.len() + self.gnss.len() + self.wifi.len() + self.checkpoints.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -194,11 +189,8 @@ impl Streams {
             }
             ok
         };
-        let steps: Vec<StepRec> = steps
-            .into_iter()
-            .filter(|s| keep(good_t(s.t)))
-            .map(|s| StepRec { t: s.t, length_m: within(s.length_m, 0.0, 10.0) })
-            .collect();
+        let steps: Vec<StepRec> =
+            steps.into_iter().filter(|s| keep(good_t(s.t))).map(|s| StepRec { t: s.t, length_m: within(s.length_m, 0.0, 10.0) }).collect();
         let azimuth: Vec<AzimuthRec> = session
             .orientation
             .iter()
@@ -229,10 +221,7 @@ impl Streams {
         let mut wifi = Vec::new();
         for scan in &session.wifi {
             for r in &scan.readings {
-                let ok = good_t(scan.t)
-                    && !r.bssid.trim().is_empty()
-                    && r.rssi_dbm.is_finite()
-                    && (-200.0..=50.0).contains(&r.rssi_dbm);
+                let ok = good_t(scan.t) && !r.bssid.trim().is_empty() && r.rssi_dbm.is_finite() && (-200.0..=50.0).contains(&r.rssi_dbm);
                 if keep(ok) {
                     wifi.push(WifiRec {
                         t: scan.t,

@@ -40,7 +40,14 @@ fn session() -> Session {
         });
     }
     s.checkpoints.push(Checkpoint { t: T0, pos: CheckpointPos::Geodetic { lat: 49.2, lon: 16.6 }, floor: Some(0), label: None, up_m: None, walked_m: None });
-    s.checkpoints.push(Checkpoint { t: T0 + 9.9, pos: CheckpointPos::Local { east_m: 3.0, north_m: 4.0 }, floor: None, label: Some("end".into()), up_m: None, walked_m: None });
+    s.checkpoints.push(Checkpoint {
+        t: T0 + 9.9,
+        pos: CheckpointPos::Local { east_m: 3.0, north_m: 4.0 },
+        floor: None,
+        label: Some("end".into()),
+        up_m: None,
+        walked_m: None,
+    });
     s
 }
 
@@ -80,8 +87,15 @@ fn seq_is_dense_from_one_and_windows_hold_their_records() {
         assert!(!pb.batch.is_empty());
         assert!((pb.end - pb.start - 1.0).abs() < 1e-9);
         let b = &pb.batch;
-        let ts = b.steps.iter().map(|x| x.t).chain(b.azimuth.iter().map(|x| x.t)).chain(b.pressure.iter().map(|x| x.t))
-            .chain(b.gnss.iter().map(|x| x.t)).chain(b.wifi.iter().map(|x| x.t)).chain(b.checkpoints.iter().map(|x| x.t));
+        let ts = b
+            .steps
+            .iter()
+            .map(|x| x.t)
+            .chain(b.azimuth.iter().map(|x| x.t))
+            .chain(b.pressure.iter().map(|x| x.t))
+            .chain(b.gnss.iter().map(|x| x.t))
+            .chain(b.wifi.iter().map(|x| x.t))
+            .chain(b.checkpoints.iter().map(|x| x.t));
         for t in ts {
             assert!(t >= pb.start - 1e-9 && t < pb.end, "t {t} outside [{}, {})", pb.start, pb.end);
         }
@@ -202,10 +216,7 @@ fn json_leaves_out_empty_arrays_and_unknown_fields_and_uses_local_checkpoints() 
         steps: vec![StepRec { t: 4.0, length_m: None }],
         ..Batch::default()
     };
-    assert_eq!(
-        serde_json::to_value(&b).unwrap(),
-        json!({"seq": 1, "steps": [{"t": 4.0}], "checkpoints": [{"t": 5.0, "east_m": 3.0, "north_m": 4.0}]})
-    );
+    assert_eq!(serde_json::to_value(&b).unwrap(), json!({"seq": 1, "steps": [{"t": 4.0}], "checkpoints": [{"t": 5.0, "east_m": 3.0, "north_m": 4.0}]}));
 }
 
 #[test]

@@ -59,12 +59,10 @@ pub async fn run(client: &Client, server: &str, a: &ReplayArgs) -> anyhow::Resul
     let log = a.log.clone();
     let batch_seconds = a.batch_seconds;
     // Parsing and the step pipeline are CPU-bound: keep them off the async workers.
-    let prepared = tokio::task::spawn_blocking(move || {
-        replay::prepare(&log, &IngestOptions { format, ..IngestOptions::default() }, batch_seconds)
-    })
-    .await
-    .context("preparing the replay")?
-    .with_context(|| format!("{}", a.log.display()))?;
+    let prepared = tokio::task::spawn_blocking(move || replay::prepare(&log, &IngestOptions { format, ..IngestOptions::default() }, batch_seconds))
+        .await
+        .context("preparing the replay")?
+        .with_context(|| format!("{}", a.log.display()))?;
     let source = match prepared.step_source {
         StepSource::AndroidEvents => "Android step events",
         StepSource::Detected => "steps detected by Krok",
@@ -86,10 +84,7 @@ pub async fn run(client: &Client, server: &str, a: &ReplayArgs) -> anyhow::Resul
         state_path: a.state.clone().unwrap_or_else(|| state::default_path(&a.log)),
         batch_seconds: a.batch_seconds,
         speed: a.speed,
-        retry: RetryPolicy {
-            max_retries: a.max_retries,
-            backoff: Backoff { cap: std::time::Duration::from_secs_f64(a.max_backoff), ..Backoff::default() },
-        },
+        retry: RetryPolicy { max_retries: a.max_retries, backoff: Backoff { cap: std::time::Duration::from_secs_f64(a.max_backoff), ..Backoff::default() } },
     };
     let pb = progress::batches(prepared.plan.len() as u64);
     // Ctrl-C drops the request in flight; every acked batch is already in the state file, so

@@ -48,9 +48,13 @@ pub async fn run(client: &Client, a: &UploadArgs) -> anyhow::Result<()> {
         Some(id) => id.clone(),
         None => {
             let new = a.new.new_session();
-            let created = retrying(&policy, || client.create_session(&new), |n, e, w| {
-                tracing::warn!("creating the session failed ({e}); retry {n} in {w:.1?}");
-            })
+            let created = retrying(
+                &policy,
+                || client.create_session(&new),
+                |n, e, w| {
+                    tracing::warn!("creating the session failed ({e}); retry {n} in {w:.1?}");
+                },
+            )
             .await
             .context("creating a session")?;
             created.id

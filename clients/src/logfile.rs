@@ -52,10 +52,7 @@ fn folder_files(dir: &Path) -> Result<Vec<(String, Vec<u8>)>, LogError> {
 /// A log as the engine reads it: a file (text, .gz, .zip) or a folder's files.
 pub fn read_input(path: &Path) -> Result<LogInput<'static>, LogError> {
     if path.is_dir() {
-        let files = folder_files(path)?
-            .into_iter()
-            .map(|(name, data)| LogFile { name, data: data.into() })
-            .collect();
+        let files = folder_files(path)?.into_iter().map(|(name, data)| LogFile { name, data: data.into() }).collect();
         Ok(LogInput { files })
     } else {
         let data = std::fs::read(path).map_err(io(path))?;

@@ -26,9 +26,7 @@ pub enum ReplayError {
     State(#[from] StateError),
     #[error(transparent)]
     Api(#[from] ApiError),
-    #[error(
-        "state file {path} was written for {what}; use the same settings, pass another --state, or delete it to start over"
-    )]
+    #[error("state file {path} was written for {what}; use the same settings, pass another --state, or delete it to start over")]
     StateMismatch { path: PathBuf, what: String },
 }
 
@@ -99,41 +97,33 @@ async fn resolve(client: &Client, job: &ReplayJob, plan_len: u64, summary: &mut 
             if st.batch_seconds != job.batch_seconds || st.batches_total != plan_len {
                 return Err(ReplayError::StateMismatch {
                     path: job.state_path.clone(),
-                    what: format!(
-                        "--batch-seconds {} and {} batches (now {} and {plan_len})",
-                        st.batch_seconds, st.batches_total, job.batch_seconds
-                    ),
+                    what: format!("--batch-seconds {} and {} batches (now {} and {plan_len})", st.batch_seconds, st.batches_total, job.batch_seconds),
                 });
             }
             tracing::info!("resuming session {} after batch {}", st.session_id, st.last_acked_seq);
             return Ok(st);
         }
-        return Err(ReplayError::StateMismatch {
-            path: job.state_path.clone(),
-            what: format!("session {} on {}", st.session_id, st.server),
-        });
+        return Err(ReplayError::StateMismatch { path: job.state_path.clone(), what: format!("session {} on {}", st.session_id, st.server) });
     }
     let session_id = match &job.session {
         Some(id) => id.clone(),
         None => {
             // Creating is not idempotent: a retry after a lost response can leave an unused
             // session behind on the server, which is harmless, while giving up loses the run.
-            let created = retrying(&job.retry, || client.create_session(&job.new_session), |n, e, w| {
-                summary.retries += 1;
-                tracing::warn!("creating the session failed ({e}); retry {n} in {w:.1?}");
-            })
+            let created = retrying(
+                &job.retry,
+                || client.create_session(&job.new_session),
+                |n, e, w| {
+                    summary.retries += 1;
+                    tracing::warn!("creating the session failed ({e}); retry {n} in {w:.1?}");
+                },
+            )
             .await?;
             tracing::info!("created session {}", created.id);
             created.id
         }
     };
-    let st = ReplayState {
-        server: job.server.clone(),
-        session_id,
-        last_acked_seq: 0,
-        batch_seconds: job.batch_seconds,
-        batches_total: plan_len,
-    };
+    let st = ReplayState { server: job.server.clone(), session_id, last_acked_seq: 0, batch_seconds: job.batch_seconds, batches_total: plan_len };
     // Saved before the first batch so a crash right away still resumes into this session.
     state::save(&job.state_path, &st)?;
     Ok(st)
@@ -165,12 +155,16 @@ pub async fn run(client: &Client, plan: &[Planned], job: &ReplayJob, pb: &Progre
         if let Some(d) = due(first_end, p, job.speed) {
             tokio::time::sleep_until(t0 + d).await;
         }
-        let ack: BatchAck = retrying(&job.retry, || client.post_batch(&st.session_id, &p.batch), |n, e, w| {
-            summary.retries += 1;
-            pb.set_message(format!("retry {n} of batch {} in {w:.1?}", p.batch.seq));
-            // Suspended so the warning does not tear through the bar on a terminal.
-            pb.suspend(|| tracing::warn!("batch {} failed ({e}); retry {n} in {w:.1?}", p.batch.seq));
-        })
+        let ack: BatchAck = retrying(
+            &job.retry,
+            || client.post_batch(&st.session_id, &p.batch),
+            |n, e, w| {
+                summary.retries += 1;
+                pb.set_message(format!("retry {n} of batch {} in {w:.1?}", p.batch.seq));
+                // Suspended so the warning does not tear through the bar on a terminal.
+                pb.suspend(|| tracing::warn!("batch {} failed ({e}); retry {n} in {w:.1?}", p.batch.seq));
+            },
+        )
         .await?;
         if ack.seq != p.batch.seq {
             tracing::warn!("server acked seq {} for batch {}", ack.seq, p.batch.seq);

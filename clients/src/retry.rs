@@ -80,11 +80,7 @@ pub trait Transient {
 
 /// Run `op` until it succeeds, fails permanently, or has been retried `max_retries` times.
 /// `on_retry(attempt, error, wait)` is told about each retry (for logs and progress bars).
-pub async fn retrying<T, E, F, Fut>(
-    policy: &RetryPolicy,
-    mut op: F,
-    mut on_retry: impl FnMut(u32, &E, Duration),
-) -> Result<T, E>
+pub async fn retrying<T, E, F, Fut>(policy: &RetryPolicy, mut op: F, mut on_retry: impl FnMut(u32, &E, Duration)) -> Result<T, E>
 where
     E: Transient,
     F: FnMut() -> Fut,
@@ -184,11 +180,27 @@ mod tests {
     #[tokio::test]
     async fn retrying_stops_at_permanent_errors_and_at_the_limit() {
         let mut calls = 0;
-        let r: Result<(), E> = retrying(&fast(10), || { calls += 1; async { Err(E(Verdict::GiveUp)) } }, |_, _, _| {}).await;
+        let r: Result<(), E> = retrying(
+            &fast(10),
+            || {
+                calls += 1;
+                async { Err(E(Verdict::GiveUp)) }
+            },
+            |_, _, _| {},
+        )
+        .await;
         assert!(r.is_err());
         assert_eq!(calls, 1);
         let mut calls = 0;
-        let r: Result<(), E> = retrying(&fast(3), || { calls += 1; async { Err(E(Verdict::Retry)) } }, |_, _, _| {}).await;
+        let r: Result<(), E> = retrying(
+            &fast(3),
+            || {
+                calls += 1;
+                async { Err(E(Verdict::Retry)) }
+            },
+            |_, _, _| {},
+        )
+        .await;
         assert!(r.is_err());
         assert_eq!(calls, 4);
     }

@@ -35,9 +35,7 @@ pub fn steps(session: &Session) -> (Vec<StepRec>, StepSource) {
         }
     };
     // (t, length) of every detected step; the first track point is the start, not a step.
-    let detected: Vec<(f64, f64)> = track
-        .map(|t| t.points.iter().filter_map(|p| p.step_length_m.map(|l| (p.t, l))).collect())
-        .unwrap_or_default();
+    let detected: Vec<(f64, f64)> = track.map(|t| t.points.iter().filter_map(|p| p.step_length_m.map(|l| (p.t, l))).collect()).unwrap_or_default();
     if has_events {
         let recs = session.step_events.iter().map(|&t| StepRec { t, length_m: length_at(&detected, t) }).collect();
         (recs, StepSource::AndroidEvents)

@@ -81,9 +81,7 @@ async fn a_killed_replay_resumes_and_delivers_every_batch_once() {
     let state = d.join("walk.replay.json");
     let replay = |speed: &str| {
         let mut c = cmd(&server);
-        c.args(["replay", "--device", "pixel", "--batch-seconds", "0.5", "--speed", speed, "--state"])
-            .arg(&state)
-            .arg(log_path(&data));
+        c.args(["replay", "--device", "pixel", "--batch-seconds", "0.5", "--speed", speed, "--state"]).arg(&state).arg(log_path(&data));
         c
     };
 
@@ -126,7 +124,6 @@ fn replay_dry_run_prints_the_planned_batches_as_json_lines() {
         .expect("run krok-client");
     assert!(out.status.success(), "{}", text(&out.stderr));
     let plan = krok_client::replay::prepare(&log_path(&data), &Default::default(), 0.5).unwrap().plan;
-    let lines: Vec<krok_client::batches::Batch> =
-        text(&out.stdout).lines().map(|l| serde_json::from_str(l).expect("a batch per line")).collect();
+    let lines: Vec<krok_client::batches::Batch> = text(&out.stdout).lines().map(|l| serde_json::from_str(l).expect("a batch per line")).collect();
     assert_eq!(lines, plan.into_iter().map(|p| p.batch).collect::<Vec<_>>());
 }

@@ -47,10 +47,8 @@ async fn a_live_session_replayed_from_an_ipin_log_exports_utc_times() {
     let body = c.track(&s.session_id, "gpx", None).await.expect("live GPX").body;
     let g = gpx::read(&body[..]).expect("the gpx crate reads the live GPX");
     let pts = &g.tracks[0].segments[0].points;
-    let times: Vec<f64> = pts
-        .iter()
-        .map(|p| time::OffsetDateTime::from(p.time.expect("every point has a <time>")).unix_timestamp_nanos() as f64 / 1e9)
-        .collect();
+    let times: Vec<f64> =
+        pts.iter().map(|p| time::OffsetDateTime::from(p.time.expect("every point has a <time>")).unix_timestamp_nanos() as f64 / 1e9).collect();
     assert!(pts.len() > 50, "{} points", pts.len());
     assert!(times.windows(2).all(|w| w[1] > w[0]), "times strictly increasing");
     // The offset travels as JSON; the median of the log's offsets is the engine's too.

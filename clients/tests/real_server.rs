@@ -86,10 +86,7 @@ async fn replay_and_upload_against_the_real_server() {
     // Upload: the same log as a file into a new session, then its track and report.
     let created = c.create_session(&NewSession { device: "pixel".into(), ..NewSession::default() }).await.expect("create");
     let up = logfile::read_upload(&log_path(&data)).unwrap();
-    let parse = c
-        .upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data))
-        .await
-        .expect("upload");
+    let parse = c.upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data)).await.expect("upload");
     assert_eq!(parse["format"], "msft", "{parse}");
     let t = c.track(&created.id, "json", Some("b")).await.expect("uploaded track");
     assert!(!t.body.is_empty());

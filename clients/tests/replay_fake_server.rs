@@ -43,10 +43,7 @@ fn job(server: &str, state_path: PathBuf, batch_seconds: f64) -> ReplayJob {
         state_path,
         batch_seconds,
         speed: 0.0,
-        retry: RetryPolicy {
-            max_retries: 50,
-            backoff: Backoff { base: Duration::from_millis(2), cap: Duration::from_millis(20) },
-        },
+        retry: RetryPolicy { max_retries: 50, backoff: Backoff { base: Duration::from_millis(2), cap: Duration::from_millis(20) } },
     }
 }
 
@@ -177,10 +174,7 @@ async fn a_wrong_key_fails_at_once_without_retrying() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn replay_is_paced_at_session_time_over_speed() {
     // Four batches whose windows end 0, 1, 2, 3 s after the first: at 10× that is 0.3 s.
-    let streams = Streams {
-        steps: (0..4).map(|i| StepRec { t: 100.0 + i as f64, length_m: Some(0.7) }).collect(),
-        ..Streams::default()
-    };
+    let streams = Streams { steps: (0..4).map(|i| StepRec { t: 100.0 + i as f64, length_m: Some(0.7) }).collect(), ..Streams::default() };
     let plan = batches::plan(&streams, 1.0).unwrap();
     assert_eq!(plan.len(), 4);
     let f = Arc::new(Fake::default());
@@ -208,10 +202,7 @@ async fn upload_sends_the_file_bytes_and_a_folder_as_a_zip() {
     let want_type = if path.to_string_lossy().ends_with(".gz") { "application/gzip" } else { "text/plain" };
     let up = krok_client::logfile::read_upload(&path).unwrap();
     let created = c.create_session(&NewSession { device: "pixel".into(), ..NewSession::default() }).await.unwrap();
-    let report = c
-        .upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data.clone()))
-        .await
-        .unwrap();
+    let report = c.upload_log(&created.id, Some(&up.name), up.data.len() as u64, up.content_type, reqwest::Body::from(up.data.clone())).await.unwrap();
     assert_eq!(report["bytes"], up.data.len());
     {
         let uploads = f.uploads.lock().unwrap();

@@ -85,7 +85,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let s = ingest(LogInput::single(path.display().to_string(), std::fs::read(&path)?), &IngestOptions::default())?.session;
         let pdr = track(&s, &TrackOptions::default())?.track;
         let t = Instant::now();
-        std::hint::black_box(correct::correct_with(&s, &pdr, Aids { radio_map: None, floor_plan: Some(&plan) }, &CorrectOptions { strategy: Strategy::Plan, ..CorrectOptions::default() })?);
+        std::hint::black_box(correct::correct_with(
+            &s,
+            &pdr,
+            Aids { radio_map: None, floor_plan: Some(&plan) },
+            &CorrectOptions { strategy: Strategy::Plan, ..CorrectOptions::default() },
+        )?);
         secs += t.elapsed().as_secs_f64();
         n_steps += pdr.steps();
     }

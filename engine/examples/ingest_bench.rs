@@ -9,10 +9,8 @@ use std::time::Instant;
 
 fn main() {
     let Some(data) = krok_testdata::require("ingest_bench (the 27 MSFT paths)") else { return };
-    let files: Vec<(String, Vec<u8>)> = krok_testdata::logs_under(&data, "msft-indoor")
-        .into_iter()
-        .map(|p| (p.display().to_string(), krok_testdata::read_plain(&p)))
-        .collect();
+    let files: Vec<(String, Vec<u8>)> =
+        krok_testdata::logs_under(&data, "msft-indoor").into_iter().map(|p| (p.display().to_string(), krok_testdata::read_plain(&p))).collect();
     let bytes: usize = files.iter().map(|(_, d)| d.len()).sum();
     let opts = IngestOptions::default();
     let rounds = std::env::args().nth(1).and_then(|a| a.parse().ok()).unwrap_or(10);

@@ -128,11 +128,7 @@ fn median_period(src: &[(f64, Vector3<f64>)]) -> Option<f64> {
 /// Choose the grid rate from the accelerometer's median period, snapped to a nominal rate.
 fn grid_rate(period: f64) -> f64 {
     let raw = 1.0 / period;
-    let snapped = NOMINAL_RATES
-        .iter()
-        .copied()
-        .find(|r| (raw - r).abs() / r < 0.08)
-        .unwrap_or(raw.round().max(10.0));
+    let snapped = NOMINAL_RATES.iter().copied().find(|r| (raw - r).abs() / r < 0.08).unwrap_or(raw.round().max(10.0));
     snapped.min(MAX_RATE_HZ)
 }
 

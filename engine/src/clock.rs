@@ -93,16 +93,7 @@ pub fn iso_utc(unix_s: f64) -> Option<String> {
     }
     let ms = (unix_s * 1000.0).round() as i128;
     let t = time::OffsetDateTime::from_unix_timestamp_nanos(ms * 1_000_000).ok()?;
-    Some(format!(
-        "{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z",
-        t.year(),
-        u8::from(t.month()),
-        t.day(),
-        t.hour(),
-        t.minute(),
-        t.second(),
-        t.millisecond()
-    ))
+    Some(format!("{:04}-{:02}-{:02}T{:02}:{:02}:{:02}.{:03}Z", t.year(), u8::from(t.month()), t.day(), t.hour(), t.minute(), t.second(), t.millisecond()))
 }
 
 #[cfg(test)]

@@ -201,14 +201,7 @@ pub fn step_count(detected: &[f64], truth: &[f64]) -> Option<StepCount> {
     let (from_t, to_t) = (first - margin, last + margin);
     let n = detected.iter().filter(|&&t| t >= from_t && t <= to_t).count();
     let error = n as i64 - truth.len() as i64;
-    Some(StepCount {
-        detected: n,
-        truth: truth.len(),
-        error,
-        error_pct: 100.0 * error as f64 / truth.len() as f64,
-        from_t,
-        to_t,
-    })
+    Some(StepCount { detected: n, truth: truth.len(), error, error_pct: 100.0 * error as f64 / truth.len() as f64, from_t, to_t })
 }
 
 /// Where a checkpoint is in the track's frame.
@@ -261,8 +254,7 @@ pub fn evaluate(track: &Track, checkpoints: &[Checkpoint]) -> Result<Evaluation,
     }
     let errs: Vec<f64> = rows.iter().map(|r| r.error_m).collect();
     let errors = Summary::of(&errs).ok_or(EvalError::TooFewCheckpoints(checkpoints.len()))?;
-    let ipin: Option<Vec<f64>> =
-        rows.iter().map(|r| r.floor_error.map(|f| r.error_m + IPIN_FLOOR_PENALTY_M * f as f64)).collect();
+    let ipin: Option<Vec<f64>> = rows.iter().map(|r| r.floor_error.map(|f| r.error_m + IPIN_FLOOR_PENALTY_M * f as f64)).collect();
     let (t0, t1) = (checkpoints[0].t, checkpoints[checkpoints.len() - 1].t);
     let in_span = track.points.iter().filter(|p| p.t > t0 && p.t <= t1);
     let steps = in_span.clone().count();
@@ -301,15 +293,7 @@ fn azimuth_deg(de: f64, dn: f64) -> f64 {
 }
 
 /// Table 28's row for the segment from checkpoint `index − 1` to `index`.
-fn segment(
-    track: &Track,
-    from: &Checkpoint,
-    to: &Checkpoint,
-    index: usize,
-    truth_from: (f64, f64),
-    truth_to: (f64, f64),
-    est_to: (f64, f64),
-) -> SegmentReport {
+fn segment(track: &Track, from: &Checkpoint, to: &Checkpoint, index: usize, truth_from: (f64, f64), truth_to: (f64, f64), est_to: (f64, f64)) -> SegmentReport {
     let in_seg = || track.points.iter().filter(|p| p.t > from.t && p.t <= to.t);
     let est_from = track.position_at(from.t).unwrap_or((f64::NAN, f64::NAN));
     let straight_m = (truth_to.0 - truth_from.0).hypot(truth_to.1 - truth_from.1);
@@ -419,13 +403,7 @@ mod tests {
         // 0→1: east 4 m then north 4 m (chord 5.66 of 8 walked: a turn, left out);
         // 1→2: 3 m straight north, truth 3.3 m (scored: −9.09 %); 2→3: 2 m north but the
         // truth changes floor (left out).
-        let tr = track(&[
-            (0.0, 0.0, 0.0, 0),
-            (1.0, 4.0, 0.0, 0),
-            (2.0, 4.0, 4.0, 0),
-            (3.0, 4.0, 7.0, 0),
-            (4.0, 4.0, 9.0, 0),
-        ]);
+        let tr = track(&[(0.0, 0.0, 0.0, 0), (1.0, 4.0, 0.0, 0), (2.0, 4.0, 4.0, 0), (3.0, 4.0, 7.0, 0), (4.0, 4.0, 9.0, 0)]);
         let mut tr = tr;
         for (p, l) in tr.points.iter_mut().zip([None, Some(4.0), Some(4.0), Some(3.0), Some(2.0)]) {
             p.step_length_m = l;

@@ -40,11 +40,7 @@ pub fn geodetic_to_ecef(lat_deg: f64, lon_deg: f64, h_m: f64) -> [f64; 3] {
     let (sl, cl) = lat_deg.to_radians().sin_cos();
     let (so, co) = lon_deg.to_radians().sin_cos();
     let n = prime_vertical(sl);
-    [
-        (n + h_m) * cl * co,
-        (n + h_m) * cl * so,
-        (n * (1.0 - WGS84_E2) + h_m) * sl,
-    ]
+    [(n + h_m) * cl * co, (n + h_m) * cl * so, (n * (1.0 - WGS84_E2) + h_m) * sl]
 }
 
 /// ECEF (m) → geodetic `(lat_deg, lon_deg, h_m)`. At the poles the longitude is 0.
@@ -91,23 +87,12 @@ impl EnuFrame {
         }
         let (sl, cl) = lat_deg.to_radians().sin_cos();
         let (so, co) = lon_deg.to_radians().sin_cos();
-        Ok(Self {
-            origin: geodetic_to_ecef(lat_deg, lon_deg, h_m),
-            rot: [
-                [-so, co, 0.0],
-                [-sl * co, -sl * so, cl],
-                [cl * co, cl * so, sl],
-            ],
-        })
+        Ok(Self { origin: geodetic_to_ecef(lat_deg, lon_deg, h_m), rot: [[-so, co, 0.0], [-sl * co, -sl * so, cl], [cl * co, cl * so, sl]] })
     }
 
     /// ECEF → local ENU (m).
     pub fn ecef_to_enu(&self, ecef: [f64; 3]) -> [f64; 3] {
-        let d = [
-            ecef[0] - self.origin[0],
-            ecef[1] - self.origin[1],
-            ecef[2] - self.origin[2],
-        ];
+        let d = [ecef[0] - self.origin[0], ecef[1] - self.origin[1], ecef[2] - self.origin[2]];
         self.rot.map(|r| r[0] * d[0] + r[1] * d[1] + r[2] * d[2])
     }
 
@@ -188,23 +173,13 @@ pub struct EarthField {
 }
 
 /// WMM field at a point (degrees, ellipsoidal height m) on a date.
-pub fn magnetic_field(
-    lat_deg: f64,
-    lon_deg: f64,
-    height_m: f64,
-    date: Date,
-) -> Result<EarthField, GeodesyError> {
+pub fn magnetic_field(lat_deg: f64, lon_deg: f64, height_m: f64, date: Date) -> Result<EarthField, GeodesyError> {
     if !(lat_deg.is_finite() && lon_deg.is_finite() && height_m.is_finite()) {
         return Err(GeodesyError::NotFinite);
     }
     // The crate takes longitudes in [−180, 180].
     let lon = (lon_deg + 180.0).rem_euclid(360.0) - 180.0;
-    let f = GeomagneticField::new(
-        Length::new::<meter>(height_m as f32),
-        Angle::new::<degree>(lat_deg as f32),
-        Angle::new::<degree>(lon as f32),
-        date,
-    )?;
+    let f = GeomagneticField::new(Length::new::<meter>(height_m as f32), Angle::new::<degree>(lat_deg as f32), Angle::new::<degree>(lon as f32), date)?;
     Ok(EarthField {
         declination_deg: f.declination().get::<degree>() as f64,
         inclination_deg: f.inclination().get::<degree>() as f64,
@@ -214,12 +189,7 @@ pub fn magnetic_field(
 }
 
 /// Magnetic declination (degrees east of true north) by the WMM.
-pub fn declination_deg(
-    lat_deg: f64,
-    lon_deg: f64,
-    height_m: f64,
-    date: Date,
-) -> Result<f64, GeodesyError> {
+pub fn declination_deg(lat_deg: f64, lon_deg: f64, height_m: f64, date: Date) -> Result<f64, GeodesyError> {
     Ok(magnetic_field(lat_deg, lon_deg, height_m, date)?.declination_deg)
 }
 
@@ -258,61 +228,26 @@ mod tests {
             };
             let field = magnetic_field(lat, lon, h_km * 1000.0, date).unwrap();
             // Table values are rounded to 0.01° / 0.1 nT; the crate computes in f32.
-            assert!(
-                (field.declination_deg - d).abs() < 0.011,
-                "D at {lat},{lon},{h_km}: {}",
-                field.declination_deg
-            );
-            assert!(
-                (field.inclination_deg - i).abs() < 0.011,
-                "I at {lat},{lon},{h_km}: {}",
-                field.inclination_deg
-            );
-            assert!(
-                (field.total_ut * 1000.0 - f).abs() < 1.0,
-                "F at {lat},{lon},{h_km}: {}",
-                field.total_ut
-            );
+            assert!((field.declination_deg - d).abs() < 0.011, "D at {lat},{lon},{h_km}: {}", field.declination_deg);
+            assert!((field.inclination_deg - i).abs() < 0.011, "I at {lat},{lon},{h_km}: {}", field.inclination_deg);
+            assert!((field.total_ut * 1000.0 - f).abs() < 1.0, "F at {lat},{lon},{h_km}: {}", field.total_ut);
             // The NOAA table writes −120° as 240°: both spellings give the same value.
             let lon_east = if lon < 0.0 { lon + 360.0 } else { lon };
-            assert_eq!(
-                declination_deg(lat, lon_east, h_km * 1000.0, date).unwrap(),
-                field.declination_deg
-            );
+            assert_eq!(declination_deg(lat, lon_east, h_km * 1000.0, date).unwrap(), field.declination_deg);
         }
         let too_late = Date::from_calendar_date(2031, Month::January, 1).unwrap();
-        assert!(matches!(
-            declination_deg(50.0, 14.4, 0.0, too_late),
-            Err(GeodesyError::Wmm(_))
-        ));
-        assert!(matches!(
-            declination_deg(f64::NAN, 14.4, 0.0, too_late),
-            Err(GeodesyError::NotFinite)
-        ));
+        assert!(matches!(declination_deg(50.0, 14.4, 0.0, too_late), Err(GeodesyError::Wmm(_))));
+        assert!(matches!(declination_deg(f64::NAN, 14.4, 0.0, too_late), Err(GeodesyError::NotFinite)));
     }
 
     #[test]
     fn prague_declination_is_a_few_degrees_east() {
-        let d = declination_deg(
-            50.08,
-            14.42,
-            250.0,
-            Date::from_calendar_date(2017, Month::June, 1).unwrap(),
-        );
+        let d = declination_deg(50.08, 14.42, 250.0, Date::from_calendar_date(2017, Month::June, 1).unwrap());
         // WMM2015 is not bundled: 2017 is out of range.
         assert!(d.is_err());
-        let f = magnetic_field(
-            50.08,
-            14.42,
-            250.0,
-            Date::from_calendar_date(2025, Month::June, 1).unwrap(),
-        )
-        .unwrap();
+        let f = magnetic_field(50.08, 14.42, 250.0, Date::from_calendar_date(2025, Month::June, 1).unwrap()).unwrap();
         assert!((4.0..6.5).contains(&f.declination_deg), "{f:?}");
-        assert!(
-            (65.0..68.0).contains(&f.inclination_deg) && (48.0..51.0).contains(&f.total_ut),
-            "{f:?}"
-        );
+        assert!((65.0..68.0).contains(&f.inclination_deg) && (48.0..51.0).contains(&f.total_ut), "{f:?}");
     }
 
     #[test]
@@ -324,10 +259,7 @@ mod tests {
         // 45°: M = a(1−e²)/(1 − e²/2)^1.5 = 6 367 383.8 m → 111 131.78 m/°;
         // N·cos 45° = a/√(1 − e²/2)·√½ = 4 517 590.9 m → 78 846.84 m/°.
         let (mlat45, mlon45) = metres_per_degree(45.0);
-        assert!(
-            (mlat45 - 111_131.78).abs() < 0.05 && (mlon45 - 78_846.84).abs() < 0.05,
-            "{mlat45} {mlon45}"
-        );
+        assert!((mlat45 - 111_131.78).abs() < 0.05 && (mlon45 - 78_846.84).abs() < 0.05, "{mlat45} {mlon45}");
         let (dlat, dlon) = metres_to_degrees(45.0, mlat45, mlon45);
         assert!((dlat - 1.0).abs() < 1e-6 && (dlon - 1.0).abs() < 1e-6);
     }

@@ -12,8 +12,8 @@
 use crate::align::ImuSeries;
 use crate::attitude::AttitudeSeries;
 use crate::dsp;
-use crate::orientation::quat::{wrap_180, wrap_360};
 use crate::orientation::complementary_headings;
+use crate::orientation::quat::{wrap_180, wrap_360};
 use crate::session::Session;
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -50,7 +50,15 @@ fn default_scale_prior_deg() -> f64 {
 
 impl Default for HeadingParams {
     fn default() -> Self {
-        HeadingParams { offset_window_s: 60.0, field_sigma_ut: 4.0, dip_sigma_deg: 5.0, system_a_tau_s: 5.0, drift_prior_s: 20.0, outlier_deg: 0.0, scale_prior_deg: default_scale_prior_deg() }
+        HeadingParams {
+            offset_window_s: 60.0,
+            field_sigma_ut: 4.0,
+            dip_sigma_deg: 5.0,
+            system_a_tau_s: 5.0,
+            drift_prior_s: 20.0,
+            outlier_deg: 0.0,
+            scale_prior_deg: default_scale_prior_deg(),
+        }
     }
 }
 
@@ -61,7 +69,6 @@ pub struct ReferenceField {
     /// Inclination, degrees, positive downwards (northern hemisphere).
     pub dip_deg: f64,
 }
-
 
 /// Relative compass heading (degrees clockwise, starting at 0) from integrating the gyro's
 /// rate about the earth vertical. `up` is the earth's up direction in device axes (unit).
@@ -118,10 +125,7 @@ pub fn median_field(samples: &[CompassSample]) -> Option<ReferenceField> {
         v.select_nth_unstable_by(m, f64::total_cmp);
         Some(v[m])
     };
-    Some(ReferenceField {
-        magnitude_ut: med(samples.iter().map(|s| s.magnitude_ut).collect())?,
-        dip_deg: med(samples.iter().map(|s| s.dip_deg).collect())?,
-    })
+    Some(ReferenceField { magnitude_ut: med(samples.iter().map(|s| s.magnitude_ut).collect())?, dip_deg: med(samples.iter().map(|s| s.dip_deg).collect())? })
 }
 
 /// Weight of a compass sample: near 1 in the undisturbed field, near 0 in a disturbance.
@@ -138,14 +142,7 @@ pub fn compass_weight(s: &CompassSample, r: &ReferenceField, p: &HeadingParams) 
 /// short walk does not fit noise; one Tukey reweighting pass drops compass samples that
 /// disagree with the fit by tens of degrees (disturbances the field gates missed), when
 /// `p.outlier_deg` asks for it. `causal`: the window's past half only (live sessions).
-pub fn compass_offset(
-    fs: f64,
-    rel: &[f64],
-    compass: &[Option<CompassSample>],
-    weights: &[f64],
-    p: &HeadingParams,
-    causal: bool,
-) -> Vec<f64> {
+pub fn compass_offset(fs: f64, rel: &[f64], compass: &[Option<CompassSample>], weights: &[f64], p: &HeadingParams, causal: bool) -> Vec<f64> {
     let n = rel.len();
     let raw: Vec<Option<f64>> = (0..n)
         .map(|i| match compass[i] {
@@ -236,9 +233,7 @@ fn local_circular_mean(fs: f64, d: &[Option<f64>], w: &[f64], window_s: f64, cau
         _ => [0.0, 0.0],
     });
     let total: f64 = w.iter().sum::<f64>().max(1e-12);
-    sums.iter()
-        .map(|&[c, s]| if (c * c + s * s).sqrt() < 1e-6 * total.max(1.0) { global } else { s.atan2(c).to_degrees() })
-        .collect()
+    sums.iter().map(|&[c, s]| if (c * c + s * s).sqrt() < 1e-6 * total.max(1.0) { global } else { s.atan2(c).to_degrees() }).collect()
 }
 
 /// Sums of `term(j)` over every sample j, weighted e^(−|i − j| / (τ·fs)), at every sample i
@@ -384,7 +379,9 @@ pub fn system_a_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session
     // The thesis smoothed with a 50th-order FIR at its compass rate; at a 100 Hz grid a
     // 51-tap FIR cannot hold a 0.5 Hz pass band (its DC gain drifts from 1), so this is a
     // zero-phase Butterworth instead.
-    if comp.iter().all(|c| c.is_finite()) && let Ok(sos) = dsp::butter_lowpass(2, COMPASS_CUTOFF_HZ, imu.fs) {
+    if comp.iter().all(|c| c.is_finite())
+        && let Ok(sos) = dsp::butter_lowpass(2, COMPASS_CUTOFF_HZ, imu.fs)
+    {
         let sin: Vec<f64> = comp.iter().map(|c| c.to_radians().sin()).collect();
         let cos: Vec<f64> = comp.iter().map(|c| c.to_radians().cos()).collect();
         if let (Ok(s), Ok(c)) = (dsp::sosfiltfilt(&sos, &sin), dsp::sosfiltfilt(&sos, &cos)) {
@@ -395,8 +392,7 @@ pub fn system_a_heading(imu: &ImuSeries, att: &AttitudeSeries, session: &Session
     let gyro = if att.gyro.len() == n { att.gyro.clone() } else { vec![Vector3::zeros(); n] };
     let rate: Vec<f64> = gyro.iter().zip(&att.up).map(|(g, u)| g.dot(u)).collect();
     let alpha = p.system_a_tau_s / (p.system_a_tau_s + dt);
-    complementary_headings(alpha, 5.0, &rate, &comp, &vec![dt; n])
-        .unwrap_or_else(|| relative_yaw(imu.fs, &gyro, &att.up).into_iter().map(wrap_360).collect())
+    complementary_headings(alpha, 5.0, &rate, &comp, &vec![dt; n]).unwrap_or_else(|| relative_yaw(imu.fs, &gyro, &att.up).into_iter().map(wrap_360).collect())
 }
 
 /// Range of the earth's total field, µT (WMM: ~22 µT over South America to ~67 µT near the

@@ -78,10 +78,7 @@ pub fn relative_height(pressure: &[ScalarSample], p: &HeightParams) -> HeightSer
         return HeightSeries::default();
     }
     let p0 = pressure[..n0].iter().map(|s| s.value).sum::<f64>() / n0 as f64;
-    HeightSeries {
-        t: pressure.iter().map(|s| s.t).collect(),
-        up_m: pressure.iter().map(|s| hypsometric_height(p0, s.value, p.temperature_c)).collect(),
-    }
+    HeightSeries { t: pressure.iter().map(|s| s.t).collect(), up_m: pressure.iter().map(|s| hypsometric_height(p0, s.value, p.temperature_c)).collect() }
 }
 
 /// Floor index relative to the start floor at each sample of `h`: a floor change is a
@@ -181,7 +178,13 @@ mod tests {
         // 20 s at ground, climb 7.2 m over 20 s, hold; 1 Hz.
         for i in 0..60 {
             let t = i as f64;
-            let h = if t < 20.0 { 0.0 } else if t < 40.0 { (t - 20.0) / 20.0 * 7.2 } else { 7.2 };
+            let h = if t < 20.0 {
+                0.0
+            } else if t < 40.0 {
+                (t - 20.0) / 20.0 * 7.2
+            } else {
+                7.2
+            };
             let noise = if i % 2 == 0 { 0.02 } else { -0.02 };
             ps.push(ScalarSample { t, sensor_t: t, value: pressure_at_height(980.0, h, 20.0) + noise });
         }

@@ -135,11 +135,7 @@ fn check_t(t: f64, field: impl FnOnce() -> String) -> Result<(), LiveError> {
 }
 
 fn check_range(v: f64, lo: f64, hi: f64, field: impl FnOnce() -> String) -> Result<(), LiveError> {
-    if v.is_finite() && (lo..=hi).contains(&v) {
-        Ok(())
-    } else {
-        Err(LiveError { field: field(), reason: format!("{v} is outside {lo}..{hi}") })
-    }
+    if v.is_finite() && (lo..=hi).contains(&v) { Ok(()) } else { Err(LiveError { field: field(), reason: format!("{v} is outside {lo}..{hi}") }) }
 }
 
 fn check_opt(v: Option<f64>, lo: f64, hi: f64, field: impl FnOnce() -> String) -> Result<(), LiveError> {
@@ -193,12 +189,7 @@ impl Batch {
 
     /// Records in the batch (all streams).
     pub fn records(&self) -> usize {
-        self.steps.len()
-            + self.azimuth.len()
-            + self.pressure.len()
-            + self.gnss.len()
-            + self.wifi.len()
-            + self.checkpoints.len()
+        self.steps.len() + self.azimuth.len() + self.pressure.len() + self.gnss.len() + self.wifi.len() + self.checkpoints.len()
     }
 }
 
@@ -213,9 +204,7 @@ fn checkpoint_pos(c: &LiveCheckpoint) -> Result<CheckpointPos, String> {
             }
             Ok(CheckpointPos::Geodetic { lat, lon })
         }
-        (None, None, Some(e), Some(n)) if e.is_finite() && n.is_finite() => {
-            Ok(CheckpointPos::Local { east_m: e, north_m: n })
-        }
+        (None, None, Some(e), Some(n)) if e.is_finite() && n.is_finite() => Ok(CheckpointPos::Local { east_m: e, north_m: n }),
         _ => Err("give either lat and lon, or east_m and north_m (finite)".into()),
     }
 }
@@ -239,14 +228,7 @@ pub fn to_session(batches: &[Batch]) -> Session {
         s.step_events.extend(b.steps.iter().map(|x| snap_t(x.t)));
         s.orientation.extend(b.azimuth.iter().map(|a| {
             let t = snap_t(a.t);
-            OrientationSample {
-                t,
-                sensor_t: t,
-                azimuth_deg: crate::ingest::wrap360(a.azimuth_deg),
-                pitch_deg: a.pitch_deg,
-                roll_deg: a.roll_deg,
-                quat: None,
-            }
+            OrientationSample { t, sensor_t: t, azimuth_deg: crate::ingest::wrap360(a.azimuth_deg), pitch_deg: a.pitch_deg, roll_deg: a.roll_deg, quat: None }
         }));
         s.pressure.extend(b.pressure.iter().map(|p| {
             let t = snap_t(p.t);
@@ -346,9 +328,7 @@ mod tests {
     #[test]
     fn validation_names_the_field() {
         let mut b = batch(1, &[1.0]);
-        b.gnss.push(LiveGnss {
-            t: 1.0, lat: 95.0, lon: 0.0, accuracy_m: None, altitude_m: None, speed_mps: None, bearing_deg: None, provider: None,
-        });
+        b.gnss.push(LiveGnss { t: 1.0, lat: 95.0, lon: 0.0, accuracy_m: None, altitude_m: None, speed_mps: None, bearing_deg: None, provider: None });
         assert_eq!(b.validate().unwrap_err().field, "gnss[0].lat");
         let mut b = batch(1, &[f64::NAN]);
         assert_eq!(b.validate().unwrap_err().field, "steps[0].t");

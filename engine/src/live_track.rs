@@ -196,9 +196,7 @@ impl LiveTrack {
 
     /// Roughly the memory the state holds.
     pub fn approx_bytes(&self) -> usize {
-        std::mem::size_of::<Self>()
-            + self.slim.approx_bytes()
-            + 8 * (self.raw_tail.len() + self.hist.len() + self.step_heads.len() + 2 * self.kept.len())
+        std::mem::size_of::<Self>() + self.slim.approx_bytes() + 8 * (self.raw_tail.len() + self.hist.len() + self.step_heads.len() + 2 * self.kept.len())
     }
 
     /// Grid time of sample `k`, as [`align::event_grid`] makes it.
@@ -276,10 +274,7 @@ impl LiveTrack {
                 let cos: Vec<f64> = self.raw_tail.iter().map(|c| c.to_radians().cos()).collect();
                 let at = new_r.saturating_sub(r).min(self.raw_tail.len().saturating_sub(1));
                 let fwd = self.marks.as_ref().map(|m| (&m.0.fwd[..], &m.1.fwd[..]));
-                match (
-                    dsp::sosfiltfilt_resume(sos, &sin, n, fwd.map(|f| f.0), at),
-                    dsp::sosfiltfilt_resume(sos, &cos, n, fwd.map(|f| f.1), at),
-                ) {
+                match (dsp::sosfiltfilt_resume(sos, &sin, n, fwd.map(|f| f.0), at), dsp::sosfiltfilt_resume(sos, &cos, n, fwd.map(|f| f.1), at)) {
                     (Ok(s), Ok(c)) => {
                         if let Some(m) = &self.marks
                             && !(same_bits(&s.bwd_at_from, &m.0.bwd) && same_bits(&c.bwd_at_from, &m.1.bwd))
@@ -310,10 +305,13 @@ impl LiveTrack {
         }
         let first = self.first.or_else(|| out.iter().flatten().next().copied());
         // No compass output at all: the pipeline falls back to the (zero) gyro's yaw.
-        let tail: Vec<f64> = out.iter().map(|h| match first {
-            Some(f) => h.unwrap_or(f),
-            None => 0.0,
-        }).collect();
+        let tail: Vec<f64> = out
+            .iter()
+            .map(|h| match first {
+                Some(f) => h.unwrap_or(f),
+                None => 0.0,
+            })
+            .collect();
 
         let missing = Cell::new(false);
         let hist0 = r - self.hist.len();
@@ -402,15 +400,10 @@ impl LiveTrack {
 
 /// Latest time of the streams kept in the slim session.
 fn last_time(s: &Session) -> f64 {
-    [
-        s.step_events.last().copied(),
-        s.pressure.last().map(|p| p.t),
-        s.gnss.last().map(|g| g.t),
-        s.checkpoints.last().map(|c| c.t),
-    ]
-    .into_iter()
-    .flatten()
-    .fold(f64::NEG_INFINITY, f64::max)
+    [s.step_events.last().copied(), s.pressure.last().map(|p| p.t), s.gnss.last().map(|g| g.t), s.checkpoints.last().map(|c| c.t)]
+        .into_iter()
+        .flatten()
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn same_bits(a: &[[f64; 2]], b: &[[f64; 2]]) -> bool {

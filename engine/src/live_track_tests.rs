@@ -20,7 +20,9 @@ fn walk(secs: usize) -> Vec<Batch> {
                     LiveAzimuth { t: tt, azimuth_deg: base + ((i * 20 + k) % 11) as f64 * 0.7 - 3.0, pitch_deg: None, roll_deg: None }
                 })
                 .collect();
-            let pressure = (0..5).map(|k| LivePressure { t: t + k as f64 * 0.2, hpa: 985.12 - if i >= 200 { 0.4 } else { 0.0 } + ((i * 5 + k) % 5) as f64 * 0.01 }).collect();
+            let pressure = (0..5)
+                .map(|k| LivePressure { t: t + k as f64 * 0.2, hpa: 985.12 - if i >= 200 { 0.4 } else { 0.0 } + ((i * 5 + k) % 5) as f64 * 0.01 })
+                .collect();
             let gnss = vec![LiveGnss {
                 t: t + 0.12,
                 lat: 49.2 + i as f64 * 1e-5,
@@ -32,7 +34,16 @@ fn walk(secs: usize) -> Vec<Batch> {
                 provider: Some("gps".into()),
             }];
             let checkpoints = if i % 120 == 0 {
-                vec![LiveCheckpoint { t, lat: Some(49.2 + i as f64 * 1e-5), lon: Some(16.6 + i as f64 * 1e-5), east_m: None, north_m: None, floor: Some((i >= 200) as i32), up_m: None, label: None }]
+                vec![LiveCheckpoint {
+                    t,
+                    lat: Some(49.2 + i as f64 * 1e-5),
+                    lon: Some(16.6 + i as f64 * 1e-5),
+                    east_m: None,
+                    north_m: None,
+                    floor: Some((i >= 200) as i32),
+                    up_m: None,
+                    label: None,
+                }]
             } else {
                 vec![]
             };

@@ -52,7 +52,9 @@ pub enum Declination {
     /// From the World Magnetic Model once the position on Earth is known; none otherwise.
     #[default]
     Auto,
-    Fixed { deg: f64 },
+    Fixed {
+        deg: f64,
+    },
     Off,
 }
 
@@ -226,15 +228,9 @@ pub(crate) fn origin(session: &Session, start: &Start, span: (f64, f64)) -> Resu
                 });
             };
             Ok(match cp.pos {
-                CheckpointPos::Local { east_m, north_m } => Origin {
-                    t: cp.t,
-                    east: east_m,
-                    north: north_m,
-                    frame: Frame::LogLocal,
-                    anchor: None,
-                    floor: cp.floor,
-                    source: "first checkpoint",
-                },
+                CheckpointPos::Local { east_m, north_m } => {
+                    Origin { t: cp.t, east: east_m, north: north_m, frame: Frame::LogLocal, anchor: None, floor: cp.floor, source: "first checkpoint" }
+                }
                 CheckpointPos::Geodetic { lat, lon } => Origin {
                     t: cp.t,
                     east: 0.0,
@@ -301,9 +297,7 @@ fn session_year(session: &Session) -> Option<f64> {
 /// Make a track from a session.
 pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, PipelineError> {
     if !session.has_motion() {
-        return Err(PipelineError::NoMotion(
-            "the log needs an accelerometer (or step events) and a gyroscope, magnetometer or orientation sensor".into(),
-        ));
+        return Err(PipelineError::NoMotion("the log needs an accelerometer (or step events) and a gyroscope, magnetometer or orientation sensor".into()));
     }
     // Live sessions carry step events and azimuth but no raw IMU: System A walks on those.
     let (imu, astats) = if opts.system == System::A && align::events_only(session) {
@@ -331,12 +325,11 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
     let att = attitude::estimate_with(&imu, opts.attitude, &opts.rest).map_err(|e| PipelineError::Filter(e.to_string()))?;
 
     // Steps.
-    let (step_times, ranges, step_source): (Vec<f64>, Vec<f64>, &'static str) =
-        if opts.system == System::A && !session.step_events.is_empty() {
-            (session.step_events.clone(), vec![f64::NAN; session.step_events.len()], "android step detector")
-        } else {
-            detect_steps(&imu, &att, opts)?
-        };
+    let (step_times, ranges, step_source): (Vec<f64>, Vec<f64>, &'static str) = if opts.system == System::A && !session.step_events.is_empty() {
+        (session.step_events.clone(), vec![f64::NAN; session.step_events.len()], "android step detector")
+    } else {
+        detect_steps(&imu, &att, opts)?
+    };
 
     // Heading per sample.
     let (mut head, mut heading_source) = match opts.system {
@@ -365,7 +358,17 @@ pub fn track(session: &Session, opts: &TrackOptions) -> Result<TrackOutput, Pipe
         opts,
         &org,
         decl,
-        Walked { step_times, ranges, step_source, heading_source, warnings, step_warnings: step_warns, grid_hz: imu.fs, repeated_gyro: astats.repeated_gyro, t_first },
+        Walked {
+            step_times,
+            ranges,
+            step_source,
+            heading_source,
+            warnings,
+            step_warnings: step_warns,
+            grid_hz: imu.fs,
+            repeated_gyro: astats.repeated_gyro,
+            t_first,
+        },
         &heading,
     )
 }
@@ -393,7 +396,14 @@ pub(crate) struct Walked {
 
 /// Height, floors, step lengths and headings, dead reckoning: the track from the steps and
 /// the heading (shared with [`crate::live_track`], so both make the same track).
-pub(crate) fn walk(session: &Session, opts: &TrackOptions, org: &Origin, decl: Option<f64>, w: Walked, heading: &Headings<'_>) -> Result<TrackOutput, PipelineError> {
+pub(crate) fn walk(
+    session: &Session,
+    opts: &TrackOptions,
+    org: &Origin,
+    decl: Option<f64>,
+    w: Walked,
+    heading: &Headings<'_>,
+) -> Result<TrackOutput, PipelineError> {
     let Walked { step_times, ranges, step_source, heading_source, mut warnings, step_warnings, grid_hz, repeated_gyro, t_first } = w;
     let idx_at = heading.idx_at;
     // Height.
@@ -406,10 +416,7 @@ pub(crate) fn walk(session: &Session, opts: &TrackOptions, org: &Origin, decl: O
     };
     // Floors: the start floor plus whole-storey height steps since the start (hysteresis).
     let floor_base = org.floor.or(has_baro.then_some(0));
-    let rel = HeightSeries {
-        t: hs.t.clone(),
-        up_m: hs.up_m.iter().map(|h| h - hs.at(org.t).unwrap_or(0.0)).collect(),
-    };
+    let rel = HeightSeries { t: hs.t.clone(), up_m: hs.up_m.iter().map(|h| h - hs.at(org.t).unwrap_or(0.0)).collect() };
     let floor_steps = height::floors(&rel, &opts.height);
     let floors_at = |t: f64| -> Option<i32> {
         let base = floor_base?;
@@ -460,10 +467,7 @@ pub(crate) fn walk(session: &Session, opts: &TrackOptions, org: &Origin, decl: O
     let points = dead_reckoning::integrate(start_point, &out_steps);
     warnings.extend(step_warnings);
     if !step_times.is_empty() && before == step_times.len() {
-        warnings.push(format!(
-            "all {} detected steps are before the start (t = {:.2}): the track stays at its start",
-            before, org.t
-        ));
+        warnings.push(format!("all {} detected steps are before the start (t = {:.2}): the track stays at its start", before, org.t));
     }
     let mut track = Track {
         system: opts.system,
@@ -496,11 +500,7 @@ pub(crate) fn walk(session: &Session, opts: &TrackOptions, org: &Origin, decl: O
 }
 
 /// Steps detected by System B's detector: times, peak-to-valley ranges, the source's name.
-fn detect_steps(
-    imu: &ImuSeries,
-    att: &attitude::AttitudeSeries,
-    opts: &TrackOptions,
-) -> Result<(Vec<f64>, Vec<f64>, &'static str), PipelineError> {
+fn detect_steps(imu: &ImuSeries, att: &attitude::AttitudeSeries, opts: &TrackOptions) -> Result<(Vec<f64>, Vec<f64>, &'static str), PipelineError> {
     let filt = |e: crate::dsp::FilterError| PipelineError::Filter(e.to_string());
     let vert = vertical_accel(imu, &att.up);
     let sos = crate::dsp::step_bandpass(imu.fs).map_err(filt)?;
@@ -548,9 +548,7 @@ fn step_warnings(imu: &ImuSeries, step_times: &[f64], source: &str) -> Vec<Strin
         )];
     }
     if rms >= MOVED_RMS {
-        vec![format!(
-            "no steps detected ({source}) although the accelerometer moved (RMS {rms:.2} m/s² over {secs:.0} s): the track stays at its start"
-        )]
+        vec![format!("no steps detected ({source}) although the accelerometer moved (RMS {rms:.2} m/s² over {secs:.0} s): the track stays at its start")]
     } else {
         vec![format!("no steps detected ({source}): the phone barely moved (RMS {rms:.2} m/s² over {secs:.0} s)")]
     }

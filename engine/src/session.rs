@@ -30,15 +30,7 @@ pub enum Format {
 }
 
 impl Format {
-    pub const ALL: [Format; 7] = [
-        Format::Native,
-        Format::Msft,
-        Format::Ipin,
-        Format::Gnsslogger,
-        Format::Sensorlogger,
-        Format::Oxford,
-        Format::Humolire,
-    ];
+    pub const ALL: [Format; 7] = [Format::Native, Format::Msft, Format::Ipin, Format::Gnsslogger, Format::Sensorlogger, Format::Oxford, Format::Humolire];
 
     pub fn name(self) -> &'static str {
         match self {
@@ -56,13 +48,10 @@ impl Format {
 impl std::str::FromStr for Format {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Format::ALL
-            .into_iter()
-            .find(|f| f.name().eq_ignore_ascii_case(s))
-            .ok_or_else(|| {
-                let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
-                format!("unknown format `{s}` (expected one of {})", names.join(", "))
-            })
+        Format::ALL.into_iter().find(|f| f.name().eq_ignore_ascii_case(s)).ok_or_else(|| {
+            let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
+            format!("unknown format `{s}` (expected one of {})", names.join(", "))
+        })
     }
 }
 
@@ -288,7 +277,9 @@ impl Session {
         let wifi: usize = self
             .wifi
             .iter()
-            .map(|s| std::mem::size_of::<WifiScan>() + s.readings.iter().map(|r| std::mem::size_of::<WifiReading>() + r.bssid.len() + r.ssid.len()).sum::<usize>())
+            .map(|s| {
+                std::mem::size_of::<WifiScan>() + s.readings.iter().map(|r| std::mem::size_of::<WifiReading>() + r.bssid.len() + r.ssid.len()).sum::<usize>()
+            })
             .sum();
         std::mem::size_of::<Session>()
             + v(&self.accel)
@@ -378,11 +369,7 @@ impl Session {
     /// Uncalibrated streams count: alignment falls back to them (raw − bias).
     pub fn has_motion(&self) -> bool {
         let steps = self.accel.len() >= 2 || self.accel_uncal.len() >= 2 || !self.step_events.is_empty();
-        let heading = self.gyro.len() >= 2
-            || self.gyro_uncal.len() >= 2
-            || self.mag.len() >= 2
-            || self.mag_uncal.len() >= 2
-            || !self.orientation.is_empty();
+        let heading = self.gyro.len() >= 2 || self.gyro_uncal.len() >= 2 || self.mag.len() >= 2 || self.mag_uncal.len() >= 2 || !self.orientation.is_empty();
         steps && heading
     }
 

@@ -23,9 +23,7 @@ pub fn mean(values: &[f64]) -> Option<f64> {
 /// Sample standard deviation (n − 1); `None` below two values.
 pub fn std_dev(values: &[f64]) -> Option<f64> {
     let m = mean(values)?;
-    (values.len() >= 2).then(|| {
-        (values.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt()
-    })
+    (values.len() >= 2).then(|| (values.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (values.len() - 1) as f64).sqrt())
 }
 
 pub fn rmse(values: &[f64]) -> Option<f64> {

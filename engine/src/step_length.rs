@@ -66,9 +66,7 @@ pub const PLAUSIBLE_HEIGHT_M: (f64, f64) = (1.0, 2.3);
 
 /// The factor a walker's height puts on the model's step lengths (1 when unknown).
 pub fn height_scale(height_m: Option<f64>) -> f64 {
-    height_m
-        .filter(|h| (PLAUSIBLE_HEIGHT_M.0..=PLAUSIBLE_HEIGHT_M.1).contains(h))
-        .map_or(1.0, |h| h / REFERENCE_HEIGHT_M)
+    height_m.filter(|h| (PLAUSIBLE_HEIGHT_M.0..=PLAUSIBLE_HEIGHT_M.1).contains(h)).map_or(1.0, |h| h / REFERENCE_HEIGHT_M)
 }
 
 /// Least-squares fit of `L = a + b·f` to (frequency, length) pairs, as the thesis did per

@@ -1,8 +1,7 @@
 //! DSP against SciPy reference values (engine/tests/fixtures/gen_dsp.py, generated once).
 
 use krok_engine::dsp::{
-    Biquad, SosFilter, butter_bandpass, butter_highpass, butter_lowpass, fir_causal, fir_centred,
-    firls_lowpass, sosfilt, sosfilt_zi, sosfiltfilt,
+    Biquad, SosFilter, butter_bandpass, butter_highpass, butter_lowpass, fir_causal, fir_centred, firls_lowpass, sosfilt, sosfilt_zi, sosfiltfilt,
 };
 use serde_json::Value;
 
@@ -16,11 +15,7 @@ fn load(name: &str) -> Value {
 }
 
 fn vec_f64(v: &Value) -> Vec<f64> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect()
+    v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()
 }
 
 fn assert_close(label: &str, actual: &[f64], expected: &[f64]) {
@@ -62,43 +57,22 @@ fn butterworth_matches_scipy() {
             })
             .collect();
         assert_eq!(sos.len(), expected.len(), "{label}: sections");
-        let flat = |s: &[Biquad]| {
-            s.iter()
-                .flat_map(|q| q.b.into_iter().chain(q.a))
-                .collect::<Vec<_>>()
-        };
+        let flat = |s: &[Biquad]| s.iter().flat_map(|q| q.b.into_iter().chain(q.a)).collect::<Vec<_>>();
         assert_close(&format!("{label} sos"), &flat(&sos), &flat(&expected));
 
         let zi: Vec<f64> = sosfilt_zi(&sos).into_iter().flatten().collect();
-        let zi_expected: Vec<f64> = case["zi"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .flat_map(vec_f64)
-            .collect();
+        let zi_expected: Vec<f64> = case["zi"].as_array().unwrap().iter().flat_map(vec_f64).collect();
         assert_close(&format!("{label} zi"), &zi, &zi_expected);
 
         let x = vec_f64(&case["x"]);
-        assert_close(
-            &format!("{label} sosfilt"),
-            &sosfilt(&sos, &x),
-            &vec_f64(&case["sosfilt_zero_state"]),
-        );
+        assert_close(&format!("{label} sosfilt"), &sosfilt(&sos, &x), &vec_f64(&case["sosfilt_zero_state"]));
 
         let mut f = SosFilter::new(sos.clone());
         f.reset_steady(x[0]);
         let ss: Vec<f64> = x.iter().map(|&v| f.process(v)).collect();
-        assert_close(
-            &format!("{label} steady"),
-            &ss,
-            &vec_f64(&case["sosfilt_steady_state"]),
-        );
+        assert_close(&format!("{label} steady"), &ss, &vec_f64(&case["sosfilt_steady_state"]));
 
-        assert_close(
-            &format!("{label} filtfilt"),
-            &sosfiltfilt(&sos, &x).unwrap(),
-            &vec_f64(&case["sosfiltfilt"]),
-        );
+        assert_close(&format!("{label} filtfilt"), &sosfiltfilt(&sos, &x).unwrap(), &vec_f64(&case["sosfiltfilt"]));
     }
 }
 
@@ -107,24 +81,12 @@ fn firls_matches_scipy() {
     let fx = load("dsp_firls.json");
     for case in fx["cases"].as_array().unwrap() {
         let numtaps = case["numtaps"].as_u64().unwrap() as usize;
-        let (fp, fst, fs) = (
-            case["pass_hz"].as_f64().unwrap(),
-            case["stop_hz"].as_f64().unwrap(),
-            case["fs"].as_f64().unwrap(),
-        );
+        let (fp, fst, fs) = (case["pass_hz"].as_f64().unwrap(), case["stop_hz"].as_f64().unwrap(), case["fs"].as_f64().unwrap());
         let label = format!("firls {numtaps} {fp}/{fst} fs={fs}");
         let h = firls_lowpass(numtaps, fp, fst, fs).unwrap();
         assert_close(&format!("{label} taps"), &h, &vec_f64(&case["taps"]));
         let x = vec_f64(&case["x"]);
-        assert_close(
-            &format!("{label} causal"),
-            &fir_causal(&h, &x),
-            &vec_f64(&case["causal"]),
-        );
-        assert_close(
-            &format!("{label} centred"),
-            &fir_centred(&h, &x).unwrap(),
-            &vec_f64(&case["centred"]),
-        );
+        assert_close(&format!("{label} causal"), &fir_causal(&h, &x), &vec_f64(&case["causal"]));
+        assert_close(&format!("{label} centred"), &fir_centred(&h, &x).unwrap(), &vec_f64(&case["centred"]));
     }
 }

@@ -56,8 +56,7 @@ fn check_gpx(what: &str, track: &Track, first_utc: Option<f64>) {
     let pts = &g.tracks[0].segments[0].points;
     assert_eq!(pts.len(), track.points.len(), "{what}: points");
     assert!(pts.len() > 10, "{what}: a walk, not {} points", pts.len());
-    let times: Vec<Option<f64>> =
-        pts.iter().map(|p| p.time.map(|t| time::OffsetDateTime::from(t).unix_timestamp_nanos() as f64 / 1e9)).collect();
+    let times: Vec<Option<f64>> = pts.iter().map(|p| p.time.map(|t| time::OffsetDateTime::from(t).unix_timestamp_nanos() as f64 / 1e9)).collect();
     let xml = String::from_utf8(buf).unwrap();
     match first_utc {
         Some(want) => {
@@ -162,10 +161,12 @@ fn ipin_tracks_carry_the_utc_of_their_gnss_lines() {
         let ele = t.elevation(&t.points[0]).expect("IPIN logs have GNSS altitude and a barometer");
         assert!((300.0..420.0).contains(&ele), "{what}: {ele}");
         // A corrected track is read the same, with its strategy and fix verdicts.
-        let c = krok_engine::correct::correct(&s, &t, None, &krok_engine::correct::CorrectOptions {
-            strategy: krok_engine::correct::Strategy::Gnss,
-            ..Default::default()
-        })
+        let c = krok_engine::correct::correct(
+            &s,
+            &t,
+            None,
+            &krok_engine::correct::CorrectOptions { strategy: krok_engine::correct::Strategy::Gnss, ..Default::default() },
+        )
         .unwrap();
         check(&format!("{what} gnss"), &c.track, Some(want));
         let mut buf = Vec::new();

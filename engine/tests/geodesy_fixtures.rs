@@ -4,17 +4,7 @@ use krok_engine::geodesy::{EnuFrame, ecef_to_geodetic, geodetic_to_ecef};
 use serde_json::Value;
 
 fn rows(v: &Value) -> Vec<Vec<f64>> {
-    v.as_array()
-        .unwrap()
-        .iter()
-        .map(|r| {
-            r.as_array()
-                .unwrap()
-                .iter()
-                .map(|x| x.as_f64().unwrap())
-                .collect()
-        })
-        .collect()
+    v.as_array().unwrap().iter().map(|r| r.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect()).collect()
 }
 
 #[test]
@@ -28,10 +18,7 @@ fn ecef_enu_match_pymap3d() {
         }
         // Inverse: back to the geodetic input (1e-9° ≈ 0.1 mm; 0.1 mm in height).
         let (lat, lon, h) = ecef_to_geodetic(e[0], e[1], e[2]);
-        assert!(
-            (lat - r[0]).abs() < 1e-9 && (lon - r[1]).abs() < 1e-9 && (h - r[2]).abs() < 1e-4,
-            "inverse {r:?}: {lat} {lon} {h}"
-        );
+        assert!((lat - r[0]).abs() < 1e-9 && (lon - r[1]).abs() < 1e-9 && (h - r[2]).abs() < 1e-4, "inverse {r:?}: {lat} {lon} {h}");
     }
     let a = rows(&Value::Array(vec![v["anchor"].clone()]))[0].clone();
     let frame = EnuFrame::new(a[0], a[1], a[2]).unwrap();

@@ -37,12 +37,7 @@ fn seeds() -> Vec<Vec<LogFile<'static>>> {
         let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/sensorlogger").join(plat);
         let mut files: Vec<_> = std::fs::read_dir(dir).unwrap().flatten().map(|e| e.path()).collect();
         files.sort();
-        v.push(
-            files
-                .iter()
-                .map(|p| LogFile { name: p.file_name().unwrap().to_string_lossy().into(), data: std::fs::read(p).unwrap().into() })
-                .collect(),
-        );
+        v.push(files.iter().map(|p| LogFile { name: p.file_name().unwrap().to_string_lossy().into(), data: std::fs::read(p).unwrap().into() }).collect());
     }
     let native = [
         ("accelerometer", "timestamp_ns,x,y,z\n1493893267000000000,0.03,0.18,9.84\n1493893267010000000,0.02,0.19,9.85\n"),
@@ -50,17 +45,11 @@ fn seeds() -> Vec<Vec<LogFile<'static>>> {
         ("wifi", "timestamp_ns,bssid,rssi_dbm,ssid\n1493893268000000000,aa:bb,-50,\"x,y\"\n"),
         ("checkpoints", "timestamp_ns,latitude,longitude,floor,label\n1493893268000000000,51.5,-0.12,2,a\n"),
     ];
-    v.push(
-        native
-            .iter()
-            .map(|(s, b)| LogFile { name: format!("2017-05-04--10-21-07-{s}.csv"), data: b.as_bytes().to_vec().into() })
-            .collect(),
-    );
+    v.push(native.iter().map(|(s, b)| LogFile { name: format!("2017-05-04--10-21-07-{s}.csv"), data: b.as_bytes().to_vec().into() }).collect());
     v
 }
 
-const NASTY: [&[u8]; 12] =
-    [b"NaN", b"inf", b"-", b"", b";", b",", b"\t", b"\"", b"1e999", b"\xff\xfe", b"99999999999999999999", b"-0"];
+const NASTY: [&[u8]; 12] = [b"NaN", b"inf", b"-", b"", b";", b",", b"\t", b"\"", b"1e999", b"\xff\xfe", b"99999999999999999999", b"-0"];
 
 fn mutate(rng: &mut StdRng, src: &[u8]) -> Vec<u8> {
     let mut b = src.to_vec();
@@ -116,13 +105,7 @@ fn mutated_real_lines_never_panic() {
         let seed = &seeds[rng.random_range(0..seeds.len())];
         let files: Vec<LogFile<'_>> = seed
             .iter()
-            .map(|f| {
-                if rng.random_bool(0.5) {
-                    LogFile { name: f.name.clone(), data: mutate(&mut rng, &f.data).into() }
-                } else {
-                    f.clone()
-                }
-            })
+            .map(|f| if rng.random_bool(0.5) { LogFile { name: f.name.clone(), data: mutate(&mut rng, &f.data).into() } } else { f.clone() })
             .collect();
         if run(files, &mut rng).is_some_and(|m| m > 0) {
             reported += 1;

@@ -26,7 +26,14 @@ fn truth_checkpoints(sim: &Simulation) -> Vec<Checkpoint> {
     sim.truth
         .checkpoints
         .iter()
-        .map(|c| Checkpoint { t: c.timestamp_ns as f64 / 1e9, pos: CheckpointPos::Geodetic { lat: c.lat_deg, lon: c.lon_deg }, floor: None, label: Some(c.label.clone()), up_m: None, walked_m: None })
+        .map(|c| Checkpoint {
+            t: c.timestamp_ns as f64 / 1e9,
+            pos: CheckpointPos::Geodetic { lat: c.lat_deg, lon: c.lon_deg },
+            floor: None,
+            label: Some(c.label.clone()),
+            up_m: None,
+            walked_m: None,
+        })
         .collect()
 }
 
@@ -90,7 +97,11 @@ fn an_uncalibrated_only_walk_is_tracked_with_its_biases_applied() {
         assert_eq!(out.diagnostics.start_source, "first good GNSS fix");
         let t = &out.track;
         let first_fix = &s.gnss[0];
-        assert_eq!(t.lat_lon(&t.points[0]).map(|(a, b)| ((a * 1e7).round(), (b * 1e7).round())), Some(((first_fix.lat * 1e7).round(), (first_fix.lon * 1e7).round())), "{layout:?}: starts at the first fix");
+        assert_eq!(
+            t.lat_lon(&t.points[0]).map(|(a, b)| ((a * 1e7).round(), (b * 1e7).round())),
+            Some(((first_fix.lat * 1e7).round(), (first_fix.lon * 1e7).round())),
+            "{layout:?}: starts at the first fix"
+        );
         let (steps, walked) = (t.steps() as f64, t.distance_m());
         assert!((steps - truth_steps).abs() / truth_steps < 0.03, "{layout:?}: {steps} steps of {truth_steps}");
         assert!((walked - truth_m).abs() / truth_m < 0.10, "{layout:?}: {walked:.1} m of {truth_m:.1}");

@@ -33,9 +33,8 @@ fn hashed_beacons_and_wifi_read_as_ids_on_a_clock_from_zero() {
     assert_eq!((readings(&orig), readings(&k)), (4204, 4204));
     assert!(k.session.wifi[0].readings.iter().all(|r| r.bssid.len() == 40));
     // The same beacons are told apart as before: one id per distinct (uuid, major, minor, mac).
-    let distinct = |i: &Ingested, f: &dyn Fn(&krok_engine::session::BleReading) -> String| {
-        i.session.ble.iter().map(f).collect::<std::collections::BTreeSet<_>>().len()
-    };
+    let distinct =
+        |i: &Ingested, f: &dyn Fn(&krok_engine::session::BleReading) -> String| i.session.ble.iter().map(f).collect::<std::collections::BTreeSet<_>>().len();
     assert_eq!(
         distinct(&orig, &|b| format!("{:?}{:?}{:?}{}", b.uuid, b.major, b.minor, b.mac)),
         distinct(&k, &|b| format!("{:?}{:?}{}", b.uuid, b.beacon_id, b.mac))

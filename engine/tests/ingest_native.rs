@@ -9,15 +9,30 @@ const P: &str = "2017-05-04--10-21-07-";
 fn folder(extra: &[(&str, &str)]) -> Vec<(String, String)> {
     let mut files = vec![
         // Columns in another order and case, an unknown column, CRLF, a blank line, a late row.
-        ("accelerometer", "Z,timestamp_ns,x,y,temp\r\n9.8410,1493893267000000000,0.0312,0.1840,31\r\n\r\n9.8533,1493893267010000000,0.0290,0.1902,31\r\n9.80,1493893267005000000,0.03,0.18,31\r\n"),
-        ("gyroscope", "timestamp_ns,x,y,z,bias_x,bias_y,bias_z\n1493893267000000000,0.011,-0.002,0.003,0.001,0.0,-0.001\n1493893267010000000,0.012,-0.001,0.004,,,\n"),
+        (
+            "accelerometer",
+            "Z,timestamp_ns,x,y,temp\r\n9.8410,1493893267000000000,0.0312,0.1840,31\r\n\r\n9.8533,1493893267010000000,0.0290,0.1902,31\r\n9.80,1493893267005000000,0.03,0.18,31\r\n",
+        ),
+        (
+            "gyroscope",
+            "timestamp_ns,x,y,z,bias_x,bias_y,bias_z\n1493893267000000000,0.011,-0.002,0.003,0.001,0.0,-0.001\n1493893267010000000,0.012,-0.001,0.004,,,\n",
+        ),
         ("magnetometer", "timestamp_ns,x,y,z\n1493893267000000000,12.5,-30.1,-40.2\n1493893267000000000,12.5,-30.1,-40.2\n"),
         ("pressure", "timestamp_ns,pressure_hpa\n1493893267000000000,1003.25\n"),
         ("orientation", "timestamp_ns,azimuth_deg,pitch_deg,roll_deg\n1493893267000000000,-10,-3.5,\n"),
         ("stepdetector", "timestamp_ns,value\n1493893267500000000,1.0\n1493893268100000000,1.0\n"),
-        ("wifi", "timestamp_ns,bssid,rssi_dbm,ssid,frequency_mhz,age_ms\n1493893268000000000,AA:BB:CC:DD:EE:01,-51,\"Lab, 2nd floor\",2412,1500\n1493893268000000000,aa:bb:cc:dd:ee:02,-70,,5180,\n1493893270000000000,aa:bb:cc:dd:ee:01,-55,Lab,2412,0\n"),
-        ("ble", "timestamp_ns,mac,rssi_dbm,uuid,major,minor,tx_power_dbm\n1493893268000000000,E0:78:A3:3D:B5:D6,-80,9195B3AD-A9D0-4500-85FF-9FB0F65A5201,1,7,-56\n"),
-        ("gnss", "timestamp_ns,latitude,longitude,provider,accuracy_m,fix_time_ns,satellites_used\n1493893268000000000,51.5007,-0.1246,gps,4.5,1493893267900000000,9\n"),
+        (
+            "wifi",
+            "timestamp_ns,bssid,rssi_dbm,ssid,frequency_mhz,age_ms\n1493893268000000000,AA:BB:CC:DD:EE:01,-51,\"Lab, 2nd floor\",2412,1500\n1493893268000000000,aa:bb:cc:dd:ee:02,-70,,5180,\n1493893270000000000,aa:bb:cc:dd:ee:01,-55,Lab,2412,0\n",
+        ),
+        (
+            "ble",
+            "timestamp_ns,mac,rssi_dbm,uuid,major,minor,tx_power_dbm\n1493893268000000000,E0:78:A3:3D:B5:D6,-80,9195B3AD-A9D0-4500-85FF-9FB0F65A5201,1,7,-56\n",
+        ),
+        (
+            "gnss",
+            "timestamp_ns,latitude,longitude,provider,accuracy_m,fix_time_ns,satellites_used\n1493893268000000000,51.5007,-0.1246,gps,4.5,1493893267900000000,9\n",
+        ),
         ("checkpoints", "timestamp_ns,east_m,north_m,floor,label\n1493893267000000000,0,0,0,start\n1493893277000000000,12.5,3.0,,door\n"),
         ("truth", "timestamp_ns,x\n1,2\n"),
     ];
@@ -123,11 +138,7 @@ fn malformed_rows_are_counted_with_reasons_or_fatal_when_strict() {
     let reasons: Vec<(u64, &str)> = r.report.issues.iter().map(|i| (i.line, i.reason.as_str())).collect();
     assert_eq!(
         reasons,
-        vec![
-            (3, "field 3 (y) \"NaN\" is not a finite number"),
-            (4, "missing field 4 (z)"),
-            (5, "field 1 (timestamp_ns) \"abc\" is not a timestamp"),
-        ]
+        vec![(3, "field 3 (y) \"NaN\" is not a finite number"), (4, "missing field 4 (z)"), (5, "field 1 (timestamp_ns) \"abc\" is not a timestamp"),]
     );
     let e = ingest(input(&files), &IngestOptions { format: None, strict: true, ..IngestOptions::default() }).unwrap_err();
     assert!(matches!(e, IngestError::Malformed(ref i) if i.line == 3), "{e:?}");

@@ -91,15 +91,7 @@ fn msft_all_27_files_counts_match_grep() {
         tot.wifi.extend(s.wifi);
         tot.checkpoints.extend(s.checkpoints);
     }
-    for n in [
-        tot.accel.len(),
-        tot.gyro.len(),
-        tot.mag.len(),
-        tot.accel_uncal.len(),
-        tot.gyro_uncal.len(),
-        tot.mag_uncal.len(),
-        tot.orientation.len(),
-    ] {
+    for n in [tot.accel.len(), tot.gyro.len(), tot.mag.len(), tot.accel_uncal.len(), tot.gyro_uncal.len(), tot.mag_uncal.len(), tot.orientation.len()] {
         assert_eq!(n, 46097);
     }
     assert_eq!(tot.ble.len(), 1634);
@@ -226,11 +218,96 @@ struct IpinCounts {
 // zcat -f $f | grep '^WIFI' | cut -d';' -f2 | sort -u | wc -l         (scans)
 // zcat -f $f | grep -v '^%' | sort | uniq -d                          (no exact duplicates)
 const IPIN: [IpinCounts; 5] = [
-    IpinCounts { file: "IPIN2023_T3_TrainingTrial01_repetition01", model: "samsung SM-A520F", acce: 11521, gyro: 23048, magn: 11522, ahrs: 11521, pres: 1440, gnss_lines: 475, gnss_unique: 243, wifi_lines: 982, wifi_scans: 58, ble: 649, posi: 14, ligh: 1440, soun: 464, prox: 0 },
-    IpinCounts { file: "IPIN2023_T3_TrainingTrial04_repetition03", model: "samsung SM-G930F", acce: 8410, gyro: 8410, magn: 8410, ahrs: 8410, pres: 1682, gnss_lines: 338, gnss_unique: 169, wifi_lines: 1157, wifi_scans: 82, ble: 404, posi: 14, ligh: 935, soun: 336, prox: 2 },
-    IpinCounts { file: "IPIN2023_T3_TrainingTrial22_repetition02", model: "samsung SM-A520F", acce: 8061, gyro: 16127, magn: 8061, ahrs: 8061, pres: 1008, gnss_lines: 324, gnss_unique: 162, wifi_lines: 609, wifi_scans: 40, ble: 1007, posi: 12, ligh: 1008, soun: 326, prox: 0 },
-    IpinCounts { file: "IPIN2023_T3_TrainingTrial25_repetition03", model: "samsung SM-G930F", acce: 12668, gyro: 12668, magn: 12668, ahrs: 12668, pres: 2533, gnss_lines: 228, gnss_unique: 114, wifi_lines: 1963, wifi_scans: 124, ble: 606, posi: 26, ligh: 1407, soun: 507, prox: 2 },
-    IpinCounts { file: "IPIN2023_T3_TrainingTrial52_repetition01", model: "samsung SM-G930F", acce: 12352, gyro: 12352, magn: 12352, ahrs: 12352, pres: 2471, gnss_lines: 519, gnss_unique: 260, wifi_lines: 1207, wifi_scans: 123, ble: 12, posi: 12, ligh: 1373, soun: 494, prox: 16 },
+    IpinCounts {
+        file: "IPIN2023_T3_TrainingTrial01_repetition01",
+        model: "samsung SM-A520F",
+        acce: 11521,
+        gyro: 23048,
+        magn: 11522,
+        ahrs: 11521,
+        pres: 1440,
+        gnss_lines: 475,
+        gnss_unique: 243,
+        wifi_lines: 982,
+        wifi_scans: 58,
+        ble: 649,
+        posi: 14,
+        ligh: 1440,
+        soun: 464,
+        prox: 0,
+    },
+    IpinCounts {
+        file: "IPIN2023_T3_TrainingTrial04_repetition03",
+        model: "samsung SM-G930F",
+        acce: 8410,
+        gyro: 8410,
+        magn: 8410,
+        ahrs: 8410,
+        pres: 1682,
+        gnss_lines: 338,
+        gnss_unique: 169,
+        wifi_lines: 1157,
+        wifi_scans: 82,
+        ble: 404,
+        posi: 14,
+        ligh: 935,
+        soun: 336,
+        prox: 2,
+    },
+    IpinCounts {
+        file: "IPIN2023_T3_TrainingTrial22_repetition02",
+        model: "samsung SM-A520F",
+        acce: 8061,
+        gyro: 16127,
+        magn: 8061,
+        ahrs: 8061,
+        pres: 1008,
+        gnss_lines: 324,
+        gnss_unique: 162,
+        wifi_lines: 609,
+        wifi_scans: 40,
+        ble: 1007,
+        posi: 12,
+        ligh: 1008,
+        soun: 326,
+        prox: 0,
+    },
+    IpinCounts {
+        file: "IPIN2023_T3_TrainingTrial25_repetition03",
+        model: "samsung SM-G930F",
+        acce: 12668,
+        gyro: 12668,
+        magn: 12668,
+        ahrs: 12668,
+        pres: 2533,
+        gnss_lines: 228,
+        gnss_unique: 114,
+        wifi_lines: 1963,
+        wifi_scans: 124,
+        ble: 606,
+        posi: 26,
+        ligh: 1407,
+        soun: 507,
+        prox: 2,
+    },
+    IpinCounts {
+        file: "IPIN2023_T3_TrainingTrial52_repetition01",
+        model: "samsung SM-G930F",
+        acce: 12352,
+        gyro: 12352,
+        magn: 12352,
+        ahrs: 12352,
+        pres: 2471,
+        gnss_lines: 519,
+        gnss_unique: 260,
+        wifi_lines: 1207,
+        wifi_scans: 123,
+        ble: 12,
+        posi: 12,
+        ligh: 1373,
+        soun: 494,
+        prox: 16,
+    },
 ];
 
 #[test]
@@ -242,12 +319,7 @@ fn ipin_counts_match_grep_and_gnss_copies_are_merged() {
         assert_eq!(r.report.format, Some(Format::Ipin));
         assert_eq!(r.report.malformed, 0, "{}: {:?}", c.file, r.report.issues);
         assert_eq!(s.meta.device.as_deref(), Some(c.model));
-        assert_eq!(
-            (s.accel.len(), s.gyro.len(), s.mag.len(), s.orientation.len(), s.pressure.len()),
-            (c.acce, c.gyro, c.magn, c.ahrs, c.pres),
-            "{}",
-            c.file
-        );
+        assert_eq!((s.accel.len(), s.gyro.len(), s.mag.len(), s.orientation.len(), s.pressure.len()), (c.acce, c.gyro, c.magn, c.ahrs, c.pres), "{}", c.file);
         assert_eq!(s.gnss.len(), c.gnss_unique, "{}", c.file);
         // Every dropped fix is a same-(UTC, lat, lon) copy; nothing else was a duplicate.
         assert_eq!(r.report.cleanup.duplicates, c.gnss_lines - c.gnss_unique as u64, "{}", c.file);

@@ -1,13 +1,8 @@
 //! Orientation filters on synthetic Rust-generated motion: static convergence, decaying-gain
 //! convergence time, yaw tracking with a biased gyro.
 
-use krok_engine::orientation::quat::{
-    angle_diff_deg, attitude_from_android_angles, azimuth_deg, vertical_rate,
-};
-use krok_engine::orientation::{
-    Ahrs, AhrsSettings, Attitude, ComplementaryHeading, GyroBias, GyroBiasSettings, Madgwick,
-    MadgwickSettings,
-};
+use krok_engine::orientation::quat::{angle_diff_deg, attitude_from_android_angles, azimuth_deg, vertical_rate};
+use krok_engine::orientation::{Ahrs, AhrsSettings, Attitude, ComplementaryHeading, GyroBias, GyroBiasSettings, Madgwick, MadgwickSettings};
 use nalgebra::Vector3;
 
 const DT: f64 = 0.01;
@@ -33,12 +28,7 @@ fn magnetic_azimuth(q: &Attitude) -> f64 {
 }
 
 /// Seconds until the attitude error stays below `tol_deg` (None if never within `max_s`).
-fn convergence_time(
-    mut step: impl FnMut() -> Attitude,
-    truth: &Attitude,
-    tol_deg: f64,
-    max_s: f64,
-) -> Option<f64> {
+fn convergence_time(mut step: impl FnMut() -> Attitude, truth: &Attitude, tol_deg: f64, max_s: f64) -> Option<f64> {
     let n = (max_s / DT) as usize;
     let mut last_bad = 0;
     for k in 1..=n {
@@ -49,11 +39,7 @@ fn convergence_time(
     }
     // Magnetic vs true north is part of the "truth" the filter cannot know: compare against
     // the magnetic attitude instead (see callers).
-    if last_bad == n {
-        None
-    } else {
-        Some(last_bad as f64 * DT)
-    }
+    if last_bad == n { None } else { Some(last_bad as f64 * DT) }
 }
 
 /// True attitude rotated to magnetic north (what a magnetometer-based filter converges to).
@@ -80,10 +66,7 @@ fn static_convergence_and_decaying_gain_speed() {
         30.0,
     )
     .unwrap();
-    let mut slow = Madgwick::new(MadgwickSettings {
-        beta_initial: 0.05,
-        ..MadgwickSettings::default()
-    });
+    let mut slow = Madgwick::new(MadgwickSettings { beta_initial: 0.05, ..MadgwickSettings::default() });
     let t_fixed = convergence_time(
         || {
             slow.update(&z, &a, &m, DT);
@@ -104,15 +87,10 @@ fn static_convergence_and_decaying_gain_speed() {
         30.0,
     )
     .unwrap();
-    eprintln!(
-        "time to < 1°: Madgwick decaying {t_decay:.2} s, fixed β=0.05 {t_fixed:?} s, AHRS {t_ahrs:.2} s"
-    );
+    eprintln!("time to < 1°: Madgwick decaying {t_decay:.2} s, fixed β=0.05 {t_fixed:?} s, AHRS {t_ahrs:.2} s");
     // Thesis: initialisation ~1 s with the decaying gain, tens of seconds at a low fixed gain.
     assert!(t_decay < 1.5, "decaying gain took {t_decay} s");
-    assert!(
-        t_fixed.is_none_or(|t| t > 10.0),
-        "fixed low gain converged in {t_fixed:?} s"
-    );
+    assert!(t_fixed.is_none_or(|t| t > 10.0), "fixed low gain converged in {t_fixed:?} s");
     assert!(t_ahrs < 3.5, "AHRS took {t_ahrs} s");
     // And they end on the magnetic attitude.
     assert!(mg.attitude().angle_to(&target).to_degrees() < 0.01);
@@ -124,17 +102,9 @@ fn static_convergence_and_decaying_gain_speed() {
 fn init_from_first_sample_starts_converged() {
     let truth = attitude_from_android_angles(250.0, -0.4, 0.1);
     let (a, m) = readings(&truth);
-    let mut mg = Madgwick::new(MadgwickSettings {
-        init_from_first_sample: true,
-        ..MadgwickSettings::default()
-    });
+    let mut mg = Madgwick::new(MadgwickSettings { init_from_first_sample: true, ..MadgwickSettings::default() });
     mg.update(&Vector3::zeros(), &a, &m, DT);
-    assert!(
-        mg.attitude()
-            .angle_to(&magnetic_truth(250.0, -0.4, 0.1))
-            .to_degrees()
-            < 0.1
-    );
+    assert!(mg.attitude().angle_to(&magnetic_truth(250.0, -0.4, 0.1)).to_degrees() < 0.1);
 }
 
 /// A phone held tilted (pitch −25°) turning at a constant 10 °/s about the vertical after a
@@ -181,19 +151,14 @@ fn constant_yaw_rate_with_biased_gyro() {
         let h = comp.update(vertical_rate(g, a).unwrap(), compass, DT);
         let t = k as f64 * DT;
         if t >= 5.0 {
-            worst_ahrs =
-                worst_ahrs.max(angle_diff_deg(azimuth_deg(&ahrs.attitude()), compass).abs());
-            worst_raw =
-                worst_raw.max(angle_diff_deg(azimuth_deg(&ahrs_raw.attitude()), compass).abs());
+            worst_ahrs = worst_ahrs.max(angle_diff_deg(azimuth_deg(&ahrs.attitude()), compass).abs());
+            worst_raw = worst_raw.max(angle_diff_deg(azimuth_deg(&ahrs_raw.attitude()), compass).abs());
             if let Some(h) = h {
                 worst_comp = worst_comp.max(angle_diff_deg(h, compass).abs());
             }
             // Gyro-only heading is relative: remember its offset when the turn starts.
             if start_offset.is_none() {
-                start_offset = Some((
-                    angle_diff_deg(azimuth_deg(&imu_raw.attitude()), compass),
-                    angle_diff_deg(azimuth_deg(&imu_cal.attitude()), compass),
-                ));
+                start_offset = Some((angle_diff_deg(azimuth_deg(&imu_raw.attitude()), compass), angle_diff_deg(azimuth_deg(&imu_cal.attitude()), compass)));
             }
         }
     }
@@ -214,9 +179,6 @@ fn constant_yaw_rate_with_biased_gyro() {
     assert!(worst_comp < 1.0, "complementary error {worst_comp}");
     // Uncorrected: bias·up ≈ 0.0040 rad/s for this attitude, i.e. 13.6° over 60 s; corrected by
     // the still-phase estimate: small.
-    assert!(
-        (drift_raw.abs() - 13.6).abs() < 1.5,
-        "raw drift {drift_raw}"
-    );
+    assert!((drift_raw.abs() - 13.6).abs() < 1.5, "raw drift {drift_raw}");
     assert!(drift_cal.abs() < 3.0, "bias-corrected drift {drift_cal}");
 }

@@ -19,30 +19,17 @@ struct Seq {
 }
 
 fn vec3(v: &Value) -> Vector3<f64> {
-    let a: Vec<f64> = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let a: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     Vector3::new(a[0], a[1], a[2])
 }
 
 fn quat(v: &Value) -> Attitude {
-    let a: Vec<f64> = v
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|x| x.as_f64().unwrap())
-        .collect();
+    let a: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
     UnitQuaternion::from_quaternion(Quaternion::new(a[0], a[1], a[2], a[3]))
 }
 
 fn load() -> Seq {
-    let path = format!(
-        "{}/tests/fixtures/ahrs_sequence.json",
-        env!("CARGO_MANIFEST_DIR")
-    );
+    let path = format!("{}/tests/fixtures/ahrs_sequence.json", env!("CARGO_MANIFEST_DIR"));
     let v: Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let list = |k: &str| v[k].as_array().unwrap().clone();
     Seq {
@@ -56,10 +43,7 @@ fn load() -> Seq {
 }
 
 fn fusion_like() -> AhrsSettings {
-    AhrsSettings {
-        gyro_range_rad_s: 2000f64.to_radians(),
-        ..AhrsSettings::default()
-    }
+    AhrsSettings { gyro_range_rad_s: 2000f64.to_radians(), ..AhrsSettings::default() }
 }
 
 fn run_ahrs(seq: &Seq, settings: AhrsSettings) -> Vec<Attitude> {
@@ -102,23 +86,13 @@ fn ahrs_matches_imufusion() {
     let diff = |k: usize| ours[k].angle_to(&seq.fusion[k]).to_degrees();
     let worst = max_over(0.0..70.0, seq.dt, diff);
     eprintln!("max attitude difference vs imufusion: {worst:.4}°");
-    assert!(
-        worst < 0.01,
-        "max attitude difference vs imufusion {worst}°"
-    );
+    assert!(worst < 0.01, "max attitude difference vs imufusion {worst}°");
 }
 
 #[test]
 fn disturbance_patch_ahrs_holds_heading_madgwick_is_pulled() {
     let seq = load();
-    let gated = run_ahrs(
-        &seq,
-        AhrsSettings {
-            expected_field_ut: Some(46.0),
-            expected_dip_deg: Some(63.0),
-            ..fusion_like()
-        },
-    );
+    let gated = run_ahrs(&seq, AhrsSettings { expected_field_ut: Some(46.0), expected_dip_deg: Some(63.0), ..fusion_like() });
     let plain = run_ahrs(&seq, fusion_like());
     let madg = run_madgwick(&seq);
     let err = |est: &[Attitude], k: usize| heading_error(&est[k], &seq.truth[k]).abs();
@@ -135,16 +109,8 @@ fn disturbance_patch_ahrs_holds_heading_madgwick_is_pulled() {
     let gated_patch = max_over(45.0..70.0, seq.dt, |k| err(&gated, k));
     let madg_patch = max_over(45.0..70.0, seq.dt, |k| err(&madg, k));
     let plain_hold = max_over(45.0..50.0, seq.dt, |k| err(&plain, k));
-    eprintln!(
-        "heading error 45–70 s: gated AHRS {gated_patch:.2}°, Madgwick {madg_patch:.2}°; ungated AHRS 45–50 s {plain_hold:.2}°"
-    );
+    eprintln!("heading error 45–70 s: gated AHRS {gated_patch:.2}°, Madgwick {madg_patch:.2}°; ungated AHRS 45–50 s {plain_hold:.2}°");
     assert!(gated_patch < 3.0, "gated AHRS during patch {gated_patch}");
-    assert!(
-        plain_hold < 3.0,
-        "ungated AHRS before its recovery {plain_hold}"
-    );
-    assert!(
-        madg_patch > 20.0,
-        "Madgwick should be pulled off, max error only {madg_patch}"
-    );
+    assert!(plain_hold < 3.0, "ungated AHRS before its recovery {plain_hold}");
+    assert!(madg_patch > 20.0, "Madgwick should be pulled off, max error only {madg_patch}");
 }

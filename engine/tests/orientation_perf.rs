@@ -5,9 +5,7 @@ use std::hint::black_box;
 use std::time::Instant;
 
 use krok_engine::dsp::{SosFilter, step_bandpass};
-use krok_engine::orientation::{
-    Ahrs, AhrsSettings, GyroBias, GyroBiasSettings, Madgwick, MadgwickSettings,
-};
+use krok_engine::orientation::{Ahrs, AhrsSettings, GyroBias, GyroBiasSettings, Madgwick, MadgwickSettings};
 use nalgebra::Vector3;
 
 /// One hour at 200 Hz.
@@ -15,11 +13,7 @@ const N: usize = 720_000;
 
 fn inputs(k: usize) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
     let t = k as f64 * 0.005;
-    let g = Vector3::new(
-        0.01 * (t * 1.3).sin(),
-        0.02 * (t * 0.7).cos(),
-        0.3 * (t * 0.1).sin(),
-    );
+    let g = Vector3::new(0.01 * (t * 1.3).sin(), 0.02 * (t * 0.7).cos(), 0.3 * (t * 0.1).sin());
     let a = Vector3::new(0.3 * (t * 11.0).sin(), 2.0 + 0.5 * (t * 12.0).cos(), 9.5);
     let m = Vector3::new(1.0 + 5.0 * (t * 0.1).sin(), 20.0, -41.0);
     (g, a, m)
@@ -47,11 +41,7 @@ fn ns_per_update() {
         let (g, a, _) = &data[k];
         mi.update_imu(g, a, 0.005);
     });
-    let gated = AhrsSettings {
-        expected_field_ut: Some(46.0),
-        expected_dip_deg: Some(63.0),
-        ..AhrsSettings::default()
-    };
+    let gated = AhrsSettings { expected_field_ut: Some(46.0), expected_dip_deg: Some(63.0), ..AhrsSettings::default() };
     let mut ah = Ahrs::new(gated);
     let mut gb = GyroBias::new(GyroBiasSettings::default());
     let t_ahrs = time_ns(|k| {

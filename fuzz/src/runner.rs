@@ -57,10 +57,18 @@ impl Summary {
 impl std::fmt::Display for Summary {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let rate = self.iters as f64 / self.secs.max(1e-9);
-        writeln!(f, "krok-fuzz: {} iterations in {:.1} s ({rate:.1}/s): {} panics, 0 hangs, {} unclear rejections", self.iters, self.secs, self.panics, self.unclear)?;
+        writeln!(
+            f,
+            "krok-fuzz: {} iterations in {:.1} s ({rate:.1}/s): {} panics, 0 hangs, {} unclear rejections",
+            self.iters, self.secs, self.panics, self.unclear
+        )?;
         writeln!(f, "  inputs: {:?}", self.by_kind)?;
         writeln!(f, "  outcomes: {:?}", self.stats.0)?;
-        writeln!(f, "  slowest input: {:.2} s (iteration {}, {}); slowest mutation {:.2} s", self.slowest.0, self.slowest.1, self.slowest.2, self.slowest_mutation)?;
+        writeln!(
+            f,
+            "  slowest input: {:.2} s (iteration {}, {}); slowest mutation {:.2} s",
+            self.slowest.0, self.slowest.1, self.slowest.2, self.slowest_mutation
+        )?;
         for (what, (n, first)) in &self.distinct {
             writeln!(f, "  FINDING x{n} (first at iteration {first}): {what}")?;
         }

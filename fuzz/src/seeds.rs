@@ -305,7 +305,10 @@ impl Converted {
             file("accelerometer-calibrated.txt", &self.accel),
             file("gyroscope-calibrated.txt", &self.gyro),
             ("imus/1/sim/record.properties".into(), props.into_bytes()),
-            ("imus/1/sim/keypoints.json".into(), br#"{"starting_position": {"x": 1, "y": 2}, "starting_heading": 0, "count": 1, "0": {"x": 5, "y": 2}}"#.to_vec()),
+            (
+                "imus/1/sim/keypoints.json".into(),
+                br#"{"starting_position": {"x": 1, "y": 2}, "starting_heading": 0, "count": 1, "0": {"x": 5, "y": 2}}"#.to_vec(),
+            ),
             ("imus/1/sim/references.txt".into(), b"references.txt\n\ntimestamp Reference timestamp when clicked.\n1.0\n3.0\n".to_vec()),
         ]
     }

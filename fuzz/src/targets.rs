@@ -11,8 +11,8 @@ use krok_engine::live::{self, Batch};
 use krok_engine::output::{self, OutputFormat};
 use krok_engine::pipeline::{self, PipelineError, Start, TrackOptions};
 use krok_engine::{Format, Session, System, eval};
-use krok_server::push::{self, OsmandFields, OsmandQuery, SensorLoggerMessage};
 use krok_server::error::clip_detail;
+use krok_server::push::{self, OsmandFields, OsmandQuery, SensorLoggerMessage};
 use krok_server::times;
 use rand::Rng;
 use rand::rngs::StdRng;
@@ -112,10 +112,7 @@ fn log(files: &[(String, Vec<u8>)], rng: &mut StdRng, o: &mut Outcome) {
     let input = || LogInput { files: files.iter().map(|(n, d)| LogFile { name: n.clone(), data: d.as_slice().into() }).collect() };
     let name = files.first().map_or("upload", |f| f.0.as_str());
     // Detected, strict and not; every format forced; the skip options at random.
-    let mut runs: Vec<IngestOptions> = vec![
-        IngestOptions { strict: false, ..Default::default() },
-        IngestOptions { strict: true, ..Default::default() },
-    ];
+    let mut runs: Vec<IngestOptions> = vec![IngestOptions { strict: false, ..Default::default() }, IngestOptions { strict: true, ..Default::default() }];
     for f in Format::ALL {
         runs.push(IngestOptions { format: Some(f), strict: rng.random_bool(0.3), ..Default::default() });
     }

@@ -66,7 +66,9 @@ async fn main() {
     };
     let base = bases.first().expect("KROK_URL lists no server").clone();
     let http = Client::builder().pool_max_idle_per_host(phones * 2).build().expect("client");
-    let t = ok(http.post(format!("{base}/v1/tenants")).bearer_auth(&admin).json(&json!({"name": format!("load-{}", std::process::id())})).send().await.unwrap()).await;
+    let t =
+        ok(http.post(format!("{base}/v1/tenants")).bearer_auth(&admin).json(&json!({"name": format!("load-{}", std::process::id())})).send().await.unwrap())
+            .await;
     let k = ok(http.post(format!("{base}/v1/keys")).bearer_auth(&admin).json(&json!({"tenant_id": t["id"]})).send().await.unwrap()).await;
     let key = Arc::new(k["key"].as_str().unwrap().to_string());
 
@@ -115,7 +117,14 @@ async fn main() {
     );
 
     // One hour of live data (3600 one-second batches), then GET track.
-    let s = ok(http.post(format!("{base}/v1/sessions")).bearer_auth(&*key).json(&json!({"device": "hour", "start_lat": 49.2, "start_lon": 16.6})).send().await.unwrap()).await;
+    let s = ok(http
+        .post(format!("{base}/v1/sessions"))
+        .bearer_auth(&*key)
+        .json(&json!({"device": "hour", "start_lat": 49.2, "start_lon": 16.6}))
+        .send()
+        .await
+        .unwrap())
+    .await;
     let sid = s["id"].as_str().unwrap().to_string();
     let url = format!("{base}/v1/sessions/{sid}/batches");
     let mut fill = Vec::new();

@@ -28,10 +28,7 @@ pub struct Auth(pub KeyGrant);
 pub struct Admin(pub KeyGrant);
 
 fn bearer(parts: &Parts) -> Result<&str, ApiError> {
-    let h = parts
-        .headers
-        .get(AUTHORIZATION)
-        .ok_or_else(|| ApiError::Unauthorized("missing `Authorization: Bearer <key>` header".into()))?;
+    let h = parts.headers.get(AUTHORIZATION).ok_or_else(|| ApiError::Unauthorized("missing `Authorization: Bearer <key>` header".into()))?;
     let s = h.to_str().map_err(|_| ApiError::Unauthorized("the Authorization header is not ASCII".into()))?;
     let (scheme, key) = s.split_once(' ').ok_or_else(|| ApiError::Unauthorized("the Authorization header must be `Bearer <key>`".into()))?;
     if !scheme.eq_ignore_ascii_case("bearer") || key.trim().is_empty() {

@@ -5,11 +5,11 @@ use crate::error::ApiError;
 use crate::model::{SessionRec, SessionSummary, Source};
 use crate::state::AppState;
 use crate::track_cache::{TrackEntry, TrackKey};
+use krok_engine::correct::{self, Aids, CorrectOptions, Corrected, FloorPlan, RadioMap, Strategy};
 use krok_engine::ingest::{self, IngestOptions, LogInput};
 use krok_engine::live::{self, Batch};
 use krok_engine::pipeline::{self, Start, TrackOptions, TrackOutput};
 use krok_engine::step_length::StepLengthModel;
-use krok_engine::correct::{self, Aids, CorrectOptions, Corrected, FloorPlan, RadioMap, Strategy};
 use krok_engine::{Session, System};
 use std::io::Read;
 use std::sync::Arc;
@@ -35,9 +35,7 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
             let (gz, size, name) = (log.gz, log.size, log.name.clone());
             let raw = blocking(move || -> Result<Vec<u8>, ApiError> {
                 let mut raw = Vec::with_capacity(size.max(0) as usize);
-                flate2::read::GzDecoder::new(&gz[..])
-                    .read_to_end(&mut raw)
-                    .map_err(|e| ApiError::Internal(format!("stored log is corrupt: {e}")))?;
+                flate2::read::GzDecoder::new(&gz[..]).read_to_end(&mut raw).map_err(|e| ApiError::Internal(format!("stored log is corrupt: {e}")))?;
                 Ok(raw)
             })
             .await??;
@@ -55,8 +53,8 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
                     skip_orientation: false,
                     max_expanded: Some(max_expanded),
                 };
-                let mut ing = ingest::ingest(LogInput::single(name.clone(), raw), &opts)
-                    .map_err(|e| ApiError::Internal(format!("stored log no longer parses: {e}")))?;
+                let mut ing =
+                    ingest::ingest(LogInput::single(name.clone(), raw), &opts).map_err(|e| ApiError::Internal(format!("stored log no longer parses: {e}")))?;
                 // The same records as at upload are skipped (a log stored before this check
                 // existed is healed by it).
                 crate::times::drop_implausible(&mut ing.session, None, &name, false, crate::times::now_s(), max_span_s)
@@ -91,10 +89,7 @@ pub async fn session(state: &AppState, rec: &SessionRec) -> Result<Arc<Session>,
 /// fields.
 pub fn track_error(e: pipeline::PipelineError) -> ApiError {
     match e {
-        pipeline::PipelineError::NoStart => ApiError::invalid_field(
-            "start_lat",
-            format!("no track: {e}: create the session with start_lat and start_lon"),
-        ),
+        pipeline::PipelineError::NoStart => ApiError::invalid_field("start_lat", format!("no track: {e}: create the session with start_lat and start_lon")),
         e => ApiError::unprocessable(format!("no track: {e}")),
     }
 }
@@ -170,7 +165,10 @@ pub async fn calibrate_walker_from(state: &AppState, rec: &SessionRec, with: &Ma
         None => correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).map(|c| (c, "gnss")),
     };
     // Else what the site's radio map and floor plan made of the walk.
-    if found.is_none() && (rec.site.is_some() || rec.floor.is_some()) && let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, with).await {
+    if found.is_none()
+        && (rec.site.is_some() || rec.floor.is_some())
+        && let Ok((_, _, fused)) = corrected_with(state, rec, None, Strategy::Fused, with).await
+    {
         let moved = !fused.wifi.is_empty() || fused.walls.is_some_and(|w| w.steps_constrained > 0);
         if moved {
             found = correct::calibrate_from_corrected(&pdr.track, &fused.track).map(|c| (c, "fused"));

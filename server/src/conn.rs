@@ -18,9 +18,9 @@ use hyper_util::service::TowerToHyperService;
 use std::io;
 use std::net::SocketAddr;
 use std::pin::Pin;
-use std::task::{Context, Poll, ready};
 use std::sync::atomic::{AtomicUsize, Ordering::SeqCst};
 use std::sync::{Arc, Mutex};
+use std::task::{Context, Poll, ready};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncWrite, ReadBuf};
 use tokio::net::{TcpListener, TcpStream};
@@ -45,7 +45,6 @@ impl Listener {
             }
         }
     }
-
 }
 
 /// How many connections are served, and how long a request head may take.
@@ -221,11 +220,8 @@ impl Drop for Counted {
 /// What an overflow connection gets for anything but the health endpoints.
 fn at_capacity() -> axum::response::Response {
     use axum::response::IntoResponse;
-    let mut r = crate::error::ApiError::Unavailable {
-        detail: "the server has as many connections as it serves; retry shortly".into(),
-        retry_after_s: 1,
-    }
-    .into_response();
+    let mut r = crate::error::ApiError::Unavailable { detail: "the server has as many connections as it serves; retry shortly".into(), retry_after_s: 1 }
+        .into_response();
     r.headers_mut().insert(axum::http::header::CONNECTION, axum::http::HeaderValue::from_static("close"));
     r
 }
@@ -319,7 +315,9 @@ impl<T: AsyncWrite + Unpin> AsyncWrite for ProblemIo<T> {
     fn poll_write_vectored(mut self: Pin<&mut Self>, cx: &mut Context<'_>, bufs: &[io::IoSlice<'_>]) -> Poll<io::Result<usize>> {
         ready!(self.drive_pending(cx))?;
         // Hyper's head is a buffer of its own, ahead of any body.
-        if let Some(first) = bufs.iter().find(|b| !b.is_empty()) && let Some(r) = replacement(first) {
+        if let Some(first) = bufs.iter().find(|b| !b.is_empty())
+            && let Some(r) = replacement(first)
+        {
             self.pending = Some((r, 0));
             let _ = self.drive_pending(cx)?;
             return Poll::Ready(Ok(first.len()));
@@ -351,7 +349,11 @@ mod tests {
         let r = replacement(b"HTTP/1.1 431 Request Header Fields Too Large\r\ncontent-length: 0\r\ndate: Tue, 22 Dec 2026 08:00:00 GMT\r\n\r\n").unwrap();
         let text = String::from_utf8(r).unwrap();
         assert!(text.starts_with("HTTP/1.1 431 Request Header Fields Too Large\r\ncontent-type: application/problem+json\r\n"), "{text}");
-        assert!(text.contains("\r\ndate: Tue, 22 Dec 2026 08:00:00 GMT\r\n") && text.ends_with("\"status\":431,\"detail\":\"the request's headers are too large or too many\"}"), "{text}");
+        assert!(
+            text.contains("\r\ndate: Tue, 22 Dec 2026 08:00:00 GMT\r\n")
+                && text.ends_with("\"status\":431,\"detail\":\"the request's headers are too large or too many\"}"),
+            "{text}"
+        );
         // The app's own errors (problem+json), successes and heads with a body are left alone.
         assert!(replacement(b"HTTP/1.1 404 Not Found\r\ncontent-type: application/problem+json\r\ncontent-length: 0\r\n\r\n").is_none());
         assert!(replacement(b"HTTP/1.1 200 OK\r\ncontent-length: 0\r\n\r\n").is_none());

@@ -3,8 +3,8 @@
 //! course, uploaded as a native-format zip, so that a track can be fetched at once.
 
 use crate::auth;
-use crate::state::AppState;
 use crate::model::{NewSession, SessionFilter, StoredLog};
+use crate::state::AppState;
 use crate::store::{Store, StoreError};
 use krok_engine::ingest::{IngestOptions, LogInput, ingest};
 use krok_engine::simulate::{SimOptions, simulate};
@@ -37,7 +37,9 @@ const DEVICE: &str = "demo-fel-simulated";
 pub async fn seed(state: &AppState) -> Result<Demo, DemoError> {
     let d = seed_store(state.store.as_ref()).await?;
     let rec = state.store.get_session(&d.tenant_id, &d.session_id).await?;
-    if rec.summary.as_ref().is_none_or(|s| s.rev != rec.rev) && let Err(e) = crate::compute::track(state, &rec, None).await {
+    if rec.summary.as_ref().is_none_or(|s| s.rev != rec.rev)
+        && let Err(e) = crate::compute::track(state, &rec, None).await
+    {
         tracing::warn!("demo session has no track: {e}");
     }
     Ok(d)
@@ -51,7 +53,14 @@ async fn seed_store(store: &dyn Store) -> Result<Demo, DemoError> {
     let key = auth::generate_key("krok");
     let hash = auth::hash_key(&key);
     store
-        .create_key(crate::model::NewKeyRec { tenant_id: &tenant.id, admin: false, label: Some("krok serve --demo"), hash: &hash, expires_ms: None, bootstrap: false })
+        .create_key(crate::model::NewKeyRec {
+            tenant_id: &tenant.id,
+            admin: false,
+            label: Some("krok serve --demo"),
+            hash: &hash,
+            expires_ms: None,
+            bootstrap: false,
+        })
         .await?;
     let filter = SessionFilter { device: Some(DEVICE.into()), from_ms: None, to_ms: None, after_seq: 0, limit: 1 };
     if let Some(s) = store.list_sessions(&tenant.id, &filter).await?.0.into_iter().next() {
@@ -68,7 +77,14 @@ async fn seed_store(store: &dyn Store) -> Result<Demo, DemoError> {
         .create_session(
             &tenant.id,
             // No start: the track starts at the log's first checkpoint (WGS84, floor 4).
-            &NewSession { walker_id: Some(walker.id), device: Some(DEVICE.into()), site: Some("FEL CTU (simulated)".into()), floor: None, start: None, start_alt_m: None },
+            &NewSession {
+                walker_id: Some(walker.id),
+                device: Some(DEVICE.into()),
+                site: Some("FEL CTU (simulated)".into()),
+                floor: None,
+                start: None,
+                start_alt_m: None,
+            },
         )
         .await?;
     let mut enc = flate2::write::GzEncoder::new(Vec::new(), flate2::Compression::fast());

@@ -83,10 +83,7 @@ impl ApiError {
         ApiError::Unprocessable { detail: detail.into(), field: Some(field.into()), file: None, line: None }
     }
     pub fn too_many_failures(retry_after_s: u64) -> Self {
-        ApiError::TooManyRequests {
-            detail: format!("too many failed authentications from this address; retry in {retry_after_s} s"),
-            retry_after_s,
-        }
+        ApiError::TooManyRequests { detail: format!("too many failed authentications from this address; retry in {retry_after_s} s"), retry_after_s }
     }
     pub fn not_found(what: &str) -> Self {
         ApiError::NotFound(format!("no {what} with that id"))

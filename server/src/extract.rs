@@ -2,14 +2,14 @@
 //! bad path, body too large, wrong content type).
 
 use crate::error::ApiError;
+use axum::body::Bytes;
 use axum::extract::FromRequest;
 use axum::extract::FromRequestParts;
-use axum::body::Bytes;
 use axum::extract::Request;
 use axum::extract::rejection::{JsonRejection, MissingJsonContentType, PathRejection, QueryRejection};
 use axum::http::{HeaderMap, StatusCode, header};
-use serde::de::DeserializeOwned;
 use axum::response::{IntoResponse, Response};
+use serde::de::DeserializeOwned;
 
 #[derive(FromRequest)]
 #[from_request(via(axum::Json), rejection(ApiError))]

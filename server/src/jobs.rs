@@ -10,8 +10,8 @@ use crate::error::ApiError;
 use crate::model::EvaluationRec;
 use crate::state::AppState;
 use crate::store::ClaimedJob;
-use krok_engine::evaluation::{self, Run};
 use krok_engine::correct::Strategy;
+use krok_engine::evaluation::{self, Run};
 use krok_engine::{System, eval};
 use serde::{Deserialize, Serialize};
 use std::time::Duration;
@@ -186,10 +186,8 @@ async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, Str
     }
     compute::blocking(move || -> Result<String, String> {
         let groups = evaluation::aggregate(&runs);
-        let mut plots = vec![
-            ("error-vs-distance".to_string(), evaluation::error_vs_distance_svg(&runs)),
-            ("error-cdf".to_string(), evaluation::error_cdf_svg(&runs)),
-        ];
+        let mut plots =
+            vec![("error-vs-distance".to_string(), evaluation::error_vs_distance_svg(&runs)), ("error-cdf".to_string(), evaluation::error_cdf_svg(&runs))];
         let mut logs: Vec<&str> = runs.iter().map(|r| r.log.as_str()).collect();
         logs.dedup();
         for log in logs {
@@ -238,7 +236,16 @@ async fn session_runs(state: &AppState, tenant: &str, sid: &str, req: &Evaluatio
             let (ses, pdr, c) = compute::corrected_with(state, &rec, Some(system), s, &with).await?;
             let ev = eval::evaluate(&c.track, &ses.checkpoints).map_err(|e| ApiError::unprocessable(format!("cannot score: {e}")))?;
             let step_count = eval::step_count(&pdr.diagnostics.step_times, &ses.true_steps);
-            out.push(Run { log: rec.id.clone(), strategy: strategy.clone(), system, track: c.track, checkpoints: ses.checkpoints.clone(), eval: Some(ev), step_count, fold: None });
+            out.push(Run {
+                log: rec.id.clone(),
+                strategy: strategy.clone(),
+                system,
+                track: c.track,
+                checkpoints: ses.checkpoints.clone(),
+                eval: Some(ev),
+                step_count,
+                fold: None,
+            });
         }
     }
     Ok(out)

@@ -203,9 +203,7 @@ async fn bootstrap(store: &dyn Store, admin_key: Option<&str>) -> Result<Option<
         let hash = hash.to_vec();
         let tenant_id = tenant.id.clone();
         async move {
-            store
-                .create_key(model::NewKeyRec { tenant_id: &tenant_id, admin: true, label: Some(label), hash: &hash, expires_ms: None, bootstrap: true })
-                .await
+            store.create_key(model::NewKeyRec { tenant_id: &tenant_id, admin: true, label: Some(label), hash: &hash, expires_ms: None, bootstrap: true }).await
         }
     };
     if let Some(k) = admin_key {
@@ -308,11 +306,7 @@ pub async fn start(config: Config) -> Result<Running, ServerError> {
     if config.evaluation_workers > 0 {
         stored_tracks::spawn_refresh(state.clone());
     }
-    let listener = conn::Listener(
-        tokio::net::TcpListener::bind(&config.addr)
-            .await
-            .map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?,
-    );
+    let listener = conn::Listener(tokio::net::TcpListener::bind(&config.addr).await.map_err(|source| ServerError::Bind { addr: config.addr.clone(), source })?);
     let addr = listener.0.local_addr()?;
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let router = app(state.clone());

@@ -103,11 +103,7 @@ pub const CALIBRATION_PRIOR_M: f64 = 50.0;
 impl WalkerCalibration {
     /// From the sums over a walker's calibrations: n, Σ D, Σ scale·D.
     pub fn from_sums(sessions: i64, distance_m: f64, scaled_m: f64) -> Self {
-        WalkerCalibration {
-            sessions,
-            true_distance_m: distance_m,
-            scale: (CALIBRATION_PRIOR_M + scaled_m) / (CALIBRATION_PRIOR_M + distance_m),
-        }
+        WalkerCalibration { sessions, true_distance_m: distance_m, scale: (CALIBRATION_PRIOR_M + scaled_m) / (CALIBRATION_PRIOR_M + distance_m) }
     }
 }
 

@@ -18,11 +18,7 @@ use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
 pub fn router() -> OpenApiRouter<AppState> {
-    OpenApiRouter::new()
-        .routes(routes!(create_token))
-        .routes(routes!(revoke_token))
-        .routes(routes!(sensorlogger))
-        .routes(routes!(osmand, osmand_get))
+    OpenApiRouter::new().routes(routes!(create_token)).routes(routes!(revoke_token)).routes(routes!(sensorlogger)).routes(routes!(osmand, osmand_get))
 }
 
 #[derive(Debug, Deserialize, ToSchema)]
@@ -172,7 +168,12 @@ pub fn sensorlogger_batch(m: &SensorLoggerMessage, now: f64) -> Result<(Batch, B
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn sensorlogger(State(st): State<AppState>, ip: ClientIp, Path(token): Path<String>, Json(m): Json<SensorLoggerMessage>) -> Result<Json<PushAck>, ApiError> {
+pub async fn sensorlogger(
+    State(st): State<AppState>,
+    ip: ClientIp,
+    Path(token): Path<String>,
+    Json(m): Json<SensorLoggerMessage>,
+) -> Result<Json<PushAck>, ApiError> {
     let g = grant(&st, ip, &token).await?;
     let (batch, ignored) = sensorlogger_batch(&m, crate::times::now_s())?;
     let ses = st.store.push_session(&g, &format!("sensorlogger:{}", m.session_id)).await?;

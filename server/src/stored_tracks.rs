@@ -85,7 +85,14 @@ pub async fn served(state: &AppState, rec: &SessionRec, system: Option<System>, 
 /// As [`served`], with the options read once by the caller; the refresh loop skips the
 /// memory cache, which may hold what the table does not (a write that failed, a row marked
 /// stale under an unchanged key).
-async fn served_from(state: &AppState, rec: &SessionRec, with: &MadeWith, system: Option<System>, strategy: Strategy, use_cache: bool) -> Result<Arc<Served>, ApiError> {
+async fn served_from(
+    state: &AppState,
+    rec: &SessionRec,
+    with: &MadeWith,
+    system: Option<System>,
+    strategy: Strategy,
+    use_cache: bool,
+) -> Result<Arc<Served>, ApiError> {
     let hash = with.hash.clone();
     let (sys, strat) = (system.map(|s| s.to_string()), strategy.to_string());
     let key = TrackKey::Served((rec.id.clone(), rec.rev, sys.clone().unwrap_or_default(), strat.clone(), hash.clone()));

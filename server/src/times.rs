@@ -69,7 +69,9 @@ fn batch_times(b: &Batch) -> impl Iterator<Item = At> + '_ {
 /// without it, times at or after 2000 are Unix times and must not be in the future (earlier
 /// ones are a relative clock, judged by the span). The batch alone must fit in `max_span_s`.
 pub fn check_batch(b: &Batch, now: f64, max_span_s: f64) -> Result<Option<(At, At)>, ApiError> {
-    if let Some(o) = b.clock_unix_offset_s && o > now + FUTURE_SLACK_S {
+    if let Some(o) = b.clock_unix_offset_s
+        && o > now + FUTURE_SLACK_S
+    {
         return Err(ApiError::invalid_field("clock_unix_offset_s", format!("clock_unix_offset_s {o} s is more than a day in the future")));
     }
     let mut range: Option<(At, At)> = None;
@@ -86,7 +88,9 @@ pub fn check_batch(b: &Batch, now: f64, max_span_s: f64) -> Result<Option<(At, A
             Some((lo, hi)) => (if at.t < lo.t { at } else { lo }, if at.t > hi.t { at } else { hi }),
         });
     }
-    if let Some((lo, hi)) = range && hi.t - lo.t > max_span_s {
+    if let Some((lo, hi)) = range
+        && hi.t - lo.t > max_span_s
+    {
         return Err(span_error(&hi, lo.t, hi.t, max_span_s));
     }
     Ok(range)
@@ -201,14 +205,7 @@ fn log_window(s: &Session, now: f64, max_span_s: f64) -> Option<(f64, f64, bool)
 /// Drop a parsed log's records whose times are implausible (see the module). With a report
 /// they are counted as malformed with the reason (`Err` in strict mode, as a malformed line
 /// is); `file` names the log in the report.
-pub fn drop_implausible(
-    s: &mut Session,
-    report: Option<&mut ParseReport>,
-    file: &str,
-    strict: bool,
-    now: f64,
-    max_span_s: f64,
-) -> Result<(), IngestError> {
+pub fn drop_implausible(s: &mut Session, report: Option<&mut ParseReport>, file: &str, strict: bool, now: f64, max_span_s: f64) -> Result<(), IngestError> {
     let Some((lo, hi, unix)) = log_window(s, now, max_span_s) else { return Ok(()) };
     let why = |t: f64| -> String {
         match unix.then(|| unix_problem(t, now)).flatten() {
@@ -256,10 +253,7 @@ pub fn drop_implausible(
     if let Some(r) = report {
         r.malformed += dropped;
         let streams: Vec<String> = per_stream.iter().map(|(k, n)| format!("{n} {k}")).collect();
-        r.notes.push(format!(
-            "{file}: skipped {dropped} records at implausible times ({}), counted as malformed; the first: {reason}",
-            streams.join(", ")
-        ));
+        r.notes.push(format!("{file}: skipped {dropped} records at implausible times ({}), counted as malformed; the first: {reason}", streams.join(", ")));
         for (k, n) in per_stream {
             if let Some(c) = r.streams.get_mut(k) {
                 *c = c.saturating_sub(n);

@@ -18,7 +18,8 @@ async fn whole_flow_upload_track_report() {
     let sid = srv.session(&key, json!({"walker_id": w["id"], "device": "pixel", "site": "site1"})).await;
 
     let bytes = msft_log();
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
+    let r = srv
+        .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
         .header("content-type", "application/gzip")
         .body(bytes.clone())
         .send()
@@ -177,7 +178,8 @@ async fn bad_input_is_problem_json() {
     problem(srv.get("/v1/nothing", &key).await, 404).await;
     problem(srv.req(Method::PUT, "/v1/sessions", Some(&key)).send().await.unwrap(), 405).await;
     // A batch with a bad field names it.
-    let p = problem(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, json!({"seq": 1, "gnss": [{"t": 1.0, "lat": 91.0, "lon": 0.0}]})).await, 422).await;
+    let p =
+        problem(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, json!({"seq": 1, "gnss": [{"t": 1.0, "lat": 91.0, "lon": 0.0}]})).await, 422).await;
     assert_eq!(p["field"], "gnss[0].lat");
     let p = problem(srv.post_json(&format!("/v1/sessions/{sid}/batches"), &key, json!({"seq": 1, "steps": [{"t": "x"}]})).await, 422).await;
     assert_eq!(p["field"], "steps[0].t", "{p}");

@@ -10,13 +10,7 @@ use serde_json::{Value, json};
 use std::io::Write;
 
 async fn upload(srv: &TestServer, key: &str, sid: &str, name: &str, ctype: &str, body: Vec<u8>) -> Value {
-    let r = srv
-        .req(Method::POST, &format!("/v1/sessions/{sid}/log?name={name}"), Some(key))
-        .header("content-type", ctype)
-        .body(body)
-        .send()
-        .await
-        .unwrap();
+    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log?name={name}"), Some(key)).header("content-type", ctype).body(body).send().await.unwrap();
     ok_json(r, 200).await
 }
 

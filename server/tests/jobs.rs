@@ -4,9 +4,9 @@
 mod common;
 use common::{ADMIN_KEY, TestServer, ok_json, problem};
 use krok_server::store::{ClaimedJob, Store, StoreError};
-use std::sync::Arc;
 use reqwest::Method;
 use serde_json::{Value, json};
+use std::sync::Arc;
 use std::time::Duration;
 
 async fn status(srv: &TestServer, key: &str, id: &str) -> Value {
@@ -218,7 +218,16 @@ async fn jobs_are_capped_and_cancelled() {
     let detail = p["detail"].as_str().unwrap();
     assert!(detail.contains("4001") && detail.contains("4002"), "{detail}");
     // A job bigger than the cap could never be queued: 422, not "retry later".
-    let p = problem(srv.post_json("/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": ["pdr", "checkpoints", "fused", "fused+checkpoints", "gnss"]})).await, 422).await;
+    let p = problem(
+        srv.post_json(
+            "/v1/evaluations",
+            &key,
+            json!({"sessions": vec![&sid; 500], "strategies": ["pdr", "checkpoints", "fused", "fused+checkpoints", "gnss"]}),
+        )
+        .await,
+        422,
+    )
+    .await;
     assert_eq!(p["field"], "sessions");
     // Another tenant's job is not there to cancel.
     problem(delete(&srv, &other, &big).await, 404).await;

@@ -122,7 +122,16 @@ async fn a_new_admin_key_at_start_retires_the_previous_bootstrap_key() {
     // An admin key made through the API, and a tenant's.
     let admin_t: Value = http.get(format!("{base}/v1/keys")).bearer_auth(&generated).send().await.unwrap().json().await.unwrap();
     let admin_tenant = admin_t["items"][0]["tenant_id"].as_str().unwrap().to_string();
-    let made: Value = http.post(format!("{base}/v1/keys")).bearer_auth(&generated).json(&json!({"tenant_id": admin_tenant, "admin": true})).send().await.unwrap().json().await.unwrap();
+    let made: Value = http
+        .post(format!("{base}/v1/keys"))
+        .bearer_auth(&generated)
+        .json(&json!({"tenant_id": admin_tenant, "admin": true}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
     let made = made["key"].as_str().unwrap().to_string();
     r.stop().await.unwrap();
 

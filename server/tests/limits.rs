@@ -48,7 +48,9 @@ async fn archives_expanding_past_the_limit_are_refused_and_nothing_is_stored() {
         z.finish().unwrap();
         buf.into_inner()
     };
-    for (what, ctype, body) in [("gzip of zeros", "application/gzip", zeros), ("repeated lines", "application/gzip", lines), ("zip", "application/zip", zip_bomb)] {
+    for (what, ctype, body) in
+        [("gzip of zeros", "application/gzip", zeros), ("repeated lines", "application/gzip", lines), ("zip", "application/zip", zip_bomb)]
+    {
         let sid = srv.session(&key, json!({"device": "d"})).await;
         let p = problem(upload(&srv, &key, &sid, ctype, body).await, 413).await;
         let d = p["detail"].as_str().unwrap();
@@ -123,7 +125,9 @@ async fn a_stalled_body_is_cut_off_with_408_and_its_spool_file_removed() {
     let (took, text) = tokio::task::spawn_blocking(move || {
         let mut s = std::net::TcpStream::connect(addr).unwrap();
         s.set_read_timeout(Some(Duration::from_secs(15))).unwrap();
-        let head = format!("POST /v1/sessions/{sid}/log HTTP/1.1\r\nhost: x\r\nauthorization: Bearer {k}\r\ncontent-type: text/plain\r\ncontent-length: 100000\r\n\r\n");
+        let head = format!(
+            "POST /v1/sessions/{sid}/log HTTP/1.1\r\nhost: x\r\nauthorization: Bearer {k}\r\ncontent-type: text/plain\r\ncontent-length: 100000\r\n\r\n"
+        );
         s.write_all(head.as_bytes()).unwrap();
         s.write_all(b"0123456789").unwrap();
         let t0 = Instant::now();

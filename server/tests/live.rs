@@ -210,7 +210,13 @@ async fn a_batch_stored_as_sent_reads_back_as_the_same_batch() {
         let mut extra = b.clone();
         extra["phone_note"] = json!({"battery": 0.8, "text": "é ✓"});
         let body = serde_json::to_string_pretty(&extra).unwrap();
-        let r = srv.req(Method::POST, &format!("/v1/sessions/{sent}/batches"), Some(&key)).header("content-type", "application/vnd.krok+json").body(body).send().await.unwrap();
+        let r = srv
+            .req(Method::POST, &format!("/v1/sessions/{sent}/batches"), Some(&key))
+            .header("content-type", "application/vnd.krok+json")
+            .body(body)
+            .send()
+            .await
+            .unwrap();
         ok_json(r, 200).await;
     }
     let a = ok_json(srv.get(&format!("/v1/sessions/{plain}/track?format=json"), &key).await, 200).await;
@@ -222,7 +228,8 @@ async fn a_batch_stored_as_sent_reads_back_as_the_same_batch() {
     problem(r, 415).await;
     let r = srv.req(Method::POST, &url, Some(&key)).header("content-type", "application/json").body("{").send().await.unwrap();
     problem(r, 400).await;
-    let r = srv.req(Method::POST, &url, Some(&key)).header("content-type", "application/json").body(r#"{"seq": 99, "steps": [{"t": "x"}]}"#).send().await.unwrap();
+    let r =
+        srv.req(Method::POST, &url, Some(&key)).header("content-type", "application/json").body(r#"{"seq": 99, "steps": [{"t": "x"}]}"#).send().await.unwrap();
     assert_eq!(problem(r, 422).await["field"], "steps[0].t");
     let s = ok_json(srv.get(&format!("/v1/sessions/{sent}"), &key).await, 200).await;
     assert_eq!(s["steps_total"], 110, "the refused bodies stored nothing: {s}");

@@ -51,7 +51,10 @@ async fn whole(r: &Ref, batches: &[Value]) -> (String, String) {
     for b in batches {
         ok_json(srv.post_json(&format!("/v1/sessions/{sid}/batches"), key, b.clone()).await, 200).await;
     }
-    (text(srv, &format!("/v1/sessions/{sid}/track?format=json&system=a"), key).await, text(srv, &format!("/v1/sessions/{sid}/track?format=csv&system=a"), key).await)
+    (
+        text(srv, &format!("/v1/sessions/{sid}/track?format=json&system=a"), key).await,
+        text(srv, &format!("/v1/sessions/{sid}/track?format=csv&system=a"), key).await,
+    )
 }
 
 /// The default track of `sid` (extended where it can be) is the whole track of `batches`

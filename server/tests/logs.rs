@@ -70,12 +70,9 @@ async fn push_tokens_and_keys_are_not_logged() {
     let key = srv.tenant("quiet").await;
     let t: Value = ok_json(srv.post_json("/v1/push-tokens", &key, json!({"device": "phone"})).await, 201).await;
     let token = t["token"].as_str().unwrap().to_string();
-    ok_json(
-        srv.req(Method::GET, &format!("/v1/push/osmand/{token}?id=d&lat=49.2&lon=16.6&timestamp=1700000000"), None).send().await.unwrap(),
-        200,
-    )
-    .await;
-    let msg = json!({"messageId": 1, "sessionId": "s", "payload": [{"name": "compass", "time": 1_700_000_000_100_000_000i64, "values": {"magneticBearing": 4}}]});
+    ok_json(srv.req(Method::GET, &format!("/v1/push/osmand/{token}?id=d&lat=49.2&lon=16.6&timestamp=1700000000"), None).send().await.unwrap(), 200).await;
+    let msg =
+        json!({"messageId": 1, "sessionId": "s", "payload": [{"name": "compass", "time": 1_700_000_000_100_000_000i64, "values": {"magneticBearing": 4}}]});
     ok_json(srv.req(Method::POST, &format!("/v1/push/sensorlogger/{token}"), None).json(&msg).send().await.unwrap(), 200).await;
     // A wrong token, and a key in the query (not how keys are sent, but clients do).
     srv.req(Method::GET, &format!("/v1/push/osmand/{token}x?id=d&lat=1&lon=2"), None).send().await.unwrap();

@@ -14,13 +14,13 @@ async fn sensorlogger_push_and_osmand() {
     let token = tok["token"].as_str().unwrap().to_string();
     let url = format!("/v1/push/sensorlogger/{token}");
     let msg = json!({
-        "messageId": 3, "sessionId": "abc", "deviceId": "dev",
-        "payload": [
-            {"name": "compass", "time": 1_700_000_000_100_000_000i64, "values": {"magneticBearing": 41.5}},
-            {"name": "barometer", "time": 1_700_000_000_200_000_000i64, "values": {"pressure": 985.1, "relativeAltitude": 0}},
-            {"name": "location", "time": 1_700_000_000_300_000_000i64, "values": {"latitude": 49.2, "longitude": 16.6, "horizontalAccuracy": 4, "altitude": 250, "speed": 1.2, "bearing": 40}},
-            {"name": "accelerometer", "time": 1_700_000_000_300_000_000i64, "values": {"x": 0, "y": 0, "z": 9.8}}
-        ]});
+    "messageId": 3, "sessionId": "abc", "deviceId": "dev",
+    "payload": [
+        {"name": "compass", "time": 1_700_000_000_100_000_000i64, "values": {"magneticBearing": 41.5}},
+        {"name": "barometer", "time": 1_700_000_000_200_000_000i64, "values": {"pressure": 985.1, "relativeAltitude": 0}},
+        {"name": "location", "time": 1_700_000_000_300_000_000i64, "values": {"latitude": 49.2, "longitude": 16.6, "horizontalAccuracy": 4, "altitude": 250, "speed": 1.2, "bearing": 40}},
+        {"name": "accelerometer", "time": 1_700_000_000_300_000_000i64, "values": {"x": 0, "y": 0, "z": 9.8}}
+    ]});
     let ack = ok_json(srv.req(Method::POST, &url, None).json(&msg).send().await.unwrap(), 200).await;
     assert_eq!(ack["seq"], 3);
     assert_eq!(ack["duplicate"], false);

@@ -15,7 +15,13 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     let mut sids = Vec::new();
     for p in &names {
         let sid = srv.session(&key, json!({"device": "oppo", "site": "f8"})).await;
-        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(krok_testdata::read_gzip(p)).send().await.unwrap();
+        let r = srv
+            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
+            .header("content-type", "application/gzip")
+            .body(krok_testdata::read_gzip(p))
+            .send()
+            .await
+            .unwrap();
         ok_json(r, 200).await;
         sids.push(sid);
     }
@@ -114,7 +120,11 @@ async fn a_map_grows_from_a_session_without_checkpoints() {
     // Without from_fused the unsurveyed session is skipped, saying why.
     let p = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd]})).await, 422).await;
     assert!(p["detail"].as_str().unwrap().contains("checkpoint"), "{p}");
-    let grown = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await, 200).await;
+    let grown = ok_json(
+        srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await,
+        200,
+    )
+    .await;
     let added = grown["sessions"][0]["fingerprints"].as_u64().unwrap();
     println!("seed {n_seed} fingerprints, the unsurveyed session added {added}: {grown}");
     assert_eq!(grown["sessions"][0]["placed_by"], "fused", "{grown}");
@@ -124,7 +134,11 @@ async fn a_map_grows_from_a_session_without_checkpoints() {
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     assert_eq!(map["fingerprints"].as_array().unwrap().len() as u64, n_seed + added);
     // Built again, the session replaces its fingerprints (placed without them): same map.
-    let again = ok_json(srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await, 200).await;
+    let again = ok_json(
+        srv.post_json("/v1/sites/f8/radiomap/build", &key, json!({"sessions": [crowd], "extend": true, "from_fused": true, "max_pos_sd_m": 10})).await,
+        200,
+    )
+    .await;
     assert_eq!(again["fingerprints"], grown["fingerprints"], "{again}");
     let map: serde_json::Value = srv.get("/v1/sites/f8/radiomap", &key).await.json().await.unwrap();
     for (field, bad) in [("max_pos_sd_m", json!(-1)), ("retire_after_days", json!(-3)), ("retire_radius_m", json!(0))] {

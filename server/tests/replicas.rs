@@ -88,7 +88,8 @@ async fn two_replicas_share_keys_sessions_uploads_and_jobs() {
     // An upload to A is read back on B, byte for byte, with the same track.
     let up = a.session(&key, json!({"device": "pixel", "start_lat": 49.2, "start_lon": 16.6})).await;
     let log = native_zip("w", 1_700_000_000_000_000_000, 40, 120, &[]);
-    let r = a.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(log.clone()).send().await.unwrap();
+    let r =
+        a.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(log.clone()).send().await.unwrap();
     ok_json(r, 200).await;
     let r = b.get(&format!("/v1/sessions/{up}/log"), &key).await;
     assert_eq!(r.status(), 200);
@@ -171,7 +172,9 @@ async fn a_job_of_a_killed_replica_finishes_on_the_other() {
     // to C: only A runs jobs.
     let strategies = ["pdr", "checkpoints"];
     let n = 500 * strategies.len();
-    let job = ok_json(post(&c_base, "/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": strategies, "systems": ["a"]})).await.unwrap(), 202).await;
+    let job =
+        ok_json(post(&c_base, "/v1/evaluations", &key, json!({"sessions": vec![&sid; 500], "strategies": strategies, "systems": ["a"]})).await.unwrap(), 202)
+            .await;
     let id = job["id"].as_str().unwrap().to_string();
     let started = Instant::now();
     loop {

@@ -27,7 +27,10 @@ async fn hyper_answers_are_problem_json() {
     let srv = TestServer::start().await;
     // A 100 kB OsmAnd query (raw: clients refuse to send one).
     let base = srv.base.clone();
-    let long = tokio::task::spawn_blocking(move || raw(&base, format!("GET /v1/push/osmand/t?id={} HTTP/1.1\r\nhost: x\r\n\r\n", "x".repeat(100_000)).as_bytes())).await.unwrap();
+    let long =
+        tokio::task::spawn_blocking(move || raw(&base, format!("GET /v1/push/osmand/t?id={} HTTP/1.1\r\nhost: x\r\n\r\n", "x".repeat(100_000)).as_bytes()))
+            .await
+            .unwrap();
     assert!(long.starts_with("HTTP/1.1 414 URI Too Long\r\n"), "{}", &long[..long.len().min(300)]);
     let body: serde_json::Value = serde_json::from_str(long.split("\r\n\r\n").nth(1).unwrap_or("")).expect("a JSON body");
     assert_eq!(body["status"], 414);
@@ -41,7 +44,11 @@ async fn hyper_answers_are_problem_json() {
     problem(r.send().await.unwrap(), 431).await;
     // 300 kB of headers: past the server's 64 KiB.
     let base = srv.base.clone();
-    let big = tokio::task::spawn_blocking(move || raw(&base, format!("GET /healthz HTTP/1.1\r\nhost: x\r\nconnection: close\r\nx-big: {}\r\n\r\n", "y".repeat(300_000)).as_bytes())).await.unwrap();
+    let big = tokio::task::spawn_blocking(move || {
+        raw(&base, format!("GET /healthz HTTP/1.1\r\nhost: x\r\nconnection: close\r\nx-big: {}\r\n\r\n", "y".repeat(300_000)).as_bytes())
+    })
+    .await
+    .unwrap();
     assert!(big.starts_with("HTTP/1.1 431 Request Header Fields Too Large\r\n"), "{}", &big[..big.len().min(300)]);
     assert!(big.contains("content-type: application/problem+json") && big.ends_with("}"), "{}", &big[..big.len().min(300)]);
     // Not HTTP at all.
@@ -59,14 +66,18 @@ async fn a_non_ascii_log_name_downloads_with_filename_star() {
     let key = srv.tenant("names").await;
     // A native folder of step events and compass (Unix ns), as a zip.
     let body = common::native_zip("w", 1_700_000_000_000_000_000, 20, 52, &[]);
-    for (name, ascii, star) in [
-        ("Müller.txt.gz", "M_ller.txt.gz", Some("UTF-8''M%C3%BCller.txt.gz")),
-        ("a\tb\r\nc.zip", "a_b__c.zip", None),
-        ("plain.zip", "plain.zip", None),
-    ] {
+    for (name, ascii, star) in
+        [("Müller.txt.gz", "M_ller.txt.gz", Some("UTF-8''M%C3%BCller.txt.gz")), ("a\tb\r\nc.zip", "a_b__c.zip", None), ("plain.zip", "plain.zip", None)]
+    {
         let sid = srv.session(&key, json!({"device": "d", "start_lat": 49.2, "start_lon": 16.6})).await;
         let enc: String = name.bytes().map(|b| format!("%{b:02X}")).collect();
-        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log?name={enc}"), Some(&key)).header("content-type", "application/zip").body(body.clone()).send().await.unwrap();
+        let r = srv
+            .req(Method::POST, &format!("/v1/sessions/{sid}/log?name={enc}"), Some(&key))
+            .header("content-type", "application/zip")
+            .body(body.clone())
+            .send()
+            .await
+            .unwrap();
         let rep = ok_json(r, 200).await;
         assert!(!rep.to_string().contains('\r'), "control characters are not stored: {rep}");
         for _ in 0..2 {
@@ -97,7 +108,9 @@ async fn spool_files_left_by_a_crash_are_removed_at_start() {
     let hanging = std::thread::spawn(move || {
         let addr = base.trim_start_matches("http://").to_string();
         let mut s = std::net::TcpStream::connect(addr).unwrap();
-        let head = format!("POST /v1/sessions/{sid2}/log HTTP/1.1\r\nhost: x\r\nauthorization: Bearer {key2}\r\ncontent-type: text/plain\r\ncontent-length: 10000000\r\n\r\n");
+        let head = format!(
+            "POST /v1/sessions/{sid2}/log HTTP/1.1\r\nhost: x\r\nauthorization: Bearer {key2}\r\ncontent-type: text/plain\r\ncontent-length: 10000000\r\n\r\n"
+        );
         s.write_all(head.as_bytes()).unwrap();
         s.write_all(&vec![b'a'; 100_000]).unwrap();
         std::thread::sleep(Duration::from_secs(2));

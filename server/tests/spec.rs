@@ -13,10 +13,7 @@ fn committed_spec_matches_the_code() {
         return;
     }
     let committed = std::fs::read_to_string(&path).unwrap_or_default();
-    assert!(
-        committed == generated,
-        "openapi/openapi.json is stale; run `KROK_UPDATE_OPENAPI=1 cargo test -p krok-server --test spec`"
-    );
+    assert!(committed == generated, "openapi/openapi.json is stale; run `KROK_UPDATE_OPENAPI=1 cargo test -p krok-server --test spec`");
 }
 
 #[test]

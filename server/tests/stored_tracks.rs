@@ -32,9 +32,7 @@ async fn live(srv: &TestServer, key: &str, fields: Value, offset: f64) -> String
 
 async fn metric(srv: &TestServer, name: &str) -> u64 {
     let m = srv.req(Method::GET, "/metrics", None).send().await.expect("metrics").text().await.expect("body");
-    m.lines()
-        .find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse().ok()))
-        .unwrap_or_else(|| panic!("no {name} in {m}"))
+    m.lines().find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse().ok())).unwrap_or_else(|| panic!("no {name} in {m}"))
 }
 
 /// Status and body.
@@ -73,7 +71,8 @@ async fn a_served_track_after_a_restart_comes_from_the_table() {
     // An uploaded log too (its track is stored at upload).
     let up = srv.session(&key, json!({"device": "p", "start_lat": 52.0, "start_lon": 4.0})).await;
     let zip = native_zip("walk", 1_700_000_000_000_000_000, 30, 80, &[]);
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
+    let r =
+        srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
     ok_json(r, 200).await;
     let paths = [
         format!("/v1/sessions/{sid}/track?format=json"),
@@ -88,7 +87,11 @@ async fn a_served_track_after_a_restart_comes_from_the_table() {
     for p in &paths {
         before.push(got(&srv, p, &key).await);
     }
-    assert!(before.iter().filter(|b| b.0 == 200).count() == 5 && before[3].0 == 422, "{:?}", before.iter().map(|b| (b.0, b.1.chars().take(200).collect::<String>())).collect::<Vec<_>>());
+    assert!(
+        before.iter().filter(|b| b.0 == 200).count() == 5 && before[3].0 == 422,
+        "{:?}",
+        before.iter().map(|b| (b.0, b.1.chars().take(200).collect::<String>())).collect::<Vec<_>>()
+    );
     // Three rows: the live default (json, gpx and the report share it) and its gnss track,
     // the upload's default (system a).
     assert!(metric(&srv, "krok_tracks_stored_total").await >= 3);
@@ -126,7 +129,8 @@ async fn new_batches_make_the_row_stale_and_it_is_refreshed_in_the_background() 
     // A floor plan of the site: its sessions' rows are stale and recomputed.
     let stored = metric(&srv, "krok_tracks_stored_total").await;
     let plan = r#"{"type":"Polygon","coordinates":[[[0,0],[10,0],[10,5],[0,0]]]}"#;
-    let r = srv.req(Method::PUT, "/v1/sites/hq/floors/F1/plan", Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.expect("plan");
+    let r =
+        srv.req(Method::PUT, "/v1/sites/hq/floors/F1/plan", Some(&key)).header("content-type", "application/geo+json").body(plan).send().await.expect("plan");
     assert_eq!(r.status(), 204);
     for _ in 0..100 {
         if metric(&srv, "krok_tracks_stored_total").await > stored {
@@ -313,7 +317,8 @@ async fn a_walker_profile_change_recomputes_its_sessions_tracks() {
 async fn upload_walk(srv: &TestServer, key: &str, site: &str) -> String {
     let up = srv.session(key, json!({"device": "p", "site": site, "start_lat": 52.0, "start_lon": 4.0})).await;
     let zip = native_zip("walk", 1_700_000_000_000_000_000, 30, 80, &[]);
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
+    let r =
+        srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
     ok_json(r, 200).await;
     up
 }
@@ -334,13 +339,9 @@ async fn an_upload_is_answered_before_its_track_is_made_and_a_worker_stores_it()
 
     // A worker on the same database computes and stores it.
     let dir = srv.dir.path().to_path_buf();
-    let worker = krok_server::start_worker(krok_server::Config {
-        evaluation_workers: 1,
-        worker_metrics_addr: Some("127.0.0.1:0".into()),
-        ..config(&dir)
-    })
-    .await
-    .expect("worker starts");
+    let worker = krok_server::start_worker(krok_server::Config { evaluation_workers: 1, worker_metrics_addr: Some("127.0.0.1:0".into()), ..config(&dir) })
+        .await
+        .expect("worker starts");
     let v = tracks_until(&srv, &key, "site=lab", |v| ids(v) == [up.clone()]).await;
     assert_eq!((v["items"][0]["points_total"].as_i64(), v["items"][0]["rev"].as_i64()), (Some(31), Some(1)), "{v}");
     let s = ok_json(srv.get(&format!("/v1/sessions/{up}"), &key).await, 200).await;
@@ -348,7 +349,8 @@ async fn an_upload_is_answered_before_its_track_is_made_and_a_worker_stores_it()
     // The worker says so on its own /metrics; its /healthz answers.
     let base = format!("http://{}", worker.metrics_addr.expect("metrics address"));
     let m = reqwest::get(format!("{base}/metrics")).await.expect("worker metrics").text().await.expect("body");
-    let count = |name: &str| m.lines().find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse::<u64>().ok())).unwrap_or_else(|| panic!("no {name} in {m}"));
+    let count =
+        |name: &str| m.lines().find_map(|l| l.strip_prefix(name).and_then(|v| v.trim().parse::<u64>().ok())).unwrap_or_else(|| panic!("no {name} in {m}"));
     assert!(count("krok_tracks_computed_total") >= 1 && count("krok_tracks_stored_total") >= 1, "{m}");
     assert_eq!(reqwest::get(format!("{base}/healthz")).await.expect("healthz").text().await.expect("body"), "ok\n");
     // This server serves the worker's row, computing nothing.

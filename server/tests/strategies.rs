@@ -50,7 +50,9 @@ async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
     assert_eq!(p["field"], "strategy");
     assert_eq!(srv.get(&format!("/v1/sessions/{sid}/track?strategy=magic"), &key).await.status(), 400);
     // A batch evaluation over strategies.
-    let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [sid], "strategies": ["pdr", "gnss", "checkpoints"], "systems": ["b"]})).await, 202).await;
+    let job =
+        ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [sid], "strategies": ["pdr", "gnss", "checkpoints"], "systems": ["b"]})).await, 202)
+            .await;
     let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
     assert_eq!(v["status"], "done", "{v}");
     let names: Vec<&str> = v["groups"].as_array().unwrap().iter().map(|g| g["strategy"].as_str().unwrap()).collect();

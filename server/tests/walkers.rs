@@ -61,7 +61,10 @@ async fn uploads_calibrate_their_walker_and_only_the_other_sessions_use_it() {
     // The walker's next session uses it: trial 22 with the calibrated walker against the
     // control walker, whose only other session is the same trial-04 log (so the control's
     // trial-22 track uses that one too; compare with a third, fresh walker instead).
-    let fresh = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "fresh", "step_a": 0.5, "step_b": 0.3})).await, 201).await["id"].as_str().unwrap().to_string();
+    let fresh = ok_json(srv.post_json("/v1/walkers", &key, json!({"name": "fresh", "step_a": 0.5, "step_b": 0.3})).await, 201).await["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
     let later = upload(&srv, &key, &wid, "IPIN2023_T3_TrainingTrial22_repetition02.txt.gz").await;
     let uncalibrated = upload(&srv, &key, &fresh, "IPIN2023_T3_TrainingTrial22_repetition02.txt.gz").await;
     let (before, after) = (mean_error(&srv, &key, &uncalibrated).await, mean_error(&srv, &key, &later).await);
@@ -98,7 +101,13 @@ async fn a_walkers_height_scales_its_step_lengths() {
         // MSFT logs have waypoints: each upload calibrates its own walker, which its own
         // track does not use, so the two differ by the height factor alone.
         let sid = srv.session(&key, json!({"walker_id": w["id"]})).await;
-        let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log.clone()).send().await.unwrap();
+        let r = srv
+            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
+            .header("content-type", "application/gzip")
+            .body(log.clone())
+            .send()
+            .await
+            .unwrap();
         ok_json(r, 200).await;
         walked_by.push(walked(&srv, &key, &sid).await);
     }
@@ -115,7 +124,13 @@ async fn a_walkers_height_scales_its_step_lengths() {
 
 async fn upload(srv: &TestServer, key: &str, wid: &str, name: &str) -> String {
     let sid = srv.session(key, json!({"walker_id": wid})).await;
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(common::real(&format!("ipin2023/logs/{name}"))).send().await.unwrap();
+    let r = srv
+        .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key))
+        .header("content-type", "application/gzip")
+        .body(common::real(&format!("ipin2023/logs/{name}")))
+        .send()
+        .await
+        .unwrap();
     ok_json(r, 200).await;
     // The upload is answered before its track is made: the background loop calibrates the
     // walker, then stores the track (so the row's being there means the calibration is too).

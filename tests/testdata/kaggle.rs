@@ -15,12 +15,7 @@ fn hashed(s: &str, hex_digits: usize) -> String {
 
 /// The Kaggle-style copy of an MSFT path file's text.
 pub fn msft_as_kaggle(text: &str) -> String {
-    let t0: i64 = text
-        .lines()
-        .filter(|l| !l.starts_with('#'))
-        .filter_map(|l| l.split('\t').next()?.parse::<i64>().ok())
-        .min()
-        .unwrap_or(0);
+    let t0: i64 = text.lines().filter(|l| !l.starts_with('#')).filter_map(|l| l.split('\t').next()?.parse::<i64>().ok()).min().unwrap_or(0);
     let shift = |v: &str| v.parse::<i64>().map_or_else(|_| v.to_string(), |ms| (ms - t0).to_string());
     let mut out = String::with_capacity(text.len());
     for line in text.lines() {

@@ -52,9 +52,7 @@ pub fn require(what: &str) -> Option<PathBuf> {
     // libtest names a test's thread after the test: a better name than the module.
     let thread = std::thread::current();
     let name = thread.name().filter(|n| *n != "main").unwrap_or(what);
-    let msg = format!(
-        "{name}: skipped, no real-data directory (set {VAR}, or put the data in ../shared/data beside the workspace)"
-    );
+    let msg = format!("{name}: skipped, no real-data directory (set {VAR}, or put the data in ../shared/data beside the workspace)");
     if strict() {
         panic!("{msg}; CI=true requires it");
     }
@@ -119,9 +117,7 @@ pub fn read_plain(path: &Path) -> Vec<u8> {
     let raw = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
     if raw.starts_with(&[0x1f, 0x8b]) {
         let mut out = Vec::new();
-        flate2::read::MultiGzDecoder::new(&raw[..])
-            .read_to_end(&mut out)
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        flate2::read::MultiGzDecoder::new(&raw[..]).read_to_end(&mut out).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         out
     } else {
         raw
@@ -152,8 +148,7 @@ pub fn stem(path: &Path) -> String {
 /// either kind of line.
 pub fn ipin_first_checkpoint_utc(log: &str) -> Option<f64> {
     let field = |l: &str, i: usize| l.split(';').nth(i).and_then(|v| v.trim().parse::<f64>().ok());
-    let mut d: Vec<f64> =
-        log.lines().filter(|l| l.starts_with("GNSS;")).filter_map(|l| Some(field(l, 2)? - field(l, 1)?)).collect();
+    let mut d: Vec<f64> = log.lines().filter(|l| l.starts_with("GNSS;")).filter_map(|l| Some(field(l, 2)? - field(l, 1)?)).collect();
     d.sort_by(f64::total_cmp);
     let posi = log.lines().find(|l| l.starts_with("POSI;")).and_then(|l| field(l, 1))?;
     Some(posi + *d.get(d.len() / 2)?)

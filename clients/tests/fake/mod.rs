@@ -116,12 +116,7 @@ async fn upload(State(f): State<Arc<Fake>>, Path(id): Path<String>, h: HeaderMap
     axum::Json(json!({"bytes": n, "format": "msft"})).into_response()
 }
 
-async fn track(
-    State(f): State<Arc<Fake>>,
-    Path(id): Path<String>,
-    axum::extract::RawQuery(q): axum::extract::RawQuery,
-    h: HeaderMap,
-) -> Response {
+async fn track(State(f): State<Arc<Fake>>, Path(id): Path<String>, axum::extract::RawQuery(q): axum::extract::RawQuery, h: HeaderMap) -> Response {
     if !authorized(&h) {
         return problem(StatusCode::UNAUTHORIZED, "bad key");
     }

@@ -131,7 +131,15 @@ mod tests {
     fn scale_of_a_walk_with_short_steps() {
         // 100 steps of 0.6 m east at 2 Hz; truth 0.75 m per step.
         let pts: Vec<_> = (0..=100)
-            .map(|i| TrackPoint { t: i as f64 * 0.5, east_m: 0.6 * i as f64, north_m: 0.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: (i > 0).then_some(0.6) })
+            .map(|i| TrackPoint {
+                t: i as f64 * 0.5,
+                east_m: 0.6 * i as f64,
+                north_m: 0.0,
+                up_m: None,
+                floor: None,
+                heading_deg: 90.0,
+                step_length_m: (i > 0).then_some(0.6),
+            })
             .collect();
         let anchors: Vec<_> = (0..=4).map(|j| (j as f64 * 12.5, 0.75 * 25.0 * j as f64, 0.0)).collect();
         let c = calibrate(&pts, &anchors, 0.0).unwrap();

@@ -134,8 +134,11 @@ mod tests {
 
     #[test]
     fn one_aid_alone_is_not_fitted() {
-        let pdr: Vec<TrackPoint> = (0..=100).map(|i| TrackPoint { t: i as f64, east_m: i as f64 * 0.7, north_m: 0.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: Some(0.7) }).collect();
-        let meas: Vec<Measurement> = (0..100).map(|i| Measurement { t: i as f64, east_m: i as f64 * 0.7, north_m: 9.0, sd_m: 3.0, gate: true, source: 0 }).collect();
+        let pdr: Vec<TrackPoint> = (0..=100)
+            .map(|i| TrackPoint { t: i as f64, east_m: i as f64 * 0.7, north_m: 0.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: Some(0.7) })
+            .collect();
+        let meas: Vec<Measurement> =
+            (0..100).map(|i| Measurement { t: i as f64, east_m: i as f64 * 0.7, north_m: 9.0, sd_m: 3.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         assert_eq!(fit(&pdr, &meas, &EkfParams::default(), gate), None);
     }

@@ -534,14 +534,7 @@ pub(super) fn claimed_m2(z: &Measurement) -> f64 {
 }
 
 fn estimate(t: f64, x: &Vec6, p: &Mat6) -> Estimate {
-    Estimate {
-        t,
-        east_m: x[0],
-        north_m: x[1],
-        heading_bias_deg: x[2].to_degrees(),
-        scale: x[3],
-        pos_sd_m: ((p[(0, 0)] + p[(1, 1)]) / 2.0).max(0.0).sqrt(),
-    }
+    Estimate { t, east_m: x[0], north_m: x[1], heading_bias_deg: x[2].to_degrees(), scale: x[3], pos_sd_m: ((p[(0, 0)] + p[(1, 1)]) / 2.0).max(0.0).sqrt() }
 }
 
 #[cfg(test)]
@@ -557,9 +550,7 @@ mod tests {
         // Truth: 200 steps of 0.8 m due east. PDR: 0.7 m steps 10° north of east.
         let b = 10f64.to_radians();
         let pdr: Vec<_> = (0..=200).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64 * b.cos(), 0.7 * i as f64 * b.sin())).collect();
-        let meas: Vec<_> = (1..=100)
-            .map(|i| Measurement { t: i as f64, east_m: 1.6 * i as f64, north_m: 0.0, sd_m: 1.0, gate: true, source: 0 })
-            .collect();
+        let meas: Vec<_> = (1..=100).map(|i| Measurement { t: i as f64, east_m: 1.6 * i as f64, north_m: 0.0, sd_m: 1.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let f = fuse(&pdr, &meas, &EkfParams::default(), gate, Smoothing::Rts);
         let last = f.estimates.last().unwrap();
@@ -575,9 +566,7 @@ mod tests {
     #[test]
     fn gate_refuses_a_jump_and_a_jump_that_stays_is_the_receivers() {
         let pdr: Vec<_> = (0..=400).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
-        let mut meas: Vec<_> = (1..=200)
-            .map(|i| Measurement { t: i as f64, east_m: 1.4 * i as f64, north_m: 0.0, sd_m: 1.5, gate: true, source: 0 })
-            .collect();
+        let mut meas: Vec<_> = (1..=200).map(|i| Measurement { t: i as f64, east_m: 1.4 * i as f64, north_m: 0.0, sd_m: 1.5, gate: true, source: 0 }).collect();
         for m in meas.iter_mut().skip(50).take(5) {
             m.north_m += 25.0; // a multipath jump
         }
@@ -659,7 +648,8 @@ mod tests {
         // (a 10.6 m 68 % radius, as indoors) and sit 10 m north the whole time: one error,
         // not 120 independent ones.
         let pdr: Vec<TrackPoint> = (0..120).map(|i| pt(i as f64, i as f64 * 0.7, 0.0)).collect();
-        let meas: Vec<Measurement> = (0..120).map(|i| Measurement { t: i as f64, east_m: i as f64 * 0.7, north_m: 10.0, sd_m: 7.0, gate: true, source: 0 }).collect();
+        let meas: Vec<Measurement> =
+            (0..120).map(|i| Measurement { t: i as f64, east_m: i as f64 * 0.7, north_m: 10.0, sd_m: 7.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let off = |rho: f64| {
             let p = EkfParams { gnss_bias_from_claim: rho, ..EkfParams::default() };
@@ -675,9 +665,8 @@ mod tests {
     #[test]
     fn forward_only_is_causal_and_rts_uses_the_future() {
         let pdr: Vec<_> = (0..=100).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 0.0)).collect();
-        let meas: Vec<_> = (1..=50)
-            .map(|i| Measurement { t: i as f64, east_m: 0.8 * 2.0 * i as f64, north_m: 1.0, sd_m: 2.0, gate: true, source: 0 })
-            .collect();
+        let meas: Vec<_> =
+            (1..=50).map(|i| Measurement { t: i as f64, east_m: 0.8 * 2.0 * i as f64, north_m: 1.0, sd_m: 2.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let p = EkfParams::default();
         let all = fuse(&pdr, &meas, &p, gate, Smoothing::ForwardOnly);

@@ -28,9 +28,7 @@ impl TrackFrame {
     pub fn around(pos: &CheckpointPos) -> Self {
         match *pos {
             CheckpointPos::Local { .. } => TrackFrame { enu: None, height_m: 0.0, offset: (0.0, 0.0), local: true },
-            CheckpointPos::Geodetic { lat, lon } => {
-                TrackFrame { enu: EnuFrame::new(lat, lon, 0.0).ok(), height_m: 0.0, offset: (0.0, 0.0), local: false }
-            }
+            CheckpointPos::Geodetic { lat, lon } => TrackFrame { enu: EnuFrame::new(lat, lon, 0.0).ok(), height_m: 0.0, offset: (0.0, 0.0), local: false },
         }
     }
 

@@ -150,11 +150,8 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
             effective_sd_m: None,
             receiver_jump: false,
         };
-        let valid = f.lat.is_finite()
-            && f.lon.is_finite()
-            && (-90.0..=90.0).contains(&f.lat)
-            && (-180.0..=180.0).contains(&f.lon)
-            && !(f.lat == 0.0 && f.lon == 0.0);
+        let valid =
+            f.lat.is_finite() && f.lon.is_finite() && (-90.0..=90.0).contains(&f.lat) && (-180.0..=180.0).contains(&f.lon) && !(f.lat == 0.0 && f.lon == 0.0);
         let key = (f.fix_time_unix.map(f64::to_bits), f.lat.to_bits(), f.lon.to_bits());
         if !valid {
             v.reject(RejectReason::InvalidCoordinates);
@@ -209,9 +206,7 @@ pub fn static_gates(fixes: &[GnssFix], frame: &TrackFrame, span: (f64, f64), g: 
 /// contradict is not good: gated from it, the next fixes fail the speed gate before any
 /// passes (within the gate's re-open time), and the next candidate is tried.
 pub fn first_good_fix<'f>(fixes: &'f [GnssFix], span: (f64, f64), g: &GnssGates) -> Option<&'f GnssFix> {
-    let valid = |f: &GnssFix| {
-        f.lat.is_finite() && f.lon.is_finite() && f.lat.abs() <= 90.0 && f.lon.abs() <= 180.0 && !(f.lat == 0.0 && f.lon == 0.0)
-    };
+    let valid = |f: &GnssFix| f.lat.is_finite() && f.lon.is_finite() && f.lat.abs() <= 90.0 && f.lon.abs() <= 180.0 && !(f.lat == 0.0 && f.lon == 0.0);
     let first = fixes.iter().find(|f| valid(f))?;
     let frame = TrackFrame::around(&crate::session::CheckpointPos::Geodetic { lat: first.lat, lon: first.lon });
     let all = static_gates(fixes, &frame, span, g);
@@ -280,22 +275,33 @@ mod tests {
         zero.lon = 0.0;
         let fixes = vec![
             fix(1.0, 0.0, 101.0, 5.0),
-            fix(1.01, 0.0, 101.0, 5.0),   // the same fix logged twice
+            fix(1.01, 0.0, 101.0, 5.0), // the same fix logged twice
             fix(2.0, 1.0, 102.0, 5.0),
-            fix(3.0, 2.0, 83.0, 5.0),     // cached: UTC 19 s older
-            fix(4.0, 3.0, 104.0, 80.0),   // accuracy
+            fix(3.0, 2.0, 83.0, 5.0),   // cached: UTC 19 s older
+            fix(4.0, 3.0, 104.0, 80.0), // accuracy
             zero,
-            fix(6.0, 200.0, 106.0, 5.0),  // 200 m in 4 s
+            fix(6.0, 200.0, 106.0, 5.0), // 200 m in 4 s
             fix(7.0, 4.0, 107.0, 5.0),
-            fix(8.0, 4.0, 108.0, 5.0),    // held: the same position a second later
-            fix(99.0, 5.0, 199.0, 5.0),   // after the track
+            fix(8.0, 4.0, 108.0, 5.0),  // held: the same position a second later
+            fix(99.0, 5.0, 199.0, 5.0), // after the track
         ];
         let v = static_gates(&fixes, &frame(), (0.0, 50.0), &GnssGates::default());
         let reasons: Vec<_> = v.iter().map(|v| v.reason).collect();
         use RejectReason::*;
         assert_eq!(
             reasons,
-            vec![None, Some(Duplicate), None, Some(StaleClock), Some(AccuracyOverLimit), Some(InvalidCoordinates), Some(ImpliedSpeed), None, Some(Frozen), Some(OutsideTrack)]
+            vec![
+                None,
+                Some(Duplicate),
+                None,
+                Some(StaleClock),
+                Some(AccuracyOverLimit),
+                Some(InvalidCoordinates),
+                Some(ImpliedSpeed),
+                None,
+                Some(Frozen),
+                Some(OutsideTrack)
+            ]
         );
         assert!(v[0].used && !v[1].used);
     }

@@ -21,14 +21,14 @@ pub mod score;
 pub mod wknn;
 
 pub use calibrate::{StepCalibration, calibrate};
+pub use drift_fit::DriftFit;
 pub use ekf::{EkfParams, Estimate, Smoothing};
 pub use floor_plan::{FloorPlan, FloorPlanError, Walls, floor_info_size};
 pub use floors::FloorParams;
-pub use particles::{ParticleParams, WallStats};
 pub use frame::TrackFrame;
 pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
 pub use note::{CorrectionNote, FixNote, FixSource};
-pub use drift_fit::DriftFit;
+pub use particles::{ParticleParams, WallStats};
 pub use radiomap::{BuildOptions, Fingerprint, Placement, RadioMap, RadioMapError, ScanFilter};
 pub use wknn::{WifiFix, WknnParams};
 
@@ -136,9 +136,10 @@ impl std::fmt::Display for Strategy {
 impl std::str::FromStr for Strategy {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Strategy::ALL.into_iter().find(|x| x.name().eq_ignore_ascii_case(s.trim())).ok_or_else(|| {
-            format!("unknown strategy `{s}` (expected pdr, checkpoints, checkpoints-reset, gnss, wifi, plan, fused or fused+checkpoints)")
-        })
+        Strategy::ALL
+            .into_iter()
+            .find(|x| x.name().eq_ignore_ascii_case(s.trim()))
+            .ok_or_else(|| format!("unknown strategy `{s}` (expected pdr, checkpoints, checkpoints-reset, gnss, wifi, plan, fused or fused+checkpoints)"))
     }
 }
 
@@ -168,7 +169,9 @@ pub enum CorrectError {
     NoRadioMap(Strategy),
     #[error("strategy `{0}` needs a floor plan (--floor-plan)")]
     NoFloorPlan(Strategy),
-    #[error("the floor plan cannot be placed in the track's frame (a plan in local metres needs a log in local metres, a WGS84 plan a track with a geodetic start)")]
+    #[error(
+        "the floor plan cannot be placed in the track's frame (a plan in local metres needs a log in local metres, a WGS84 plan a track with a geodetic start)"
+    )]
     PlanUnplaceable,
     #[error("checkpoint {0} cannot be placed in the track's frame")]
     Unplaceable(usize),
@@ -474,8 +477,7 @@ impl AidUse {
 /// straight checkpoint-to-checkpoint walks pooled to ≥ 15 m. `None` without one.
 pub fn calibrate_from_checkpoints(session: &Session, pdr: &Track) -> Option<StepCalibration> {
     let frame = TrackFrame::of(pdr);
-    let anchors: Vec<(f64, f64, f64)> =
-        session.checkpoints.iter().filter_map(|c| frame.place(&c.pos).map(|(e, n)| (c.t, e, n))).collect();
+    let anchors: Vec<(f64, f64, f64)> = session.checkpoints.iter().filter_map(|c| frame.place(&c.pos).map(|(e, n)| (c.t, e, n))).collect();
     calibrate(&pdr.points, &anchors, 0.0)
 }
 
@@ -522,7 +524,15 @@ mod tests {
         // line with 0.75 m steps (say the walls and WiFi said so).
         let line = |l: f64| crate::track::Track {
             points: (0..=120)
-                .map(|i| crate::track::TrackPoint { t: i as f64 * 0.5, east_m: l * i as f64, north_m: 0.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: (i > 0).then_some(l) })
+                .map(|i| crate::track::TrackPoint {
+                    t: i as f64 * 0.5,
+                    east_m: l * i as f64,
+                    north_m: 0.0,
+                    up_m: None,
+                    floor: None,
+                    heading_deg: 90.0,
+                    step_length_m: (i > 0).then_some(l),
+                })
                 .collect(),
             ..crate::track::Track::empty(crate::track::System::B)
         };
@@ -545,7 +555,15 @@ mod tests {
         let pdr = crate::track::Track {
             frame: crate::track::Frame::LogLocal,
             points: (0..=40)
-                .map(|i| TrackPoint { t: i as f64 * 0.5, east_m: 0.3 + 0.7 * i as f64, north_m: 20.0, up_m: None, floor: None, heading_deg: 90.0, step_length_m: (i > 0).then_some(0.7) })
+                .map(|i| TrackPoint {
+                    t: i as f64 * 0.5,
+                    east_m: 0.3 + 0.7 * i as f64,
+                    north_m: 20.0,
+                    up_m: None,
+                    floor: None,
+                    heading_deg: 90.0,
+                    step_length_m: (i > 0).then_some(0.7),
+                })
                 .collect(),
             ..crate::track::Track::empty(crate::track::System::B)
         };
@@ -572,7 +590,8 @@ mod tests {
 
     #[test]
     fn only_checkpoint_strategies_see_later_checkpoints() {
-        let cp = |t| Checkpoint { t, pos: crate::session::CheckpointPos::Local { east_m: t, north_m: 0.0 }, floor: None, label: None, up_m: None, walked_m: None };
+        let cp =
+            |t| Checkpoint { t, pos: crate::session::CheckpointPos::Local { east_m: t, north_m: 0.0 }, floor: None, label: None, up_m: None, walked_m: None };
         let s = Session { checkpoints: vec![cp(0.0), cp(1.0), cp(2.0)], ..Session::default() };
         for st in Strategy::ALL {
             let n = Sources::for_strategy(&s, st).checkpoint_count();

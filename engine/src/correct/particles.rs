@@ -36,8 +36,8 @@
 use super::ekf::{EkfParams, Estimate, Fusion, Gate, GateState, Measurement, Scatter, Smoothing, claimed_m2, gnss_claim_m2};
 use super::floor_plan::Walls;
 use super::receiver_jump::{JumpWatch, Look};
-use nalgebra::{Matrix2, Vector2};
 use crate::track::TrackPoint;
+use nalgebra::{Matrix2, Vector2};
 use rand::{Rng, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use serde::{Deserialize, Serialize};
@@ -171,7 +171,15 @@ struct Particle {
 /// entries count as 1). The walls hold only for points on the plan's floor: the first
 /// point's (a plan is one floor's; after a floor change the walk is dead-reckoned and fixed
 /// as the EKF would).
-pub fn match_plan(points: &[TrackPoint], meas: &[Measurement], scale: &[f64], walls: &Walls, p: &ParticleParams, gate: Gate, smoothing: Smoothing) -> (Fusion, WallStats) {
+pub fn match_plan(
+    points: &[TrackPoint],
+    meas: &[Measurement],
+    scale: &[f64],
+    walls: &Walls,
+    p: &ParticleParams,
+    gate: Gate,
+    smoothing: Smoothing,
+) -> (Fusion, WallStats) {
     let n_pts = points.len();
     let mut accepted = vec![false; meas.len()];
     let mut gated = vec![false; meas.len()];
@@ -460,7 +468,16 @@ fn normalize(w: &mut [f64]) {
 /// (F8 fused 1.94 -> 2.17 m). `parent` composes (a particle's parent stays the point before's
 /// index, for the smoothing's ancestry).
 #[allow(clippy::too_many_arguments)]
-fn respread(cloud: &mut Vec<Particle>, w: &[f64], parent: &mut [u32], pos_sd_m: f64, heading: Option<f64>, g_bias: &Normal<f64>, walls: Option<&Walls>, rng: &mut rand::rngs::SmallRng) {
+fn respread(
+    cloud: &mut Vec<Particle>,
+    w: &[f64],
+    parent: &mut [u32],
+    pos_sd_m: f64,
+    heading: Option<f64>,
+    g_bias: &Normal<f64>,
+    walls: Option<&Walls>,
+    rng: &mut rand::rngs::SmallRng,
+) {
     let mut wn = w.to_vec();
     normalize(&mut wn);
     let mut idx: Vec<u32> = (0..cloud.len() as u32).collect();
@@ -555,7 +572,11 @@ mod tests {
         let bias = 8f64.to_radians();
         for i in 1..=80 {
             let h = if te < 29.0 { std::f64::consts::FRAC_PI_2 } else { 0.0 };
-            if te < 29.0 { te += step } else { tn += step }
+            if te < 29.0 {
+                te += step
+            } else {
+                tn += step
+            }
             truth.push((te, tn));
             pe += 0.9 * step * (h - bias).sin();
             pn += 0.9 * step * (h - bias).cos();
@@ -613,10 +634,13 @@ mod tests {
     /// right); GNSS at 1 Hz claiming 3 m, each fix `ahead(s)` metres ahead of the truth along
     /// the corridor (where the walls cannot refute it) at second `s`.
     fn a_long_corridor_with_gnss(ahead: impl Fn(usize) -> f64) -> (Fusion, Vec<(f64, f64)>) {
-        let walls = Walls::new([(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect());
+        let walls = Walls::new(
+            [(0.0, 0.0, 300.0, 0.0), (0.0, 2.0, 300.0, 2.0), (0.0, 0.0, 0.0, 2.0), (300.0, 0.0, 300.0, 2.0)].iter().map(|&(a, b, c, d)| [a, b, c, d]).collect(),
+        );
         let truth: Vec<(f64, f64)> = (0..=400).map(|i| (1.0 + 0.7 * i as f64, 1.0)).collect();
         let pdr: Vec<_> = truth.iter().enumerate().map(|(i, &(e, n))| pt(i as f64 * 0.5, e, n)).collect();
-        let meas: Vec<Measurement> = (1..200).map(|s| Measurement { t: s as f64, east_m: truth[2 * s].0 + ahead(s), north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }).collect();
+        let meas: Vec<Measurement> =
+            (1..200).map(|s| Measurement { t: s as f64, east_m: truth[2 * s].0 + ahead(s), north_m: 1.0, sd_m: 3.0, gate: true, source: 0 }).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         (match_plan(&pdr, &meas, &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts).0, truth)
     }
@@ -761,7 +785,14 @@ mod tests {
         let walls = Walls::new(vec![[0.0, 0.0, 30.0, 0.0], [0.0, 2.0, 30.0, 2.0], [0.0, 0.0, 0.0, 2.0], [10.0, 0.0, 10.0, 1.6]]);
         let pdr: Vec<_> = (0..=28).map(|i| pt(i as f64 * 0.5, 1.0 + 0.7 * i as f64, 1.0)).collect();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
-        let p = ParticleParams { init_pos_sd_m: 0.05, init_heading_bias_sd_deg: 1.0, heading_rw_deg: 0.1, step_pos_sd_m: 0.01, step_len_sd: 0.01, ..ParticleParams::default() };
+        let p = ParticleParams {
+            init_pos_sd_m: 0.05,
+            init_heading_bias_sd_deg: 1.0,
+            heading_rw_deg: 0.1,
+            step_pos_sd_m: 0.01,
+            step_len_sd: 0.01,
+            ..ParticleParams::default()
+        };
         let (f, stats) = match_plan(&pdr, &[], &[], &walls, &p, gate, Smoothing::Rts);
         assert!(stats.respreads >= 1 && stats.steps_through_walls == 0, "{stats:?}");
         let end = f.estimates.last().expect("estimates");

@@ -9,8 +9,8 @@
 //! the log's clock has one, so an access point that places which heard it no longer hear
 //! stops voting ([`RadioMap::retire_vanished_aps`]).
 
-use super::checkpoints::{self, Anchor};
 use super::Corrected;
+use super::checkpoints::{self, Anchor};
 use super::frame::TrackFrame;
 use super::wknn::{ErrorModel, Locator, WknnParams};
 use crate::session::{CheckpointPos, Session, WifiScan};
@@ -147,7 +147,10 @@ impl RadioMap {
     /// in the map's own frame once and reused by every track it is placed in.
     pub fn error_model(&self, params: &WknnParams) -> Option<ErrorModel> {
         let fit = || {
-            let frame = self.fingerprints.first().map_or_else(|| TrackFrame::around(&CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }), |f| TrackFrame::around(&f.pos));
+            let frame = self
+                .fingerprints
+                .first()
+                .map_or_else(|| TrackFrame::around(&CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }), |f| TrackFrame::around(&f.pos));
             Locator::without_model(self, &frame, *params).fit_errors()
         };
         let (p, n, m) = self.errors.0.get_or_init(|| (*params, self.fingerprints.len(), fit()));
@@ -193,7 +196,14 @@ impl RadioMap {
     /// with this map as it is so far and `plan` ([`Self::add_corrected`]). Returns the
     /// fingerprints added and how they were placed. A session already in the map (the same
     /// `source`) is replaced, not added twice.
-    pub fn add_session_with(&mut self, session: &Session, pdr: &Track, plan: Option<&super::FloorPlan>, opts: &BuildOptions, source: Option<String>) -> Result<(usize, Placement), RadioMapError> {
+    pub fn add_session_with(
+        &mut self,
+        session: &Session,
+        pdr: &Track,
+        plan: Option<&super::FloorPlan>,
+        opts: &BuildOptions,
+        source: Option<String>,
+    ) -> Result<(usize, Placement), RadioMapError> {
         if session.checkpoints.len() >= 2 || !opts.from_fused {
             let mut one = RadioMap { filter: self.filter, ..RadioMap::new(None) };
             let n = one.add_session(session, pdr, source.clone())?;
@@ -203,7 +213,11 @@ impl RadioMap {
         // Placed by the map without its own earlier fingerprints (a rebuilt session must not
         // place itself).
         let mine = |f: &Fingerprint| source.is_some() && f.source == source;
-        let others = self.fingerprints.iter().any(mine).then(|| RadioMap { fingerprints: self.fingerprints.iter().filter(|f| !mine(f)).cloned().collect(), filter: self.filter, ..RadioMap::new(self.site.clone()) });
+        let others = self.fingerprints.iter().any(mine).then(|| RadioMap {
+            fingerprints: self.fingerprints.iter().filter(|f| !mine(f)).cloned().collect(),
+            filter: self.filter,
+            ..RadioMap::new(self.site.clone())
+        });
         let map = others.as_ref().unwrap_or(self);
         let aids = super::Aids { radio_map: (!map.fingerprints.is_empty()).then_some(map), floor_plan: plan };
         let copts = super::CorrectOptions { strategy: super::Strategy::Fused, ..Default::default() };
@@ -280,7 +294,11 @@ impl RadioMap {
         }
         let after_s = after_days * 86_400.0;
         let later_near = |&(fl, cx, cy): &Cell, since: f64| -> usize {
-            (-1..=1).flat_map(|dx| (-1..=1).map(move |dy| (fl, cx + dx, cy + dy))).filter_map(|c| times.get(&c)).map(|v| v.iter().filter(|&&t| t > since).count()).sum()
+            (-1..=1)
+                .flat_map(|dx| (-1..=1).map(move |dy| (fl, cx + dx, cy + dy)))
+                .filter_map(|c| times.get(&c))
+                .map(|v| v.iter().filter(|&&t| t > since).count())
+                .sum()
         };
         let gone: Vec<String> = heard
             .iter()

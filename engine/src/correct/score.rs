@@ -18,8 +18,7 @@ pub struct RawFixScore {
 
 pub fn raw_fix_score(session: &Session, pdr: &Track) -> Option<RawFixScore> {
     let frame = TrackFrame::of(pdr);
-    let fixes: Vec<(f64, f64, f64)> =
-        session.gnss.iter().filter_map(|f| frame.from_geodetic(f.lat, f.lon).map(|(e, n)| (f.t, e, n))).collect();
+    let fixes: Vec<(f64, f64, f64)> = session.gnss.iter().filter_map(|f| frame.from_geodetic(f.lat, f.lon).map(|(e, n)| (f.t, e, n))).collect();
     if fixes.is_empty() {
         return None;
     }

@@ -57,10 +57,7 @@ impl Biquad {
         if a0 == 0.0 || row.iter().any(|c| !c.is_finite()) {
             return None;
         }
-        Some(Self {
-            b: [row[0] / a0, row[1] / a0, row[2] / a0],
-            a: [1.0, row[4] / a0, row[5] / a0],
-        })
+        Some(Self { b: [row[0] / a0, row[1] / a0, row[2] / a0], a: [1.0, row[4] / a0, row[5] / a0] })
     }
 
     /// Steady-state DF-II-T state for a unit constant input (SciPy `lfilter_zi` of one section).
@@ -92,49 +89,24 @@ fn step(s: &Biquad, z: &mut [f64; 2], x: f64) -> f64 {
 }
 
 fn check_fs(fs: f64) -> Result<(), FilterError> {
-    if fs.is_finite() && fs > 0.0 {
-        Ok(())
-    } else {
-        Err(FilterError::BadSampleRate(fs))
-    }
+    if fs.is_finite() && fs > 0.0 { Ok(()) } else { Err(FilterError::BadSampleRate(fs)) }
 }
 
 fn check_order(order: usize) -> Result<(), FilterError> {
-    if (1..=MAX_ORDER).contains(&order) {
-        Ok(())
-    } else {
-        Err(FilterError::BadOrder {
-            order,
-            max: MAX_ORDER,
-        })
-    }
+    if (1..=MAX_ORDER).contains(&order) { Ok(()) } else { Err(FilterError::BadOrder { order, max: MAX_ORDER }) }
 }
 
 fn check_edge(f: f64, fs: f64) -> bool {
     f.is_finite() && f > 0.0 && f < fs / 2.0
 }
 
-fn design(
-    order: usize,
-    wn: Vec<f64>,
-    btype: FilterBandType,
-    fs: f64,
-) -> Result<Vec<Biquad>, FilterError> {
+fn design(order: usize, wn: Vec<f64>, btype: FilterBandType, fs: f64) -> Result<Vec<Biquad>, FilterError> {
     // Inputs are validated by the callers, so sci-rs's panicking checks cannot fire.
-    match butter_dyn(
-        order,
-        wn,
-        Some(btype),
-        Some(false),
-        Some(FilterOutputType::Sos),
-        Some(fs),
-    ) {
+    match butter_dyn(order, wn, Some(btype), Some(false), Some(FilterOutputType::Sos), Some(fs)) {
         DigitalFilter::Sos(s) => s
             .sos
             .iter()
-            .map(|sec| {
-                Biquad::from_scipy_row([sec.b[0], sec.b[1], sec.b[2], sec.a[0], sec.a[1], sec.a[2]])
-            })
+            .map(|sec| Biquad::from_scipy_row([sec.b[0], sec.b[1], sec.b[2], sec.a[0], sec.a[1], sec.a[2]]))
             .collect::<Option<Vec<_>>>()
             .ok_or(FilterError::NonFinite),
         _ => Err(FilterError::NonFinite),
@@ -146,11 +118,7 @@ pub fn butter_lowpass(order: usize, cutoff_hz: f64, fs: f64) -> Result<Vec<Biqua
     check_order(order)?;
     check_fs(fs)?;
     if !check_edge(cutoff_hz, fs) {
-        return Err(FilterError::BadBand {
-            low: cutoff_hz,
-            high: cutoff_hz,
-            fs,
-        });
+        return Err(FilterError::BadBand { low: cutoff_hz, high: cutoff_hz, fs });
     }
     design(order, vec![cutoff_hz], FilterBandType::Lowpass, fs)
 }
@@ -160,11 +128,7 @@ pub fn butter_highpass(order: usize, cutoff_hz: f64, fs: f64) -> Result<Vec<Biqu
     check_order(order)?;
     check_fs(fs)?;
     if !check_edge(cutoff_hz, fs) {
-        return Err(FilterError::BadBand {
-            low: cutoff_hz,
-            high: cutoff_hz,
-            fs,
-        });
+        return Err(FilterError::BadBand { low: cutoff_hz, high: cutoff_hz, fs });
     }
     design(order, vec![cutoff_hz], FilterBandType::Highpass, fs)
 }
@@ -172,20 +136,11 @@ pub fn butter_highpass(order: usize, cutoff_hz: f64, fs: f64) -> Result<Vec<Biqu
 /// Butterworth band-pass from a prototype of order `order`, as SciPy/MATLAB `butter(order,
 /// [low, high], 'bandpass')`: the result has overall order `2·order` in `order` sections.
 /// Both edges are −3 dB points.
-pub fn butter_bandpass(
-    order: usize,
-    low_hz: f64,
-    high_hz: f64,
-    fs: f64,
-) -> Result<Vec<Biquad>, FilterError> {
+pub fn butter_bandpass(order: usize, low_hz: f64, high_hz: f64, fs: f64) -> Result<Vec<Biquad>, FilterError> {
     check_order(order)?;
     check_fs(fs)?;
     if !(check_edge(low_hz, fs) && check_edge(high_hz, fs) && low_hz < high_hz) {
-        return Err(FilterError::BadBand {
-            low: low_hz,
-            high: high_hz,
-            fs,
-        });
+        return Err(FilterError::BadBand { low: low_hz, high: high_hz, fs });
     }
     design(order, vec![low_hz, high_hz], FilterBandType::Bandpass, fs)
 }
@@ -193,12 +148,7 @@ pub fn butter_bandpass(
 /// The thesis's step-detector band-pass (0.1–3 Hz, 6th order overall; see
 /// [`STEP_BANDPASS_PROTOTYPE_ORDER`] for why 6th overall and not 12th).
 pub fn step_bandpass(fs: f64) -> Result<Vec<Biquad>, FilterError> {
-    butter_bandpass(
-        STEP_BANDPASS_PROTOTYPE_ORDER,
-        STEP_BAND_LOW_HZ,
-        STEP_BAND_HIGH_HZ,
-        fs,
-    )
+    butter_bandpass(STEP_BANDPASS_PROTOTYPE_ORDER, STEP_BAND_LOW_HZ, STEP_BAND_HIGH_HZ, fs)
 }
 
 /// Steady-state initial conditions per section for a unit step (SciPy `sosfilt_zi`): scale by
@@ -240,10 +190,7 @@ pub fn sosfiltfilt(sos: &[Biquad], x: &[f64]) -> Result<Vec<f64>, FilterError> {
     let n = x.len();
     let edge = padlen(sos);
     if n <= edge {
-        return Err(FilterError::TooShort {
-            len: n,
-            padlen: edge,
-        });
+        return Err(FilterError::TooShort { len: n, padlen: edge });
     }
     if sos.is_empty() {
         return Ok(x.to_vec());
@@ -461,20 +408,11 @@ mod tests {
                 assert_eq!(sos.len(), order);
                 for s in &sos {
                     // Biquad stability triangle: |a2| < 1 and |a1| < 1 + a2.
-                    assert!(
-                        s.a[2].abs() < 1.0 && s.a[1].abs() < 1.0 + s.a[2],
-                        "unstable at fs {fs}"
-                    );
+                    assert!(s.a[2].abs() < 1.0 && s.a[1].abs() < 1.0 + s.a[2], "unstable at fs {fs}");
                 }
                 let g = std::f64::consts::FRAC_1_SQRT_2;
-                assert!(
-                    (magnitude(&sos, 0.1, fs) - g).abs() < 1e-6,
-                    "low edge at fs {fs}"
-                );
-                assert!(
-                    (magnitude(&sos, 3.0, fs) - g).abs() < 1e-6,
-                    "high edge at fs {fs}"
-                );
+                assert!((magnitude(&sos, 0.1, fs) - g).abs() < 1e-6, "low edge at fs {fs}");
+                assert!((magnitude(&sos, 3.0, fs) - g).abs() < 1e-6, "high edge at fs {fs}");
                 assert!((magnitude(&sos, (0.1f64 * 3.0).sqrt(), fs) - 1.0).abs() < 1e-6);
                 assert!(magnitude(&sos, 0.0, fs) < 1e-9);
                 assert!(magnitude(&sos, 20.0, fs) < 0.01);
@@ -495,10 +433,7 @@ mod tests {
             max_cold = max_cold.max(cold.process(9.81).abs());
         }
         assert!(max_warm < 1e-9, "warm start rang: {max_warm}");
-        assert!(
-            max_cold > 1.0,
-            "cold start should ring on a 9.81 step, got {max_cold}"
-        );
+        assert!(max_cold > 1.0, "cold start should ring on a 9.81 step, got {max_cold}");
     }
 
     #[test]
@@ -516,9 +451,7 @@ mod tests {
     #[test]
     fn streaming_matches_batch_and_in_place() {
         let sos = butter_highpass(2, 0.5, 100.0).unwrap();
-        let x: Vec<f64> = (0..300)
-            .map(|i| ((i * 37 % 101) as f64 - 50.0) / 10.0)
-            .collect();
+        let x: Vec<f64> = (0..300).map(|i| ((i * 37 % 101) as f64 - 50.0) / 10.0).collect();
         let batch = sosfilt(&sos, &x);
         let mut f = SosFilter::new(sos);
         let mut buf = x.clone();
@@ -528,31 +461,13 @@ mod tests {
 
     #[test]
     fn rejects_bad_designs_and_short_inputs() {
-        assert!(matches!(
-            butter_lowpass(0, 1.0, 100.0),
-            Err(FilterError::BadOrder { .. })
-        ));
-        assert!(matches!(
-            butter_lowpass(2, 50.0, 100.0),
-            Err(FilterError::BadBand { .. })
-        ));
-        assert!(matches!(
-            butter_bandpass(2, 3.0, 0.1, 100.0),
-            Err(FilterError::BadBand { .. })
-        ));
-        assert!(matches!(
-            butter_bandpass(2, 0.1, 3.0, f64::NAN),
-            Err(FilterError::BadSampleRate(_))
-        ));
+        assert!(matches!(butter_lowpass(0, 1.0, 100.0), Err(FilterError::BadOrder { .. })));
+        assert!(matches!(butter_lowpass(2, 50.0, 100.0), Err(FilterError::BadBand { .. })));
+        assert!(matches!(butter_bandpass(2, 3.0, 0.1, 100.0), Err(FilterError::BadBand { .. })));
+        assert!(matches!(butter_bandpass(2, 0.1, 3.0, f64::NAN), Err(FilterError::BadSampleRate(_))));
         let sos = step_bandpass(100.0).unwrap();
         // 3 sections: padlen = 3·7 = 21, so 21 samples are too few and 22 are enough.
-        assert!(matches!(
-            sosfiltfilt(&sos, &[0.0; 21]),
-            Err(FilterError::TooShort {
-                len: 21,
-                padlen: 21
-            })
-        ));
+        assert!(matches!(sosfiltfilt(&sos, &[0.0; 21]), Err(FilterError::TooShort { len: 21, padlen: 21 })));
         assert_eq!(sosfiltfilt(&sos, &[0.0; 22]).unwrap().len(), 22);
     }
 }
@@ -573,9 +488,13 @@ mod merge_tests {
         let mut out = vec![Vec::new(); n];
         for i in (0..ext.len()).rev() {
             let mut y = ext[i];
-            for (s, zs) in sos.iter().zip(z.iter_mut()) { y = step(s, zs, y); }
+            for (s, zs) in sos.iter().zip(z.iter_mut()) {
+                y = step(s, zs, y);
+            }
             ext[i] = y;
-            if i >= edge && i < edge + n { out[i - edge] = z.clone(); }
+            if i >= edge && i < edge + n {
+                out[i - edge] = z.clone();
+            }
         }
         out
     }

@@ -36,12 +36,7 @@ fn sinc(x: f64) -> f64 {
 ///
 /// `numtaps` must be odd (type I, linear phase, delay `(numtaps − 1)/2` samples); the taps sum
 /// to ≈ 1 (unit DC gain).
-pub fn firls_lowpass(
-    numtaps: usize,
-    pass_hz: f64,
-    stop_hz: f64,
-    fs: f64,
-) -> Result<Vec<f64>, FilterError> {
+pub fn firls_lowpass(numtaps: usize, pass_hz: f64, stop_hz: f64, fs: f64) -> Result<Vec<f64>, FilterError> {
     if numtaps < 3 || numtaps.is_multiple_of(2) {
         return Err(FilterError::BadTaps(numtaps));
     }
@@ -49,17 +44,8 @@ pub fn firls_lowpass(
         return Err(FilterError::BadSampleRate(fs));
     }
     let nyq = fs / 2.0;
-    if !(pass_hz.is_finite()
-        && stop_hz.is_finite()
-        && 0.0 < pass_hz
-        && pass_hz < stop_hz
-        && stop_hz < nyq)
-    {
-        return Err(FilterError::BadBand {
-            low: pass_hz,
-            high: stop_hz,
-            fs,
-        });
+    if !(pass_hz.is_finite() && stop_hz.is_finite() && 0.0 < pass_hz && pass_hz < stop_hz && stop_hz < nyq) {
+        return Err(FilterError::BadBand { low: pass_hz, high: stop_hz, fs });
     }
     // Bands in units of Nyquist, desired response linear within each band (here constant).
     let bands = [[0.0, pass_hz / nyq], [stop_hz / nyq, 1.0]];
@@ -70,10 +56,7 @@ pub fn firls_lowpass(
     let q: Vec<f64> = (0..numtaps)
         .map(|n| {
             let n = n as f64;
-            bands
-                .iter()
-                .map(|[f1, f2]| f2 * sinc(f2 * n) - f1 * sinc(f1 * n))
-                .sum()
+            bands.iter().map(|[f1, f2]| f2 * sinc(f2 * n) - f1 * sinc(f1 * n)).sum()
         })
         .collect();
     // Q = toeplitz(q[0..=m]) + hankel(q[0..=m], q[m..]).
@@ -107,10 +90,7 @@ pub fn firls_lowpass(
     // least-squares solve like SciPy does when it is not.
     let a = match qm.clone().cholesky() {
         Some(ch) => ch.solve(&bvec),
-        None => qm
-            .svd(true, true)
-            .solve(&bvec, 1e-12)
-            .map_err(|_| FilterError::NonFinite)?,
+        None => qm.svd(true, true).solve(&bvec, 1e-12).map_err(|_| FilterError::NonFinite)?,
     };
     let mut taps = Vec::with_capacity(numtaps);
     taps.extend((1..=m).rev().map(|i| a[i]));
@@ -126,12 +106,7 @@ pub fn firls_lowpass(
 /// see the module docs for why these edges).
 pub fn thesis_smoother(fs: f64) -> Result<Vec<f64>, FilterError> {
     let nyq = fs / 2.0;
-    firls_lowpass(
-        THESIS_FIR_NUMTAPS,
-        THESIS_FIR_PASS_NYQ * nyq,
-        THESIS_FIR_STOP_NYQ * nyq,
-        fs,
-    )
+    firls_lowpass(THESIS_FIR_NUMTAPS, THESIS_FIR_PASS_NYQ * nyq, THESIS_FIR_STOP_NYQ * nyq, fs)
 }
 
 /// Causal FIR filtering `y[n] = Σ h[k]·x[n−k]` with the history before the first sample
@@ -142,14 +117,7 @@ pub fn fir_causal(taps: &[f64], x: &[f64]) -> Vec<f64> {
     let Some(&x0) = x.first() else {
         return Vec::new();
     };
-    (0..x.len())
-        .map(|n| {
-            taps.iter()
-                .enumerate()
-                .map(|(k, &h)| h * if k <= n { x[n - k] } else { x0 })
-                .sum()
-        })
-        .collect()
+    (0..x.len()).map(|n| taps.iter().enumerate().map(|(k, &h)| h * if k <= n { x[n - k] } else { x0 }).sum()).collect()
 }
 
 /// Zero-phase (centred) FIR filtering of a symmetric, odd-length filter: the causal output
@@ -173,14 +141,7 @@ pub fn fir_centred(taps: &[f64], x: &[f64]) -> Result<Vec<f64>, FilterError> {
             x[i as usize]
         }
     };
-    let out = (0..n)
-        .map(|i| {
-            taps.iter()
-                .enumerate()
-                .map(|(k, &h)| h * at(i + m as isize - k as isize))
-                .sum()
-        })
-        .collect();
+    let out = (0..n).map(|i| taps.iter().enumerate().map(|(k, &h)| h * at(i + m as isize - k as isize)).sum()).collect();
     Ok(out)
 }
 
@@ -190,9 +151,7 @@ mod tests {
 
     fn response(taps: &[f64], f: f64, fs: f64) -> f64 {
         let w = 2.0 * std::f64::consts::PI * f / fs;
-        let (re, im) = taps.iter().enumerate().fold((0.0, 0.0), |(r, i), (k, &h)| {
-            (r + h * (w * k as f64).cos(), i - h * (w * k as f64).sin())
-        });
+        let (re, im) = taps.iter().enumerate().fold((0.0, 0.0), |(r, i), (k, &h)| (r + h * (w * k as f64).cos(), i - h * (w * k as f64).sin()));
         (re * re + im * im).sqrt()
     }
 
@@ -225,18 +184,9 @@ mod tests {
 
     #[test]
     fn rejects_bad_specs() {
-        assert!(matches!(
-            firls_lowpass(50, 2.0, 5.0, 100.0),
-            Err(FilterError::BadTaps(50))
-        ));
-        assert!(matches!(
-            firls_lowpass(51, 5.0, 2.0, 100.0),
-            Err(FilterError::BadBand { .. })
-        ));
-        assert!(matches!(
-            firls_lowpass(51, 2.0, 60.0, 100.0),
-            Err(FilterError::BadBand { .. })
-        ));
+        assert!(matches!(firls_lowpass(50, 2.0, 5.0, 100.0), Err(FilterError::BadTaps(50))));
+        assert!(matches!(firls_lowpass(51, 5.0, 2.0, 100.0), Err(FilterError::BadBand { .. })));
+        assert!(matches!(firls_lowpass(51, 2.0, 60.0, 100.0), Err(FilterError::BadBand { .. })));
         assert!(fir_causal(&[1.0], &[]).is_empty());
     }
 }

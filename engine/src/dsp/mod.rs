@@ -5,8 +5,8 @@ pub mod butterworth;
 pub mod fir;
 
 pub use butterworth::{
-    Biquad, SosFilter, butter_bandpass, butter_highpass, butter_lowpass, sosfilt, sosfilt_zi,
-    sosfiltfilt, sosfiltfilt_resume, step_bandpass, FiltFiltMark, Resumed,
+    Biquad, FiltFiltMark, Resumed, SosFilter, butter_bandpass, butter_highpass, butter_lowpass, sosfilt, sosfilt_zi, sosfiltfilt, sosfiltfilt_resume,
+    step_bandpass,
 };
 pub use fir::{fir_causal, fir_centred, firls_lowpass, thesis_smoother};
 
@@ -25,9 +25,7 @@ pub enum FilterError {
     #[error("sample rate {0} Hz is not positive and finite")]
     BadSampleRate(f64),
     /// Band edges must satisfy 0 < low < high < fs/2.
-    #[error(
-        "band edges {low} Hz / {high} Hz are invalid for fs = {fs} Hz (need 0 < low < high < fs/2)"
-    )]
+    #[error("band edges {low} Hz / {high} Hz are invalid for fs = {fs} Hz (need 0 < low < high < fs/2)")]
     BadBand {
         /// Lower edge (Hz), or the single cut-off.
         low: f64,
@@ -40,9 +38,7 @@ pub enum FilterError {
     #[error("FIR length {0} must be odd and at least 3")]
     BadTaps(usize),
     /// Zero-phase filtering pads each end; the input must be longer than the pad.
-    #[error(
-        "input of {len} samples is too short for zero-phase filtering (needs more than {padlen})"
-    )]
+    #[error("input of {len} samples is too short for zero-phase filtering (needs more than {padlen})")]
     TooShort {
         /// Input length.
         len: usize,

@@ -9,8 +9,8 @@
 
 use crate::correct::calibrate::{self, Stretch};
 use crate::correct::frame::TrackFrame;
-use crate::session::Session;
 use crate::evaluation::Run;
+use crate::session::Session;
 use crate::step_length::StepLengthModel;
 use crate::track::{System, Track};
 use serde::{Deserialize, Serialize};
@@ -102,8 +102,7 @@ fn oxford_parts(path: &str) -> Option<[&str; 5]> {
     components(path).iter().rev().find_map(|c| {
         let p: Vec<&str> = c.split('_').collect();
         let surface = p.get(2)?;
-        (p.len() == 5 && (*surface == "Hard" || *surface == "Carpet") && p[4].chars().all(|c| c.is_ascii_digit()))
-            .then(|| [p[0], p[1], p[2], p[3], p[4]])
+        (p.len() == 5 && (*surface == "Hard" || *surface == "Carpet") && p[4].chars().all(|c| c.is_ascii_digit())).then(|| [p[0], p[1], p[2], p[3], p[4]])
     })
 }
 
@@ -121,12 +120,9 @@ pub fn group_key(by: FoldBy, path: &str, session: &Session) -> Option<String> {
     match by {
         FoldBy::Log => Some(log_key(path)),
         FoldBy::Trial => Some(ipin_trial(path).unwrap_or_else(|| stem(path).to_string())),
-        FoldBy::Walker => meta
-            .walker
-            .as_deref()
-            .or_else(|| humolire_walker(path))
-            .map(|w| format!("walker {w}"))
-            .or_else(|| oxford_parts(path).map(|p| p[1].to_string())),
+        FoldBy::Walker => {
+            meta.walker.as_deref().or_else(|| humolire_walker(path)).map(|w| format!("walker {w}")).or_else(|| oxford_parts(path).map(|p| p[1].to_string()))
+        }
         FoldBy::Phone => oxford_parts(path).map(|p| p[0].to_string()).or_else(|| meta.device.clone()),
         FoldBy::Placement => oxford_parts(path).map(|p| p[3].to_string()),
         FoldBy::Floor => match (&meta.site, &meta.floor_name) {
@@ -142,12 +138,8 @@ pub fn group_key(by: FoldBy, path: &str, session: &Session) -> Option<String> {
 /// of different heights pool.
 pub fn stretches(session: &Session, pdr: &Track, stature: f64) -> Vec<Stretch> {
     let frame = TrackFrame::of(pdr);
-    let anchors: Vec<(f64, f64, f64)> =
-        session.checkpoints.iter().filter_map(|c| frame.place(&c.pos).map(|(e, n)| (c.t, e, n))).collect();
-    calibrate::stretches(&pdr.points, &anchors, 0.0)
-        .into_iter()
-        .map(|s| Stretch { truth_m: s.truth_m / stature, pdr_m: s.pdr_m / stature, ..s })
-        .collect()
+    let anchors: Vec<(f64, f64, f64)> = session.checkpoints.iter().filter_map(|c| frame.place(&c.pos).map(|(e, n)| (c.t, e, n))).collect();
+    calibrate::stretches(&pdr.points, &anchors, 0.0).into_iter().map(|s| Stretch { truth_m: s.truth_m / stature, pdr_m: s.pdr_m / stature, ..s }).collect()
 }
 
 /// Plausible fitted linear models: a walker at 1.5–2.3 Hz makes steps of 0.35–1.1 m.
@@ -240,9 +232,7 @@ pub fn select_model(by_group: &[Vec<Vec<Stretch>>], candidates: &[StepLengthMode
         .collect();
     let fitted = || fits.iter().copied().filter(|f| f.kind != FitKind::Unchanged);
     let by_transfer = fitted().filter_map(|f| f.transfer_pct.map(|t| (t, f))).min_by(|a, b| a.0.total_cmp(&b.0)).map(|(_, f)| f);
-    by_transfer
-        .or_else(|| fitted().find(|f| matches!(f.model, StepLengthModel::Weinberg { .. })))
-        .or_else(|| best_fit(&fits))
+    by_transfer.or_else(|| fitted().find(|f| matches!(f.model, StepLengthModel::Weinberg { .. }))).or_else(|| best_fit(&fits))
 }
 
 /// Of several fits on the same training walks (one per candidate model), the one whose
@@ -320,11 +310,8 @@ fn fmt(v: Option<f64>) -> String {
 /// the logs have step truth), median |distance error| per walk (%), pooled median / P75 of
 /// the checkpoint errors, median IPIN score per walk.
 fn figures(runs: &[&Run]) -> [String; 5] {
-    let steps: Vec<f64> = runs
-        .iter()
-        .filter_map(|r| r.eval.as_ref().map(|e| e.steps).or(r.step_count.as_ref().map(|c| c.detected)))
-        .map(|n| n as f64)
-        .collect();
+    let steps: Vec<f64> =
+        runs.iter().filter_map(|r| r.eval.as_ref().map(|e| e.steps).or(r.step_count.as_ref().map(|c| c.detected))).map(|n| n as f64).collect();
     let step_err: Vec<f64> = runs.iter().filter_map(|r| r.step_count.as_ref().map(|c| c.error_pct.abs())).collect();
     let dist: Vec<f64> = runs.iter().filter_map(|r| r.eval.as_ref()?.distance.map(|d| d.error_pct.abs())).collect();
     let errs: Vec<f64> = runs.iter().flat_map(|r| r.scored().iter().map(|c| c.error_m)).collect();
@@ -350,8 +337,11 @@ fn figures(runs: &[&Run]) -> [String; 5] {
 pub fn markdown(by: FoldBy, folds: &[FoldReport], held_out: &[Run], in_sample: &[Run], in_sample_fits: &[(System, StepFit)]) -> String {
     use std::fmt::Write;
     let mut out = String::new();
-    let _ = writeln!(out, "## Leave one {by} out
-");
+    let _ = writeln!(
+        out,
+        "## Leave one {by} out
+"
+    );
     let _ = writeln!(
         out,
         "Each {by}'s logs are tracked with the step-length model fitted on the other {by}s' checkpoints; \
@@ -365,7 +355,10 @@ pub fn markdown(by: FoldBy, folds: &[FoldReport], held_out: &[Run], in_sample: &
     }
     for (strategy, system) in keys {
         let _ = writeln!(out, "### {strategy} / System {}\n", system.to_string().to_uppercase());
-        let _ = writeln!(out, "| held-out {by} | logs | step model (fitted on the others) | fit | steps (mean) | step count error, mean / max (%) | distance error, median per walk (%) | error median / P75 (m) | IPIN score, median per walk (m) |");
+        let _ = writeln!(
+            out,
+            "| held-out {by} | logs | step model (fitted on the others) | fit | steps (mean) | step count error, mean / max (%) | distance error, median per walk (%) | error median / P75 (m) | IPIN score, median per walk (m) |"
+        );
         let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
         let of = |set: &[Run], group: Option<&str>| -> Vec<Run> {
             set.iter().filter(|r| r.strategy == strategy && r.system == system && group.is_none_or(|g| r.fold.as_deref() == Some(g))).cloned().collect()
@@ -405,13 +398,15 @@ mod tests {
 
     fn session(device: Option<&str>, site: Option<&str>, floor: Option<&str>, cp_floor: Option<i32>) -> Session {
         Session {
-            meta: SessionMeta {
-                device: device.map(String::from),
-                site: site.map(String::from),
-                floor_name: floor.map(String::from),
-                ..SessionMeta::default()
-            },
-            checkpoints: vec![Checkpoint { t: 0.0, pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }, floor: cp_floor, label: None, up_m: None, walked_m: None }],
+            meta: SessionMeta { device: device.map(String::from), site: site.map(String::from), floor_name: floor.map(String::from), ..SessionMeta::default() },
+            checkpoints: vec![Checkpoint {
+                t: 0.0,
+                pos: CheckpointPos::Local { east_m: 0.0, north_m: 0.0 },
+                floor: cp_floor,
+                label: None,
+                up_m: None,
+                walked_m: None,
+            }],
             ..Session::default()
         }
     }
@@ -454,9 +449,7 @@ mod tests {
 
     fn rows(pts: &[(f64, f64)], a: f64, b: f64, base: (f64, f64)) -> Vec<Stretch> {
         // Stretches of 20 steps at frequency f: truth from (a, b), PDR from the base model.
-        pts.iter()
-            .map(|&(f, _)| Stretch { steps: 20.0, sum_freq_hz: 20.0 * f, pdr_m: 20.0 * (base.0 + base.1 * f), truth_m: 20.0 * (a + b * f) })
-            .collect()
+        pts.iter().map(|&(f, _)| Stretch { steps: 20.0, sum_freq_hz: 20.0 * f, pdr_m: 20.0 * (base.0 + base.1 * f), truth_m: 20.0 * (a + b * f) }).collect()
     }
 
     #[test]

@@ -50,8 +50,7 @@ impl Run {
         self.scored()
             .iter()
             .map(|c| {
-                let walked: f64 =
-                    self.track.points.iter().filter(|p| p.t > t0 && p.t <= c.t).filter_map(|p| p.step_length_m).sum();
+                let walked: f64 = self.track.points.iter().filter(|p| p.t > t0 && p.t <= c.t).filter_map(|p| p.step_length_m).sum();
                 (walked, c.error_m)
             })
             .collect()

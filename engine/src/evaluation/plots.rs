@@ -17,12 +17,7 @@ pub fn tracks_svg(log: &str, runs: &[&Run]) -> String {
         })
         .collect();
     if let Some(r) = runs.first() {
-        let truth = r
-            .checkpoints
-            .iter()
-            .enumerate()
-            .filter_map(|(i, c)| checkpoint_in_frame(&r.track, c, i).ok())
-            .collect();
+        let truth = r.checkpoints.iter().enumerate().filter_map(|(i, c)| checkpoint_in_frame(&r.track, c, i).ok()).collect();
         series.push(Series { name: "checkpoints (truth)".into(), points: truth, mark: Mark::LineAndPoints });
     }
     Chart { title: format!("{log}: tracks"), x_label: "east (m)".into(), y_label: "north (m)".into(), series, equal_axes: true }.render()
@@ -40,14 +35,8 @@ pub fn error_vs_distance_svg(runs: &[Run]) -> String {
             None => series.push(Series { name, points: pts, mark: Mark::Points }),
         }
     }
-    Chart {
-        title: "Error against distance walked".into(),
-        x_label: "distance walked (m)".into(),
-        y_label: "error (m)".into(),
-        series,
-        equal_axes: false,
-    }
-    .render()
+    Chart { title: "Error against distance walked".into(), x_label: "distance walked (m)".into(), y_label: "error (m)".into(), series, equal_axes: false }
+        .render()
 }
 
 /// Empirical CDF of the checkpoint errors per strategy × system.
@@ -75,6 +64,5 @@ pub fn error_cdf_svg(runs: &[Run]) -> String {
             Series { name, points, mark: Mark::Line }
         })
         .collect();
-    Chart { title: "Error CDF".into(), x_label: "error (m)".into(), y_label: "fraction of checkpoints".into(), series, equal_axes: false }
-        .render()
+    Chart { title: "Error CDF".into(), x_label: "error (m)".into(), y_label: "fraction of checkpoints".into(), series, equal_axes: false }.render()
 }

@@ -43,7 +43,15 @@ fn tick_step(span: f64, n: f64) -> f64 {
     let raw = span / n;
     let p = 10f64.powf(raw.log10().floor());
     let f = raw / p;
-    p * if f < 1.5 { 1.0 } else if f < 3.5 { 2.0 } else if f < 7.5 { 5.0 } else { 10.0 }
+    p * if f < 1.5 {
+        1.0
+    } else if f < 3.5 {
+        2.0
+    } else if f < 7.5 {
+        5.0
+    } else {
+        10.0
+    }
 }
 
 fn esc(s: &str) -> String {
@@ -77,10 +85,8 @@ impl Chart {
         let sx = |x: f64| LEFT + (x - x0) / (x1 - x0) * pw;
         let sy = |y: f64| TOP + ph - (y - y0) / (y1 - y0) * ph;
         let mut o = String::new();
-        let _ = writeln!(
-            o,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#
-        );
+        let _ =
+            writeln!(o, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{H}" viewBox="0 0 {W} {H}" font-family="sans-serif" font-size="12">"#);
         let _ = writeln!(o, r#"<rect width="100%" height="100%" fill="white"/>"#);
         let _ = writeln!(o, r#"<text x="{}" y="22" font-size="15" text-anchor="middle">{}</text>"#, LEFT + pw / 2.0, esc(&self.title));
         // Grid and ticks.
@@ -115,7 +121,8 @@ impl Chart {
             let name = esc(&s.name);
             let _ = writeln!(o, r#"<g class="series" data-name="{name}">"#);
             if matches!(s.mark, Mark::Line | Mark::LineAndPoints) && s.points.len() > 1 {
-                let d: Vec<String> = s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y))).collect();
+                let d: Vec<String> =
+                    s.points.iter().filter(|(x, y)| x.is_finite() && y.is_finite()).map(|&(x, y)| format!("{:.1},{:.1}", sx(x), sy(y))).collect();
                 let _ = writeln!(o, r#"<polyline fill="none" stroke="{c}" stroke-width="1.6" points="{}"/>"#, d.join(" "));
             }
             if matches!(s.mark, Mark::Points | Mark::LineAndPoints) {

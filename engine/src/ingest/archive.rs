@@ -41,11 +41,7 @@ impl Budget {
 /// Read `r` to the end, refusing more than the budget's bytes.
 fn read_capped(mut r: impl Read, budget: &mut Budget, file: &str, what: &str) -> Result<Vec<u8>, IngestError> {
     let mut out = Vec::new();
-    let n = r
-        .by_ref()
-        .take(budget.left + 1)
-        .read_to_end(&mut out)
-        .map_err(|e| archive_err(file, format!("corrupt {what}: {e}")))?;
+    let n = r.by_ref().take(budget.left + 1).read_to_end(&mut out).map_err(|e| archive_err(file, format!("corrupt {what}: {e}")))?;
     if n as u64 > budget.left {
         return Err(budget.exceeded(file));
     }
@@ -231,12 +227,7 @@ pub(crate) mod tests {
 
     #[test]
     fn zip_entries_in_subfolders_and_gz_inside_are_expanded() {
-        let z = make_zip(&[
-            ("rec/", b""),
-            ("rec/a.txt", b"hello"),
-            ("rec/b.txt.gz", &gz(b"world")),
-            ("__MACOSX/rec/._a.txt", b"junk"),
-        ]);
+        let z = make_zip(&[("rec/", b""), ("rec/a.txt", b"hello"), ("rec/b.txt.gz", &gz(b"world")), ("__MACOSX/rec/._a.txt", b"junk")]);
         let files = expand_all(one("x.zip", z)).unwrap();
         let got: Vec<_> = files.iter().map(|f| (f.name.as_str(), &f.data[..])).collect();
         assert_eq!(got, vec![("rec/a.txt", &b"hello"[..]), ("rec/b.txt", &b"world"[..])]);

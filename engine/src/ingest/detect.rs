@@ -9,13 +9,25 @@ use crate::session::Format;
 const SNIFF_LINES: usize = 200;
 
 const IPIN_TAGS: [&[u8]; 21] = [
-    b"ACCE", b"GYRO", b"MAGN", b"AHRS", b"PRES", b"GNSS", b"WIFI", b"BLE4", b"POSI", b"LIGH", b"PROX", b"SOUN",
-    b"HUMI", b"TEMP", b"BLUE", b"RFID", b"IMUX", b"IMUL", b"IMUI", b"GSBS", b"GOBJ",
+    b"ACCE", b"GYRO", b"MAGN", b"AHRS", b"PRES", b"GNSS", b"WIFI", b"BLE4", b"POSI", b"LIGH", b"PROX", b"SOUN", b"HUMI", b"TEMP", b"BLUE", b"RFID", b"IMUX",
+    b"IMUL", b"IMUI", b"GSBS", b"GOBJ",
 ];
 
 pub(crate) const GNSSLOGGER_TYPES: [&[u8]; 14] = [
-    b"Raw", b"Fix", b"Status", b"Agc", b"Nav", b"Accel", b"Gyro", b"Mag", b"UncalAccel", b"UncalGyro", b"UncalMag",
-    b"OrientationDeg", b"GameRotationVector", b"RotationVector",
+    b"Raw",
+    b"Fix",
+    b"Status",
+    b"Agc",
+    b"Nav",
+    b"Accel",
+    b"Gyro",
+    b"Mag",
+    b"UncalAccel",
+    b"UncalGyro",
+    b"UncalMag",
+    b"OrientationDeg",
+    b"GameRotationVector",
+    b"RotationVector",
 ];
 
 /// The format one file's content looks like, if any.
@@ -140,12 +152,8 @@ pub(crate) fn detect(files: &[LogFile<'_>]) -> Result<Detected, IngestError> {
         }
         [i] => Ok(Detected { format: kinds[*i].unwrap_or(Format::Msft), files: vec![*i] }),
         many => {
-            let names: Vec<String> =
-                many.iter().map(|&i| format!("{} ({})", files[i].name, kinds[i].map_or("?", Format::name))).collect();
-            Err(IngestError::Invalid {
-                file: names.join(", "),
-                reason: format!("the input holds {} separate logs; give one log at a time", many.len()),
-            })
+            let names: Vec<String> = many.iter().map(|&i| format!("{} ({})", files[i].name, kinds[i].map_or("?", Format::name))).collect();
+            Err(IngestError::Invalid { file: names.join(", "), reason: format!("the input holds {} separate logs; give one log at a time", many.len()) })
         }
     }
 }
@@ -164,11 +172,7 @@ pub(crate) fn native_name(path: &str) -> Option<(&str, &str)> {
     }
     let digits = [0, 1, 2, 3, 5, 6, 8, 9, 12, 13, 15, 16, 18, 19];
     let dashes = [4, 7, 10, 11, 14, 17, 20];
-    if digits.iter().all(|&i| b[i].is_ascii_digit()) && dashes.iter().all(|&i| b[i] == b'-') {
-        Some((&stem[..20], &stem[21..]))
-    } else {
-        None
-    }
+    if digits.iter().all(|&i| b[i].is_ascii_digit()) && dashes.iter().all(|&i| b[i] == b'-') { Some((&stem[..20], &stem[21..])) } else { None }
 }
 
 #[cfg(test)]
@@ -194,10 +198,7 @@ mod tests {
 
     #[test]
     fn native_names_split_into_prefix_and_sensor() {
-        assert_eq!(
-            native_name("rec/2017-05-04--10-21-07-accelerometer.csv"),
-            Some(("2017-05-04--10-21-07", "accelerometer"))
-        );
+        assert_eq!(native_name("rec/2017-05-04--10-21-07-accelerometer.csv"), Some(("2017-05-04--10-21-07", "accelerometer")));
         assert_eq!(native_name("2017-05-04--10-21-07-truth.CSV"), Some(("2017-05-04--10-21-07", "truth")));
         assert_eq!(native_name("2017-05-04-10-21-07-accelerometer.csv"), None);
         assert_eq!(native_name("accelerometer.csv"), None);

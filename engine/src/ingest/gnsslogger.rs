@@ -48,15 +48,11 @@ impl Kind {
             Kind::Accel => "Accel,utcTimeMillis,elapsedRealtimeNanos,AccelXMps2,AccelYMps2,AccelZMps2",
             Kind::Gyro => "Gyro,utcTimeMillis,elapsedRealtimeNanos,GyroXRadPerSec,GyroYRadPerSec,GyroZRadPerSec",
             Kind::Mag => "Mag,utcTimeMillis,elapsedRealtimeNanos,MagXMicroT,MagYMicroT,MagZMicroT",
-            Kind::UncalAccel => {
-                "UncalAccel,utcTimeMillis,elapsedRealtimeNanos,UncalAccelXMps2,UncalAccelYMps2,UncalAccelZMps2,BiasXMps2,BiasYMps2,BiasZMps2"
-            }
+            Kind::UncalAccel => "UncalAccel,utcTimeMillis,elapsedRealtimeNanos,UncalAccelXMps2,UncalAccelYMps2,UncalAccelZMps2,BiasXMps2,BiasYMps2,BiasZMps2",
             Kind::UncalGyro => {
                 "UncalGyro,utcTimeMillis,elapsedRealtimeNanos,UncalGyroXRadPerSec,UncalGyroYRadPerSec,UncalGyroZRadPerSec,DriftXRadPerSec,DriftYRadPerSec,DriftZRadPerSec"
             }
-            Kind::UncalMag => {
-                "UncalMag,utcTimeMillis,elapsedRealtimeNanos,UncalMagXMicroT,UncalMagYMicroT,UncalMagZMicroT,BiasXMicroT,BiasYMicroT,BiasZMicroT"
-            }
+            Kind::UncalMag => "UncalMag,utcTimeMillis,elapsedRealtimeNanos,UncalMagXMicroT,UncalMagYMicroT,UncalMagZMicroT,BiasXMicroT,BiasYMicroT,BiasZMicroT",
             Kind::Orientation => "OrientationDeg,utcTimeMillis,elapsedRealtimeNanos,yawDeg,rollDeg,pitchDeg",
             Kind::Fix => {
                 "Fix,Provider,LatitudeDegrees,LongitudeDegrees,AltitudeMeters,SpeedMps,AccuracyMeters,BearingDegrees,UnixTimeMillis,SpeedAccuracyMps,BearingAccuracyDegrees"
@@ -105,16 +101,7 @@ impl Layout {
                     let (b, d) = (format!("bias{a}"), format!("drift{a}"));
                     find(&move |n: &str| n.starts_with(&b) || n.starts_with(&d))
                 };
-                vec![
-                    eq("utcTimeMillis"),
-                    eq("elapsedRealtimeNanos"),
-                    axis('x'),
-                    axis('y'),
-                    axis('z'),
-                    bias('x'),
-                    bias('y'),
-                    bias('z'),
-                ]
+                vec![eq("utcTimeMillis"), eq("elapsedRealtimeNanos"), axis('x'), axis('y'), axis('z'), bias('x'), bias('y'), bias('z')]
             }
         };
         Layout { names, cols }
@@ -142,9 +129,11 @@ impl Layout {
     }
 
     fn col(&self, k: usize) -> Result<usize, String> {
-        self.cols.get(k).copied().flatten().ok_or_else(|| {
-            format!("the `# {}` header lacks a column Krok needs", self.names.first().map_or("?", String::as_str))
-        })
+        self.cols
+            .get(k)
+            .copied()
+            .flatten()
+            .ok_or_else(|| format!("the `# {}` header lacks a column Krok needs", self.names.first().map_or("?", String::as_str)))
     }
 }
 
@@ -252,14 +241,7 @@ fn record(kind: Kind, l: &Layout, f: &[&[u8]], s: &mut Session) -> Result<(), St
         let yaw = l.num(f, 2)?;
         let roll = l.opt(f, 3)?;
         let pitch = l.opt(f, 4)?;
-        s.orientation.push(OrientationSample {
-            t,
-            sensor_t,
-            azimuth_deg: wrap360(yaw),
-            pitch_deg: pitch,
-            roll_deg: roll,
-            quat: None,
-        });
+        s.orientation.push(OrientationSample { t, sensor_t, azimuth_deg: wrap360(yaw), pitch_deg: pitch, roll_deg: roll, quat: None });
         return Ok(());
     }
     let v = Vector3::new(l.num(f, 2)?, l.num(f, 3)?, l.num(f, 4)?);

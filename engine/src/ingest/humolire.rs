@@ -34,14 +34,8 @@ use nalgebra::Vector3;
 const COLUMNS: &[u8] = b"elapsed-time-system";
 
 /// Base names (lower case) this reader knows.
-pub(crate) const FILES: [&str; 6] = [
-    "accelerometer-calibrated.txt",
-    "gyroscope-calibrated.txt",
-    "keypoints.json",
-    "references.txt",
-    "record.properties",
-    "participant.txt",
-];
+pub(crate) const FILES: [&str; 6] =
+    ["accelerometer-calibrated.txt", "gyroscope-calibrated.txt", "keypoints.json", "references.txt", "record.properties", "participant.txt"];
 
 fn base(name: &str) -> String {
     name.rsplit(['/', '\\']).next().unwrap_or(name).to_ascii_lowercase()
@@ -133,10 +127,7 @@ fn sensor(f: &LogFile<'_>, out: &mut Vec<Vec3Sample>, sink: &mut Sink<'_>) -> Re
         }
     }
     if cols.is_none() {
-        return Err(IngestError::Invalid {
-            file: f.name.clone(),
-            reason: "no `elapsed-time-system elapsed-time-sensor x y z` column header line".into(),
-        });
+        return Err(IngestError::Invalid { file: f.name.clone(), reason: "no `elapsed-time-system elapsed-time-sensor x y z` column header line".into() });
     }
     sink.report.lines_read += read;
     sink.report.records += kept;
@@ -322,9 +313,15 @@ mod tests {
 
     fn folder(extra: Vec<(&str, String)>) -> LogInput<'static> {
         let mut files = vec![
-            ("imus/3/walk/accelerometer-calibrated.txt", senslogs("accelerometer-calibrated.txt", &["0.10 0.09 0.1 0.2 9.8", "0.11 0.10 0.1 zz 9.8", "0.12 0.11 0.1 0.2 9.7"])),
+            (
+                "imus/3/walk/accelerometer-calibrated.txt",
+                senslogs("accelerometer-calibrated.txt", &["0.10 0.09 0.1 0.2 9.8", "0.11 0.10 0.1 zz 9.8", "0.12 0.11 0.1 0.2 9.7"]),
+            ),
             ("imus/3/walk/gyroscope-calibrated.txt", senslogs("gyroscope-calibrated.txt", &["0.10 0.09 0.01 0.02 0.03"])),
-            ("imus/3/walk/keypoints.json", r#"{"starting_position":{"x":1.5,"y":2.0},"starting_heading":0,"count":2,"0":{"x":5,"y":2},"1":{"x":5,"y":9},"note":1}"#.into()),
+            (
+                "imus/3/walk/keypoints.json",
+                r#"{"starting_position":{"x":1.5,"y":2.0},"starting_heading":0,"count":2,"0":{"x":5,"y":2},"1":{"x":5,"y":9},"note":1}"#.into(),
+            ),
             ("imus/3/walk/references.txt", "references.txt\n\nhttp://\n\nelapsed-time-system\n3.5 0.0 0.0\n9.25 0.0 0.0\n".into()),
             ("imus/3/walk/record.properties", "[Device]=\nManufacturer=OnePlus\nModel=ONEPLUS A6010\n[Time]=\nStartTime=1621350037.172\n".into()),
             ("participant.txt", "number\theight\tgender\tage\n1\t186\tM\t24\n3\t180\tM\t37\n".into()),

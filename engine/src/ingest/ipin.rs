@@ -8,9 +8,7 @@ use super::lines::{Cursor, Lines, TypeCounter, is_blank, is_type_name, show, tex
 use super::report::{IngestError, Sink};
 use super::rotation::{android_orientation, quat_from_rotation_vector, wrap360};
 use super::{LogFile, group_wifi};
-use crate::session::{
-    BleReading, Checkpoint, CheckpointPos, GnssFix, OrientationSample, ScalarSample, Session, Vec3Sample, WifiReading,
-};
+use crate::session::{BleReading, Checkpoint, CheckpointPos, GnssFix, OrientationSample, ScalarSample, Session, Vec3Sample, WifiReading};
 use nalgebra::Vector3;
 use std::collections::HashSet;
 
@@ -106,14 +104,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
             // convention. The azimuth is the log's own: YawZ = −azimuth.
             let q = quat_from_rotation_vector(x, y, z, None).ok_or("rotation vector has no direction")?;
             let (_, pitch, roll) = android_orientation(&q);
-            s.orientation.push(OrientationSample {
-                t,
-                sensor_t,
-                azimuth_deg: wrap360(-yaw_z),
-                pitch_deg: Some(pitch),
-                roll_deg: Some(roll),
-                quat: Some(q),
-            });
+            s.orientation.push(OrientationSample { t, sensor_t, azimuth_deg: wrap360(-yaw_z), pitch_deg: Some(pitch), roll_deg: Some(roll), quat: Some(q) });
         }
         b"PRES" => {
             let sensor_t = c.num("SensorTimestamp")?;
@@ -153,16 +144,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
             }
             let freq = c.opt_num("frequency")?;
             let rss = c.num("rss")?;
-            out.wifi.push((
-                t,
-                WifiReading {
-                    bssid: text(bssid).to_ascii_lowercase(),
-                    ssid: text(ssid),
-                    rssi_dbm: rss,
-                    frequency_mhz: freq,
-                    age_s: None,
-                },
-            ));
+            out.wifi.push((t, WifiReading { bssid: text(bssid).to_ascii_lowercase(), ssid: text(ssid), rssi_dbm: rss, frequency_mhz: freq, age_s: None }));
         }
         b"BLE4" => {
             let kind = c.field("kind")?;
@@ -186,16 +168,7 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<bool, String> {
             } else {
                 // Eddystone (instance id + optional telemetry) and anything else: the
                 // sighting is kept, its payload is not iBeacon-shaped.
-                s.ble.push(BleReading {
-                    t,
-                    mac: text(mac),
-                    uuid: None,
-                    major: None,
-                    minor: None,
-                    rssi_dbm: rssi,
-                    tx_power_dbm: None,
-                    beacon_id: None,
-                });
+                s.ble.push(BleReading { t, mac: text(mac), uuid: None, major: None, minor: None, rssi_dbm: rssi, tx_power_dbm: None, beacon_id: None });
             }
         }
         _ => {
@@ -264,10 +237,7 @@ ACCE;0.10;100.06;0.1;9.8;0.3;3\n";
         assert_eq!((s.ble[1].tx_power_dbm, s.ble[1].major, s.ble[1].minor), (Some(-59.0), Some(1), Some(2)));
         assert_eq!(s.accel.len(), 2);
         let issues: Vec<(u64, &str)> = r.report.issues.iter().map(|i| (i.line, i.reason.as_str())).collect();
-        assert_eq!(
-            issues,
-            vec![(8, "field 5 (y) \"\" is not a number"), (10, "field 6 (floor) \"x\" is not an integer")]
-        );
+        assert_eq!(issues, vec![(8, "field 5 (y) \"\" is not a number"), (10, "field 6 (floor) \"x\" is not an integer")]);
         assert_eq!(r.report.unknown_types.get("LIGH"), Some(&1));
         assert_eq!(r.report.lines_read, 8, "the blank line is not a line read");
     }

@@ -186,9 +186,7 @@ fn no_motion_message(r: &ParseReport) -> String {
         found.push(format!("{unknown} records of unused types"));
     }
     let found = if found.is_empty() { "nothing usable".to_string() } else { found.join(", ") };
-    format!(
-        "{fmt} has no accelerometer, gyroscope, magnetometer, orientation or step data (found {found})"
-    )
+    format!("{fmt} has no accelerometer, gyroscope, magnetometer, orientation or step data (found {found})")
 }
 
 /// WiFi readings logged at one time are one scan; readings of one scan may arrive apart
@@ -213,9 +211,7 @@ mod tests {
     fn errors_of_a_file_without_a_name_still_name_one() {
         // Fuzz finding: an upload named "" gave `:1: …` messages naming no file.
         let opts = IngestOptions { format: Some(Format::Ipin), strict: true, ..Default::default() };
-        let Err(IngestError::Malformed(i)) = ingest(LogInput::single("", &b"ACCE;x;1;2;3;4;3\n"[..]), &opts) else {
-            panic!("not a malformed line")
-        };
+        let Err(IngestError::Malformed(i)) = ingest(LogInput::single("", &b"ACCE;x;1;2;3;4;3\n"[..]), &opts) else { panic!("not a malformed line") };
         assert_eq!((i.file.as_str(), i.line), (UNNAMED, 1));
     }
 }

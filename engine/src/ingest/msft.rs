@@ -10,9 +10,7 @@ use super::lines::{Cursor, Lines, TypeCounter, is_blank, is_type_name, parse_i64
 use super::report::{IngestError, Sink};
 use super::rotation::{android_orientation, quat_from_rotation_vector};
 use super::{LogFile, group_wifi};
-use crate::session::{
-    BleReading, Checkpoint, CheckpointPos, OrientationSample, Session, UncalSample, Vec3Sample, WifiReading,
-};
+use crate::session::{BleReading, Checkpoint, CheckpointPos, OrientationSample, Session, UncalSample, Vec3Sample, WifiReading};
 use nalgebra::Vector3;
 
 /// What a line turned into.
@@ -124,8 +122,7 @@ fn scan(file: &LogFile<'_>, s: &mut Session, sink: &mut Sink<'_>, pass: Pass, de
         }
         if pass == Pass::OnlyDeferrable {
             // Every other line was read (and any error in it reported) by the first pass.
-            let maybe = memchr::memmem::find(line, b"_UNCALIBRATED\t").is_some()
-                || memchr::memmem::find(line, b"TYPE_ROTATION_VECTOR\t").is_some();
+            let maybe = memchr::memmem::find(line, b"_UNCALIBRATED\t").is_some() || memchr::memmem::find(line, b"TYPE_ROTATION_VECTOR\t").is_some();
             if !maybe {
                 continue;
             }
@@ -254,17 +251,9 @@ fn record<'a>(line: &'a [u8], out: &mut Out<'_, 'a>) -> Result<Rec, String> {
         b"TYPE_MAGNETIC_FIELD_UNCALIBRATED" => s.mag_uncal.push(uncal(&mut c, t)?),
         b"TYPE_ROTATION_VECTOR" => {
             let v = vec3(&mut c)?;
-            let q = quat_from_rotation_vector(v.x, v.y, v.z, None)
-                .ok_or_else(|| "rotation vector has no direction".to_string())?;
+            let q = quat_from_rotation_vector(v.x, v.y, v.z, None).ok_or_else(|| "rotation vector has no direction".to_string())?;
             let (azimuth_deg, pitch, roll) = android_orientation(&q);
-            s.orientation.push(OrientationSample {
-                t,
-                sensor_t: t,
-                azimuth_deg,
-                pitch_deg: Some(pitch),
-                roll_deg: Some(roll),
-                quat: Some(q),
-            });
+            s.orientation.push(OrientationSample { t, sensor_t: t, azimuth_deg, pitch_deg: Some(pitch), roll_deg: Some(roll), quat: Some(q) });
         }
         b"TYPE_WIFI" => {
             let ssid = c.field("ssid")?;
@@ -348,11 +337,7 @@ mod tests {
         let issues: Vec<(u64, &str)> = r.report.issues.iter().map(|i| (i.line, i.reason.as_str())).collect();
         assert_eq!(
             issues,
-            vec![
-                (5, "field 4 (y) \"nan\" is not a finite number"),
-                (6, "missing field 5 (z)"),
-                (7, "field 1 (unix_ms) \"15745594954x1\" is not an integer"),
-            ]
+            vec![(5, "field 4 (y) \"nan\" is not a finite number"), (6, "missing field 5 (z)"), (7, "field 1 (unix_ms) \"15745594954x1\" is not an integer"),]
         );
         assert_eq!(r.report.unknown_types.get("TYPE_SOMETHING_NEW"), Some(&1));
         let w = &s.wifi[0].readings[0];

@@ -6,16 +6,11 @@ use super::lines::text;
 use super::report::{IngestError, ParseReport, Sink};
 use super::table::{Cells, Table};
 use super::{LogFile, group_wifi};
-use crate::session::{
-    BleReading, Checkpoint, CheckpointPos, GnssFix, OrientationSample, ScalarSample, Session, UncalSample, Vec3Sample,
-    WifiReading,
-};
+use crate::session::{BleReading, Checkpoint, CheckpointPos, GnssFix, OrientationSample, ScalarSample, Session, UncalSample, Vec3Sample, WifiReading};
 use nalgebra::Vector3;
 
-const SENSORS: [&str; 11] = [
-    "accelerometer", "gyroscope", "magnetometer", "pressure", "orientation", "stepdetector", "wifi", "ble", "gnss", "checkpoints",
-    "truth",
-];
+const SENSORS: [&str; 11] =
+    ["accelerometer", "gyroscope", "magnetometer", "pressure", "orientation", "stepdetector", "wifi", "ble", "gnss", "checkpoints", "truth"];
 
 pub(crate) fn parse(files: &[&LogFile<'_>], s: &mut Session, sink: &mut Sink<'_>) -> Result<(), IngestError> {
     // All files of one folder must share the session-start prefix (the spec's rule): two
@@ -151,14 +146,21 @@ fn known_columns(sensor: &str) -> &'static [&'static str] {
         "orientation" => &["timestamp_ns", "azimuth_deg", "pitch_deg", "roll_deg"],
         "stepdetector" => &["timestamp_ns", "value"],
         // The simulator's per-step truth: the step times, lengths and periods are read.
-        "truth" => &[
-            "timestamp_ns", "step", "east_m", "north_m", "up_m", "floor", "heading_deg", "step_length_m", "period_s", "terrain",
-        ],
+        "truth" => &["timestamp_ns", "step", "east_m", "north_m", "up_m", "floor", "heading_deg", "step_length_m", "period_s", "terrain"],
         "wifi" => &["timestamp_ns", "bssid", "rssi_dbm", "ssid", "frequency_mhz", "age_ms"],
         "ble" => &["timestamp_ns", "mac", "rssi_dbm", "uuid", "major", "minor", "tx_power_dbm"],
         "gnss" => &[
-            "timestamp_ns", "latitude", "longitude", "provider", "altitude_m", "accuracy_m", "speed_mps", "bearing_deg",
-            "satellites_in_view", "satellites_used", "fix_time_ns",
+            "timestamp_ns",
+            "latitude",
+            "longitude",
+            "provider",
+            "altitude_m",
+            "accuracy_m",
+            "speed_mps",
+            "bearing_deg",
+            "satellites_in_view",
+            "satellites_used",
+            "fix_time_ns",
         ],
         _ => &["timestamp_ns", "latitude", "longitude", "east_m", "north_m", "floor", "label", "up_m", "walked_m"],
     }
@@ -292,11 +294,8 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, truth: &mut Vec<Tr
         }
         "gnss" => {
             let (lat, lon) = (tb.require("latitude")?, tb.require("longitude")?);
-            let [prov, alt, acc, spd, brg, siv, sus, fix] = [
-                "provider", "altitude_m", "accuracy_m", "speed_mps", "bearing_deg", "satellites_in_view",
-                "satellites_used", "fix_time_ns",
-            ]
-            .map(|n| tb.col(n));
+            let [prov, alt, acc, spd, brg, siv, sus, fix] =
+                ["provider", "altitude_m", "accuracy_m", "speed_mps", "bearing_deg", "satellites_in_view", "satellites_used", "fix_time_ns"].map(|n| tb.col(n));
             tb.rows(sink, |f| {
                 let t = c.ns_to_s(f, ts)?;
                 let fix_time_unix = match fix {
@@ -332,15 +331,8 @@ fn parse_table(sensor: &str, tb: &Table<'_>, s: &mut Session, truth: &mut Vec<Tr
             tb.rows(sink, |f| {
                 let t = c.ns_to_s(f, ts)?;
                 let (a, b) = (c.num(f, pos_cols.0)?, c.num(f, pos_cols.1)?);
-                let pos = if pos_cols.2 {
-                    CheckpointPos::Geodetic { lat: a, lon: b }
-                } else {
-                    CheckpointPos::Local { east_m: a, north_m: b }
-                };
-                let floor = c
-                    .opt_int(f, floor)?
-                    .map(|n| i32::try_from(n).map_err(|_| format!("floor {n} is out of range")))
-                    .transpose()?;
+                let pos = if pos_cols.2 { CheckpointPos::Geodetic { lat: a, lon: b } } else { CheckpointPos::Local { east_m: a, north_m: b } };
+                let floor = c.opt_int(f, floor)?.map(|n| i32::try_from(n).map_err(|_| format!("floor {n} is out of range"))).transpose()?;
                 let label = label.and_then(|i| f.get(i)).map(|v| text(v)).filter(|l| !l.is_empty());
                 let up_m = match up {
                     Some(i) if f.get(i).is_some_and(|v| !v.is_empty()) => Some(c.num(f, i)?),

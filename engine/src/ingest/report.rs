@@ -53,20 +53,7 @@ impl ParseReport {
 
     /// Add the report of a file parsed on its own (after this one's files, in order).
     pub(crate) fn absorb(&mut self, part: ParseReport) {
-        let ParseReport {
-            format: _,
-            files,
-            lines_read,
-            records,
-            malformed,
-            issues,
-            unknown_types,
-            not_parsed,
-            ignored,
-            cleanup: _,
-            streams,
-            notes,
-        } = part;
+        let ParseReport { format: _, files, lines_read, records, malformed, issues, unknown_types, not_parsed, ignored, cleanup: _, streams, notes } = part;
         self.files.extend(files);
         self.lines_read += lines_read;
         self.records += records;

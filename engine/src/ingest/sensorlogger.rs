@@ -155,8 +155,21 @@ fn conventions(meta: Option<&Table<'_>>, android_only_files: bool, s: &mut Sessi
     if let Some(tb) = meta {
         let (pl, st, dev) = (tb.col("platform"), tb.col("standardisation"), tb.col("device name"));
         tb.ignore_unknown_columns(
-            &["version", "device name", "recording epoch time", "recording time", "recording timezone", "platform",
-              "appversion", "device id", "sensors", "samplerates", "sampleratems", "standardisation", "platform version"],
+            &[
+                "version",
+                "device name",
+                "recording epoch time",
+                "recording time",
+                "recording timezone",
+                "platform",
+                "appversion",
+                "device id",
+                "sensors",
+                "samplerates",
+                "sampleratems",
+                "standardisation",
+                "platform version",
+            ],
             "column:Metadata.",
             sink,
         );
@@ -240,11 +253,7 @@ fn orientation(tb: &Table<'_>, sink: &mut Sink<'_>, conv: Conv, s: &mut Session)
     let (ts, yaw) = (time_col(tb)?, tb.require("yaw")?);
     let (pitch, roll) = (tb.col("pitch"), tb.col("roll"));
     let q = [tb.col("qx"), tb.col("qy"), tb.col("qz"), tb.col("qw")];
-    tb.ignore_unknown_columns(
-        &["time", "seconds_elapsed", "yaw", "pitch", "roll", "qx", "qy", "qz", "qw"],
-        "column:Orientation.",
-        sink,
-    );
+    tb.ignore_unknown_columns(&["time", "seconds_elapsed", "yaw", "pitch", "roll", "qx", "qy", "qz", "qw"], "column:Orientation.", sink);
     let c = Cells { header: &tb.header };
     let ios_raw = conv.platform == Platform::Ios && !conv.standardised;
     tb.rows(sink, |f| {
@@ -252,11 +261,7 @@ fn orientation(tb: &Table<'_>, sink: &mut Sink<'_>, conv: Conv, s: &mut Session)
         let yaw_deg = c.num(f, yaw)?.to_degrees();
         let pitch_deg = c.opt(f, pitch)?.map(f64::to_degrees);
         let roll_deg = c.opt(f, roll)?.map(f64::to_degrees);
-        let (azimuth_deg, pitch_deg) = if ios_raw {
-            (wrap360(270.0 - yaw_deg), pitch_deg.map(|p| -p))
-        } else {
-            (wrap360(yaw_deg), pitch_deg)
-        };
+        let (azimuth_deg, pitch_deg) = if ios_raw { (wrap360(270.0 - yaw_deg), pitch_deg.map(|p| -p)) } else { (wrap360(yaw_deg), pitch_deg) };
         // Android's quaternion is its rotation vector (device → ENU). iOS's is CoreMotion's
         // attitude in a north-west-up frame; rather than guess, it is not passed on.
         let quat = if conv.platform == Platform::Android {
@@ -289,8 +294,22 @@ fn location(tb: &Table<'_>, sink: &mut Sink<'_>, s: &mut Session) -> Result<(u64
     let (ts, lat, lon) = (time_col(tb)?, tb.require("latitude")?, tb.require("longitude")?);
     let [alt, acc, spd, brg, prov] = ["altitude", "horizontalaccuracy", "speed", "bearing", "provider"].map(|n| tb.col(n));
     tb.ignore_unknown_columns(
-        &["time", "seconds_elapsed", "latitude", "longitude", "altitude", "horizontalaccuracy", "speed", "bearing", "provider",
-          "verticalaccuracy", "speedaccuracy", "bearingaccuracy", "altitudeabovemeansealevel", "mslaltitudeaccuracy"],
+        &[
+            "time",
+            "seconds_elapsed",
+            "latitude",
+            "longitude",
+            "altitude",
+            "horizontalaccuracy",
+            "speed",
+            "bearing",
+            "provider",
+            "verticalaccuracy",
+            "speedaccuracy",
+            "bearingaccuracy",
+            "altitudeabovemeansealevel",
+            "mslaltitudeaccuracy",
+        ],
         "column:Location.",
         sink,
     );
@@ -401,9 +420,7 @@ fn gravity_unit(v: &[Vec3Sample], file: &str, sink: &mut Sink<'_>) -> f64 {
     } else if (5.0..=20.0).contains(&med) {
         1.0
     } else {
-        sink.note(format!(
-            "{file} reads {med:.2} in the median, neither 1 g nor 9.81 m/s² as acceleration with gravity should: taken as m/s²"
-        ));
+        sink.note(format!("{file} reads {med:.2} in the median, neither 1 g nor 9.81 m/s² as acceleration with gravity should: taken as m/s²"));
         1.0
     }
 }
@@ -488,13 +505,7 @@ fn true_to_magnetic(s: &mut Session, sink: &mut Sink<'_>) {
     let decl = fix.and_then(|f| {
         let date = OffsetDateTime::from_unix_timestamp(f.t as i64).ok()?.date();
         let h = f.alt_m.unwrap_or(0.0).clamp(-900.0, 10_000.0);
-        let field = GeomagneticField::new(
-            Length::new::<meter>(h as f32),
-            Angle::new::<degree>(f.lat as f32),
-            Angle::new::<degree>(f.lon as f32),
-            date,
-        )
-        .ok()?;
+        let field = GeomagneticField::new(Length::new::<meter>(h as f32), Angle::new::<degree>(f.lat as f32), Angle::new::<degree>(f.lon as f32), date).ok()?;
         Some(f64::from(field.declination().get::<degree>()))
     });
     match decl {

@@ -60,11 +60,7 @@ impl<'a> Table<'a> {
 
     /// Feed every data line to `row` (1-based line number, fields). `row` returns whether
     /// it kept a record, or why the line is malformed. Returns (lines read, records kept).
-    pub(crate) fn rows(
-        &self,
-        sink: &mut Sink<'_>,
-        mut row: impl FnMut(&[&[u8]]) -> Result<bool, String>,
-    ) -> Result<(u64, u64), IngestError> {
+    pub(crate) fn rows(&self, sink: &mut Sink<'_>, mut row: impl FnMut(&[&[u8]]) -> Result<bool, String>) -> Result<(u64, u64), IngestError> {
         let mut fields: Vec<&[u8]> = Vec::with_capacity(self.header.len() + 1);
         let (mut read, mut kept) = (0u64, 0u64);
         for (ln, line) in Lines::new(self.data) {
@@ -119,9 +115,7 @@ impl Cells<'_> {
         match f.get(i) {
             None => Ok(None),
             Some(r) if trim(r).is_empty() => Ok(None),
-            Some(r) => parse_i64(r)
-                .map(Some)
-                .ok_or_else(|| format!("field {} ({}) \"{}\" is not an integer", i + 1, self.name(i), show(trim(r)))),
+            Some(r) => parse_i64(r).map(Some).ok_or_else(|| format!("field {} ({}) \"{}\" is not an integer", i + 1, self.name(i), show(trim(r)))),
         }
     }
 
@@ -132,9 +126,7 @@ impl Cells<'_> {
             return Ok((ns.div_euclid(1_000_000_000)) as f64 + (ns.rem_euclid(1_000_000_000)) as f64 * 1e-9);
         }
         // Some exporters write the nanoseconds as a float (`1.7e18`).
-        parse_f64(r)
-            .map(|v| v * 1e-9)
-            .ok_or_else(|| format!("field {} ({}) \"{}\" is not a timestamp", i + 1, self.name(i), show(trim(r))))
+        parse_f64(r).map(|v| v * 1e-9).ok_or_else(|| format!("field {} ({}) \"{}\" is not a timestamp", i + 1, self.name(i), show(trim(r))))
     }
 }
 

@@ -165,11 +165,7 @@ fn norm(v: &[f64; 3]) -> f64 {
 
 #[inline]
 fn cross(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
-    [
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    ]
+    [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 }
 
 #[inline]
@@ -181,11 +177,7 @@ fn dot(a: &[f64; 3], b: &[f64; 3]) -> f64 {
 #[inline]
 fn unit(v: [f64; 3]) -> Option<[f64; 3]> {
     let n = norm(&v);
-    if n > 0.0 && n.is_finite() {
-        Some([v[0] / n, v[1] / n, v[2] / n])
-    } else {
-        None
-    }
+    if n > 0.0 && n.is_finite() { Some([v[0] / n, v[1] / n, v[2] / n]) } else { None }
 }
 
 /// Error vector `sensor × reference` (|·| = sine of the angle); past 90° it is set to twice
@@ -202,11 +194,7 @@ fn feedback(sensor: &[f64; 3], reference: &[f64; 3]) -> [f64; 3] {
 }
 
 fn threshold(angle_deg: f64, disabled: bool) -> f64 {
-    if disabled || angle_deg == 0.0 {
-        f64::MAX
-    } else {
-        angle_deg.to_radians().sin().powi(2)
-    }
+    if disabled || angle_deg == 0.0 { f64::MAX } else { angle_deg.to_radians().sin().powi(2) }
 }
 
 impl Ahrs {
@@ -241,14 +229,8 @@ impl Ahrs {
         self.ramped_gain = self.settings.initial_gain;
         self.angular_rate_recovery = false;
         let p = self.settings.recovery_trigger_period_s;
-        self.acc = Rejection {
-            trigger: 0.0,
-            timeout: p,
-        };
-        self.mag = Rejection {
-            trigger: 0.0,
-            timeout: p,
-        };
+        self.acc = Rejection { trigger: 0.0, timeout: p };
+        self.mag = Rejection { trigger: 0.0, timeout: p };
         self.field_bad_s = 0.0;
     }
 
@@ -297,28 +279,14 @@ impl Ahrs {
     #[inline]
     fn predicted(&self) -> ([f64; 3], [f64; 3]) {
         let [w, x, y, z] = self.q;
-        let up = [
-            2.0 * (x * z - w * y),
-            2.0 * (y * z + w * x),
-            2.0 * (w * w - 0.5 + z * z),
-        ];
-        let west = [
-            -2.0 * (w * w - 0.5 + x * x),
-            2.0 * (w * z - x * y),
-            -2.0 * (x * z + w * y),
-        ];
+        let up = [2.0 * (x * z - w * y), 2.0 * (y * z + w * x), 2.0 * (w * w - 0.5 + z * z)];
+        let west = [-2.0 * (w * w - 0.5 + x * x), 2.0 * (w * z - x * y), -2.0 * (x * z + w * y)];
         (up, west)
     }
 
     /// One update with gyro (rad/s), accelerometer and magnetometer (µT; a zero vector means
     /// "no magnetometer sample"), time step `dt` (s). Non-finite gyro or a bad `dt` skip the update.
-    pub fn update(
-        &mut self,
-        gyro: &Vector3<f64>,
-        accel: &Vector3<f64>,
-        mag: &Vector3<f64>,
-        dt: f64,
-    ) {
+    pub fn update(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) {
         if !(dt > 0.0 && dt.is_finite() && gyro.iter().all(|g| g.is_finite())) {
             return;
         }
@@ -328,11 +296,7 @@ impl Ahrs {
             self.angular_rate_recovery = true;
         }
         if self.initialising {
-            let step = if s.initial_period_s > 0.0 {
-                (s.initial_gain - s.gain) / s.initial_period_s
-            } else {
-                f64::MAX
-            };
+            let step = if s.initial_period_s > 0.0 { (s.initial_gain - s.gain) / s.initial_period_s } else { f64::MAX };
             self.ramped_gain -= step * dt;
             if self.ramped_gain < s.gain || s.gain == 0.0 || !self.ramped_gain.is_finite() {
                 self.ramped_gain = s.gain;
@@ -349,19 +313,12 @@ impl Ahrs {
             let e = feedback(&a, &up);
             let e2 = dot(&e, &e);
             self.states.acceleration_error_deg = e2.sqrt().min(1.0).asin().to_degrees();
-            if self
-                .acc
-                .step(e2 <= self.acc_threshold, self.initialising, period, dt)
-            {
+            if self.acc.step(e2 <= self.acc_threshold, self.initialising, period, dt) {
                 self.states.accelerometer_ignored = false;
                 correction = e;
             }
         }
-        self.states.acceleration_recovery_trigger = if period > 0.0 {
-            self.acc.trigger / period
-        } else {
-            0.0
-        };
+        self.states.acceleration_recovery_trigger = if period > 0.0 { self.acc.trigger / period } else { 0.0 };
 
         self.states.magnetometer_ignored = true;
         self.states.field_disturbed = false;
@@ -376,31 +333,16 @@ impl Ahrs {
                 let e = feedback(&west, &west_pred);
                 let e2 = dot(&e, &e);
                 self.states.magnetic_error_deg = e2.sqrt().min(1.0).asin().to_degrees();
-                if self
-                    .mag
-                    .step(e2 <= self.mag_threshold, self.initialising, period, dt)
-                {
+                if self.mag.step(e2 <= self.mag_threshold, self.initialising, period, dt) {
                     self.states.magnetometer_ignored = false;
-                    correction = [
-                        correction[0] + e[0],
-                        correction[1] + e[1],
-                        correction[2] + e[2],
-                    ];
+                    correction = [correction[0] + e[0], correction[1] + e[1], correction[2] + e[2]];
                 }
             }
         }
-        self.states.magnetic_recovery_trigger = if period > 0.0 {
-            self.mag.trigger / period
-        } else {
-            0.0
-        };
+        self.states.magnetic_recovery_trigger = if period > 0.0 { self.mag.trigger / period } else { 0.0 };
 
         let k = self.ramped_gain;
-        let w = [
-            gyro.x + k * correction[0],
-            gyro.y + k * correction[1],
-            gyro.z + k * correction[2],
-        ];
+        let w = [gyro.x + k * correction[0], gyro.y + k * correction[1], gyro.z + k * correction[2]];
         let [q0, q1, q2, q3] = self.q;
         let h = 0.5 * dt;
         let mut q = [
@@ -449,10 +391,7 @@ mod tests {
 
     #[test]
     fn rejection_trigger_recovers_after_period() {
-        let mut r = Rejection {
-            trigger: 0.0,
-            timeout: 5.0,
-        };
+        let mut r = Rejection { trigger: 0.0, timeout: 5.0 };
         let dt = 0.01;
         let mut used_at = None;
         for i in 0..1000 {
@@ -490,10 +429,7 @@ mod tests {
 
     #[test]
     fn gyro_over_range_restarts_ramp() {
-        let mut a = Ahrs::new(AhrsSettings {
-            gyro_range_rad_s: 10.0,
-            ..AhrsSettings::default()
-        });
+        let mut a = Ahrs::new(AhrsSettings { gyro_range_rad_s: 10.0, ..AhrsSettings::default() });
         let up = Vector3::new(0.0, 0.0, 9.81);
         for _ in 0..400 {
             a.update_no_mag(&Vector3::zeros(), &up, 0.01);

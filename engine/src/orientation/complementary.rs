@@ -29,16 +29,8 @@ impl ComplementaryHeading {
     /// near 1 at 100 Hz); `init_s` the initial averaging window (thesis: 5 s).
     pub fn new(alpha: f64, init_s: f64) -> Self {
         Self {
-            alpha: if alpha.is_finite() {
-                alpha.clamp(0.0, 1.0)
-            } else {
-                1.0
-            },
-            init_s: if init_s.is_finite() {
-                init_s.max(0.0)
-            } else {
-                0.0
-            },
+            alpha: if alpha.is_finite() { alpha.clamp(0.0, 1.0) } else { 1.0 },
+            init_s: if init_s.is_finite() { init_s.max(0.0) } else { 0.0 },
             elapsed_s: 0.0,
             sum_sin: 0.0,
             sum_cos: 0.0,
@@ -79,11 +71,7 @@ impl ComplementaryHeading {
             return Some(h);
         }
         let pred = h - (vertical_rate_rad_s * dt).to_degrees();
-        let next = if compass_deg.is_finite() {
-            pred + (1.0 - self.alpha) * angle_diff_deg(compass_deg, pred)
-        } else {
-            pred
-        };
+        let next = if compass_deg.is_finite() { pred + (1.0 - self.alpha) * angle_diff_deg(compass_deg, pred) } else { pred };
         let next = wrap_360(next);
         self.heading = Some(next);
         Some(next)
@@ -93,13 +81,7 @@ impl ComplementaryHeading {
 /// Batch form: headings for every sample, the initial window back-filled with the initial
 /// heading. Slices must have equal length; `dt[i]` is the step before sample `i`. Returns
 /// `None` if the lengths differ or no compass value is usable.
-pub fn complementary_headings(
-    alpha: f64,
-    init_s: f64,
-    vertical_rate: &[f64],
-    compass_deg: &[f64],
-    dt: &[f64],
-) -> Option<Vec<f64>> {
+pub fn complementary_headings(alpha: f64, init_s: f64, vertical_rate: &[f64], compass_deg: &[f64], dt: &[f64]) -> Option<Vec<f64>> {
     if vertical_rate.len() != compass_deg.len() || compass_deg.len() != dt.len() {
         return None;
     }
@@ -158,10 +140,7 @@ mod tests {
         let mut f = ComplementaryHeading::new(0.9, 0.0);
         f.update(0.0, 0.0, 0.0);
         let h1 = f.update(0.0, 350.0, 0.01).unwrap();
-        assert!(
-            (angle_diff_deg(h1, 0.0) + 1.0).abs() < 1e-9,
-            "first step {h1}"
-        );
+        assert!((angle_diff_deg(h1, 0.0) + 1.0).abs() < 1e-9, "first step {h1}");
     }
 
     #[test]

@@ -24,11 +24,7 @@ pub struct GyroBiasSettings {
 
 impl Default for GyroBiasSettings {
     fn default() -> Self {
-        Self {
-            threshold_rad_s: 3f64.to_radians(),
-            stationary_period_s: 1.0,
-            cutoff_hz: 0.02,
-        }
+        Self { threshold_rad_s: 3f64.to_radians(), stationary_period_s: 1.0, cutoff_hz: 0.02 }
     }
 }
 
@@ -44,12 +40,7 @@ pub struct GyroBias {
 impl GyroBias {
     /// An estimator with zero bias.
     pub fn new(settings: GyroBiasSettings) -> Self {
-        Self {
-            settings,
-            offset: Vector3::zeros(),
-            still_s: 0.0,
-            averaged_s: 0.0,
-        }
+        Self { settings, offset: Vector3::zeros(), still_s: 0.0, averaged_s: 0.0 }
     }
 
     /// Current bias estimate, rad/s.
@@ -105,11 +96,7 @@ mod tests {
             let noise = if i % 2 == 0 { 0.004 } else { -0.004 };
             est.update(&(bias + Vector3::repeat(noise)), dt);
         }
-        assert!(
-            (est.offset() - bias).norm() < 5e-4,
-            "offset {:?}",
-            est.offset()
-        );
+        assert!((est.offset() - bias).norm() < 5e-4, "offset {:?}", est.offset());
         assert!(est.is_stationary());
         // Turning at 60 °/s: not at rest, the estimate must not move.
         let before = est.offset();
@@ -133,10 +120,6 @@ mod tests {
         for _ in 0..200 {
             est.update(&Vector3::new(0.0, 0.0, 1f64.to_radians()), 0.01);
         }
-        assert!(
-            est.offset().z < 0.25 * 1f64.to_radians(),
-            "absorbed {}",
-            est.offset().z
-        );
+        assert!(est.offset().z < 0.25 * 1f64.to_radians(), "absorbed {}", est.offset().z);
     }
 }

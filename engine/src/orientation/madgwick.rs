@@ -56,12 +56,7 @@ pub struct MadgwickSettings {
 
 impl Default for MadgwickSettings {
     fn default() -> Self {
-        Self {
-            beta_initial: 5.0,
-            beta_final: 0.05,
-            decay_tau_s: 0.3,
-            init_from_first_sample: false,
-        }
+        Self { beta_initial: 5.0, beta_final: 0.05, decay_tau_s: 0.3, init_from_first_sample: false }
     }
 }
 
@@ -80,11 +75,7 @@ pub struct Madgwick {
 #[inline]
 fn unit(v: &Vector3<f64>) -> Option<[f64; 3]> {
     let n = (v.x * v.x + v.y * v.y + v.z * v.z).sqrt();
-    if n > 0.0 && n.is_finite() {
-        Some([v.x / n, v.y / n, v.z / n])
-    } else {
-        None
-    }
+    if n > 0.0 && n.is_finite() { Some([v.x / n, v.y / n, v.z / n]) } else { None }
 }
 
 /// Gradient `J_gᵀ f_g + J_bᵀ f_b` for unit accel `a`, unit field `m` and reference `(by, bz)`.
@@ -100,19 +91,9 @@ fn marg_gradient(q: &[f64; 4], a: &[f64; 3], m: &[f64; 3], by: f64, bz: f64) -> 
     let (by2, bz2) = (2.0 * by, 2.0 * bz);
     [
         -2.0 * q2 * f1 + 2.0 * q1 * f2 + (by2 * q3 - bz2 * q2) * f4 + bz2 * q1 * f5 - by2 * q1 * f6,
-        2.0 * q3 * f1 + 2.0 * q0 * f2 - 4.0 * q1 * f3
-            + (by2 * q2 + bz2 * q3) * f4
-            + (-2.0 * by2 * q1 + bz2 * q0) * f5
-            + (-by2 * q0 - 2.0 * bz2 * q1) * f6,
-        -2.0 * q0 * f1 + 2.0 * q3 * f2 - 4.0 * q2 * f3
-            + (by2 * q1 - bz2 * q0) * f4
-            + bz2 * q3 * f5
-            + (by2 * q3 - 2.0 * bz2 * q2) * f6,
-        2.0 * q1 * f1
-            + 2.0 * q2 * f2
-            + (by2 * q0 + bz2 * q1) * f4
-            + (-2.0 * by2 * q3 + bz2 * q2) * f5
-            + by2 * q2 * f6,
+        2.0 * q3 * f1 + 2.0 * q0 * f2 - 4.0 * q1 * f3 + (by2 * q2 + bz2 * q3) * f4 + (-2.0 * by2 * q1 + bz2 * q0) * f5 + (-by2 * q0 - 2.0 * bz2 * q1) * f6,
+        -2.0 * q0 * f1 + 2.0 * q3 * f2 - 4.0 * q2 * f3 + (by2 * q1 - bz2 * q0) * f4 + bz2 * q3 * f5 + (by2 * q3 - 2.0 * bz2 * q2) * f6,
+        2.0 * q1 * f1 + 2.0 * q2 * f2 + (by2 * q0 + bz2 * q1) * f4 + (-2.0 * by2 * q3 + bz2 * q2) * f5 + by2 * q2 * f6,
     ]
 }
 
@@ -134,13 +115,7 @@ fn imu_gradient(q: &[f64; 4], a: &[f64; 3]) -> [f64; 4] {
 impl Madgwick {
     /// A filter at the identity attitude (device flat, top edge north), gain at `beta_initial`.
     pub fn new(settings: MadgwickSettings) -> Self {
-        Self {
-            settings,
-            q: [1.0, 0.0, 0.0, 0.0],
-            elapsed_s: 0.0,
-            started: false,
-            converged_start: false,
-        }
+        Self { settings, q: [1.0, 0.0, 0.0, 0.0], elapsed_s: 0.0, started: false, converged_start: false }
     }
 
     /// Back to the start state (identity, initial gain).
@@ -152,10 +127,7 @@ impl Madgwick {
     pub fn beta(&self) -> f64 {
         let s = &self.settings;
         // Past 40 τ the decayed part is < 1e-17 of β₀: skip the exp() in the hot loop.
-        if self.converged_start
-            || !(s.decay_tau_s > 0.0 && s.decay_tau_s.is_finite())
-            || self.elapsed_s > 40.0 * s.decay_tau_s
-        {
+        if self.converged_start || !(s.decay_tau_s > 0.0 && s.decay_tau_s.is_finite()) || self.elapsed_s > 40.0 * s.decay_tau_s {
             return s.beta_final;
         }
         s.beta_final + (s.beta_initial - s.beta_final) * (-self.elapsed_s / s.decay_tau_s).exp()
@@ -182,13 +154,7 @@ impl Madgwick {
     /// magnetometer (any units), time step (s). A zero/non-finite magnetometer falls back to
     /// [`Self::update_imu`]; a zero/non-finite accelerometer integrates the gyro only; a
     /// non-positive or non-finite `dt` is ignored.
-    pub fn update(
-        &mut self,
-        gyro: &Vector3<f64>,
-        accel: &Vector3<f64>,
-        mag: &Vector3<f64>,
-        dt: f64,
-    ) {
+    pub fn update(&mut self, gyro: &Vector3<f64>, accel: &Vector3<f64>, mag: &Vector3<f64>, dt: f64) {
         let Some(m) = unit(mag) else {
             self.update_imu(gyro, accel, dt);
             return;
@@ -208,15 +174,9 @@ impl Madgwick {
         let step = unit(accel).map(|a| {
             let [q0, q1, q2, q3] = self.q;
             // Measured field in the earth frame, h = R m.
-            let hx = (1.0 - 2.0 * (q2 * q2 + q3 * q3)) * m[0]
-                + 2.0 * (q1 * q2 - q0 * q3) * m[1]
-                + 2.0 * (q1 * q3 + q0 * q2) * m[2];
-            let hy = 2.0 * (q1 * q2 + q0 * q3) * m[0]
-                + (1.0 - 2.0 * (q1 * q1 + q3 * q3)) * m[1]
-                + 2.0 * (q2 * q3 - q0 * q1) * m[2];
-            let hz = 2.0 * (q1 * q3 - q0 * q2) * m[0]
-                + 2.0 * (q2 * q3 + q0 * q1) * m[1]
-                + (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * m[2];
+            let hx = (1.0 - 2.0 * (q2 * q2 + q3 * q3)) * m[0] + 2.0 * (q1 * q2 - q0 * q3) * m[1] + 2.0 * (q1 * q3 + q0 * q2) * m[2];
+            let hy = 2.0 * (q1 * q2 + q0 * q3) * m[0] + (1.0 - 2.0 * (q1 * q1 + q3 * q3)) * m[1] + 2.0 * (q2 * q3 - q0 * q1) * m[2];
+            let hz = 2.0 * (q1 * q3 - q0 * q2) * m[0] + 2.0 * (q2 * q3 + q0 * q1) * m[1] + (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * m[2];
             let by = (hx * hx + hy * hy).sqrt();
             marg_gradient(&self.q, &a, &m, by, hz)
         });
@@ -262,12 +222,7 @@ impl Madgwick {
                 }
             }
         }
-        let mut q = [
-            q0 + qd[0] * dt,
-            q1 + qd[1] * dt,
-            q2 + qd[2] * dt,
-            q3 + qd[3] * dt,
-        ];
+        let mut q = [q0 + qd[0] * dt, q1 + qd[1] * dt, q2 + qd[2] * dt, q3 + qd[3] * dt];
         let n = (q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3]).sqrt();
         if n > 0.0 && n.is_finite() {
             q.iter_mut().for_each(|c| *c /= n);
@@ -310,24 +265,14 @@ mod tests {
             qp[i] += h;
             qm[i] -= h;
             let num = (cost(&qp) - cost(&qm)) / (2.0 * h);
-            assert!(
-                (num - g[i]).abs() < 1e-7,
-                "d/dq{i}: numeric {num}, analytic {}",
-                g[i]
-            );
+            assert!((num - g[i]).abs() < 1e-7, "d/dq{i}: numeric {num}, analytic {}", g[i]);
         }
         // The objective's f_b is Rᵀ b: at the true attitude with m = Rᵀ b it vanishes.
         let att = UnitQuaternion::from_quaternion(Quaternion::new(q[0], q[1], q[2], q[3]));
         let b = Vector3::new(0.0, by, bz).normalize();
         let m_true = att.inverse() * b;
         let a_true = att.inverse() * Vector3::z();
-        let g0 = marg_gradient(
-            &q,
-            &[a_true.x, a_true.y, a_true.z],
-            &[m_true.x, m_true.y, m_true.z],
-            b.y,
-            b.z,
-        );
+        let g0 = marg_gradient(&q, &[a_true.x, a_true.y, a_true.z], &[m_true.x, m_true.y, m_true.z], b.y, b.z);
         assert!(g0.iter().all(|v| v.abs() < 1e-12));
     }
 
@@ -342,11 +287,7 @@ mod tests {
         }
         // One time constant: β_f + (β₀ − β_f)/e.
         let expected = 0.05 + 4.95 * (-1f64).exp();
-        assert!(
-            (f.beta() - expected).abs() < 1e-9,
-            "β(0.3 s) = {}",
-            f.beta()
-        );
+        assert!((f.beta() - expected).abs() < 1e-9, "β(0.3 s) = {}", f.beta());
         for _ in 0..470 {
             f.update_imu(&z, &up, 0.01);
         }
@@ -357,23 +298,13 @@ mod tests {
     fn bad_inputs_do_not_corrupt_state() {
         let mut f = Madgwick::new(MadgwickSettings::default());
         let q0 = f.attitude();
-        f.update(
-            &Vector3::new(f64::NAN, 0.0, 0.0),
-            &Vector3::z(),
-            &Vector3::y(),
-            0.01,
-        );
+        f.update(&Vector3::new(f64::NAN, 0.0, 0.0), &Vector3::z(), &Vector3::y(), 0.01);
         f.update(&Vector3::zeros(), &Vector3::z(), &Vector3::y(), -0.01);
         f.update(&Vector3::zeros(), &Vector3::z(), &Vector3::y(), f64::NAN);
         assert_eq!(f.attitude(), q0);
         // Zero accelerometer: gyro integration only (0.1 rad about z over 1 s).
         for _ in 0..100 {
-            f.update(
-                &Vector3::new(0.0, 0.0, 0.1),
-                &Vector3::zeros(),
-                &Vector3::zeros(),
-                0.01,
-            );
+            f.update(&Vector3::new(0.0, 0.0, 0.1), &Vector3::zeros(), &Vector3::zeros(), 0.01);
         }
         // First-order integration with renormalisation: 2·atan(ω·dt/2) per step.
         assert!((f.attitude().angle() - 0.1).abs() < 1e-7);

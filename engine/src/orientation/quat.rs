@@ -87,11 +87,7 @@ pub fn tilt_deg(q: &Attitude) -> f64 {
 pub fn android_orientation(q: &Attitude) -> [f64; 3] {
     let r = q.to_rotation_matrix();
     let m = r.matrix();
-    [
-        m[(0, 1)].atan2(m[(1, 1)]),
-        (-m[(2, 1)]).clamp(-1.0, 1.0).asin(),
-        (-m[(2, 0)]).atan2(m[(2, 2)]),
-    ]
+    [m[(0, 1)].atan2(m[(1, 1)]), (-m[(2, 1)]).clamp(-1.0, 1.0).asin(), (-m[(2, 0)]).atan2(m[(2, 2)])]
 }
 
 /// Android `SensorManager.getRotationMatrix(R, I, gravity, geomagnetic)`: the device → ENU
@@ -121,9 +117,7 @@ pub fn android_rotation_matrix(accel: &Vector3<f64>, mag: &Vector3<f64>) -> Opti
 /// Attitude from accelerometer + magnetometer (tilt-compensated compass, magnetic north).
 pub fn attitude_from_accel_mag(accel: &Vector3<f64>, mag: &Vector3<f64>) -> Option<Attitude> {
     let r = android_rotation_matrix(accel, mag)?;
-    Some(UnitQuaternion::from_rotation_matrix(
-        &Rotation3::from_matrix_unchecked(r),
-    ))
+    Some(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(r)))
 }
 
 /// Attitude from the accelerometer alone with zero yaw chosen so that device +Y's azimuth is
@@ -134,9 +128,8 @@ pub fn attitude_from_accel(accel: &Vector3<f64>) -> Option<Attitude> {
         return None;
     }
     // Rotation taking measured "up" onto ENU up, then remove the resulting azimuth.
-    let tilt = UnitQuaternion::rotation_between(&(accel / n), &Vector3::z()).unwrap_or_else(|| {
-        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-    });
+    let tilt = UnitQuaternion::rotation_between(&(accel / n), &Vector3::z())
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI));
     let az = azimuth_deg(&tilt);
     Some(UnitQuaternion::from_axis_angle(&Vector3::z_axis(), az.to_radians()) * tilt)
 }
@@ -204,15 +197,8 @@ mod tests {
         let mut a = vec![350.0, 355.0, 2.0, 10.0, 5.0, 355.0];
         unwrap_deg(&mut a);
         assert_eq!(a, vec![350.0, 355.0, 362.0, 370.0, 365.0, 355.0]);
-        assert!(
-            close(circular_mean_deg([350.0, 10.0]).unwrap(), 0.0, 1e-9)
-                || close(circular_mean_deg([350.0, 10.0]).unwrap(), 360.0, 1e-9)
-        );
-        assert!(close(
-            circular_mean_deg([80.0, 100.0, 90.0]).unwrap(),
-            90.0,
-            1e-9
-        ));
+        assert!(close(circular_mean_deg([350.0, 10.0]).unwrap(), 0.0, 1e-9) || close(circular_mean_deg([350.0, 10.0]).unwrap(), 360.0, 1e-9));
+        assert!(close(circular_mean_deg([80.0, 100.0, 90.0]).unwrap(), 90.0, 1e-9));
         assert!(circular_mean_deg([0.0, 180.0]).is_none());
         assert!(circular_mean_deg(std::iter::empty()).is_none());
     }
@@ -241,9 +227,7 @@ mod tests {
         let q = attitude_from_accel_mag(&a, &m).unwrap();
         assert!(close(azimuth_deg(&q), 90.0, 1e-9));
         let o = android_orientation(&q);
-        assert!(
-            close(o[0], FRAC_PI_2, 1e-12) && close(o[1], 0.0, 1e-12) && close(o[2], 0.0, 1e-12)
-        );
+        assert!(close(o[0], FRAC_PI_2, 1e-12) && close(o[1], 0.0, 1e-12) && close(o[2], 0.0, 1e-12));
         assert!((q * Vector3::y() - Vector3::x()).norm() < 1e-12);
 
         // Upright portrait facing the user to the south: Y up, Z south, X east.
@@ -261,30 +245,17 @@ mod tests {
         // Flat, screen up, rolled 30° to the right (right edge down): roll = atan2(-ax, az).
         let roll = 30f64.to_radians();
         let a = Vector3::new(-9.81 * roll.sin(), 0.0, 9.81 * roll.cos());
-        let o = android_orientation(
-            &attitude_from_accel_mag(&a, &Vector3::new(0.0, 20.0, -40.0)).unwrap(),
-        );
+        let o = android_orientation(&attitude_from_accel_mag(&a, &Vector3::new(0.0, 20.0, -40.0)).unwrap());
         assert!(close(o[2], roll, 1e-9), "roll {}", o[2]);
 
         // Degenerate: field parallel to gravity, or no gravity.
-        assert!(
-            android_rotation_matrix(
-                &Vector3::new(0.0, 0.0, 9.81),
-                &Vector3::new(0.0, 0.0, -40.0)
-            )
-            .is_none()
-        );
+        assert!(android_rotation_matrix(&Vector3::new(0.0, 0.0, 9.81), &Vector3::new(0.0, 0.0, -40.0)).is_none());
         assert!(android_rotation_matrix(&Vector3::zeros(), &m).is_none());
     }
 
     #[test]
     fn android_angles_round_trip_and_readings() {
-        for &(az, p, r) in &[
-            (0.0, 0.0, 0.0),
-            (40.0, -0.3, 0.2),
-            (250.0, 0.5, -1.0),
-            (359.0, -1.2, 2.5),
-        ] {
+        for &(az, p, r) in &[(0.0, 0.0, 0.0), (40.0, -0.3, 0.2), (250.0, 0.5, -1.0), (359.0, -1.2, 2.5)] {
             let q = attitude_from_android_angles(az, p, r);
             let o = android_orientation(&q);
             assert!(close(wrap_360(o[0].to_degrees()), az, 1e-9), "az {az}");
@@ -310,11 +281,7 @@ mod tests {
         assert!((c * Vector3::y() - Vector3::z()).norm() < 1e-12);
         assert!((c * Vector3::x() - Vector3::y()).norm() < 1e-12);
         // Inverse undoes it.
-        assert!(
-            ((c.inverse() * c) * Vector3::new(0.3, -0.2, 0.9) - Vector3::new(0.3, -0.2, 0.9))
-                .norm()
-                < 1e-12
-        );
+        assert!(((c.inverse() * c) * Vector3::new(0.3, -0.2, 0.9) - Vector3::new(0.3, -0.2, 0.9)).norm() < 1e-12);
         // Slerp half-way between identity and 90° about z is 45° about z.
         let half = UnitQuaternion::identity().slerp(&rz, 0.5);
         let v = half * Vector3::x();
@@ -345,9 +312,6 @@ mod tests {
         assert!(close(azimuth_deg(&q), 0.0, 1e-9) || close(azimuth_deg(&q), 360.0, 1e-9));
         assert!(attitude_from_accel(&Vector3::zeros()).is_none());
         // Upright phone (Y up): turning about the vertical shows on the gyro's y axis.
-        assert_eq!(
-            vertical_rate(&Vector3::new(0.0, 0.5, 0.1), &Vector3::new(0.0, 9.81, 0.0)),
-            Some(0.5)
-        );
+        assert_eq!(vertical_rate(&Vector3::new(0.0, 0.5, 0.1), &Vector3::new(0.0, 9.81, 0.0)), Some(0.5));
     }
 }

@@ -228,10 +228,7 @@ pub fn rest_bias(
     s: &RestSettings,
 ) -> (Vec<Vector3<f64>>, Vec<RestEstimate>) {
     let n = gyro.len().min(acc.len());
-    let est: Vec<RestEstimate> = rest_intervals(fs, &acc[..n], s)
-        .into_iter()
-        .filter_map(|r| estimate_rest(fs, acc, gyro, mag, r, s))
-        .collect();
+    let est: Vec<RestEstimate> = rest_intervals(fs, &acc[..n], s).into_iter().filter_map(|r| estimate_rest(fs, acc, gyro, mag, r, s)).collect();
     if est.is_empty() {
         return (vec![Vector3::zeros(); n], est);
     }

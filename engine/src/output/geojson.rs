@@ -54,10 +54,7 @@ pub fn to_geojson(track: &Track) -> Result<FeatureCollection, OutputError> {
         line_props.insert("strategy".into(), c.strategy.name().into());
         let (gu, gr) = c.counts(Gnss);
         let (wu, wr) = c.counts(Wifi);
-        line_props.insert(
-            "fixes".into(),
-            serde_json::json!({ "gnss_used": gu, "gnss_rejected": gr, "wifi_used": wu, "wifi_rejected": wr }),
-        );
+        line_props.insert("fixes".into(), serde_json::json!({ "gnss_used": gu, "gnss_rejected": gr, "wifi_used": wu, "wifi_rejected": wr }));
     }
     let mut features = vec![feature(Geometry::new_line_string(coords.iter().cloned()), line_props)];
     for (i, (p, c)) in track.points.iter().zip(coords).enumerate() {

@@ -143,13 +143,7 @@ fn write_correction(w: &mut impl Write, c: &CorrectionNote) -> std::io::Result<(
 
 fn write_fix(w: &mut impl Write, f: &FixNote, t0: f64) -> std::io::Result<()> {
     let reason = f.reason.as_deref().map_or(String::new(), |r| format!(r#" reason="{}""#, esc(r)));
-    writeln!(
-        w,
-        r#"          <krok:fix source="{}" relative_time_s="{}" used="{}"{reason}/>"#,
-        f.source.name(),
-        num(f.t - t0, 3),
-        f.used
-    )
+    writeln!(w, r#"          <krok:fix source="{}" relative_time_s="{}" used="{}"{reason}/>"#, f.source.name(), num(f.t - t0, 3), f.used)
 }
 
 #[cfg(test)]

@@ -38,7 +38,9 @@ impl std::str::FromStr for OutputFormat {
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
     /// Each caller says how to give a start position (the CLI's flag, the API's fields).
-    #[error("{0} needs latitude/longitude but this track has no geodetic anchor (no start position was given and the log has no WGS84 checkpoint or usable GNSS fix)")]
+    #[error(
+        "{0} needs latitude/longitude but this track has no geodetic anchor (no start position was given and the log has no WGS84 checkpoint or usable GNSS fix)"
+    )]
     NoAnchor(&'static str),
     #[error("writing the track: {0}")]
     Io(#[from] std::io::Error),

@@ -38,11 +38,7 @@ fn geojson_of(t: &Track) -> serde_json::Value {
 
 /// The `gpx` crate's time of each point as Unix seconds.
 fn unix_times(g: &::gpx::Gpx) -> Vec<Option<f64>> {
-    g.tracks[0].segments[0]
-        .points
-        .iter()
-        .map(|p| p.time.map(|t| time::OffsetDateTime::from(t).unix_timestamp_nanos() as f64 / 1e9))
-        .collect()
+    g.tracks[0].segments[0].points.iter().map(|p| p.time.map(|t| time::OffsetDateTime::from(t).unix_timestamp_nanos() as f64 / 1e9)).collect()
 }
 
 #[test]
@@ -111,16 +107,9 @@ fn elevation_is_the_start_altitude_plus_the_barometric_change() {
 #[test]
 fn a_corrected_track_lists_its_strategy_and_fix_verdicts() {
     let mut t = track(1_700_000_000.0, Clock::Unix);
-    let fix = |dt: f64, used, reason: Option<&str>| FixNote {
-        t: 1_700_000_000.0 + dt,
-        source: FixSource::Gnss,
-        used,
-        reason: reason.map(str::to_string),
-    };
-    t.correction = Some(CorrectionNote {
-        strategy: Strategy::Gnss,
-        fixes: vec![fix(0.2, true, None), fix(0.4, false, Some("stale_clock")), fix(9.0, true, None)],
-    });
+    let fix = |dt: f64, used, reason: Option<&str>| FixNote { t: 1_700_000_000.0 + dt, source: FixSource::Gnss, used, reason: reason.map(str::to_string) };
+    t.correction =
+        Some(CorrectionNote { strategy: Strategy::Gnss, fixes: vec![fix(0.2, true, None), fix(0.4, false, Some("stale_clock")), fix(9.0, true, None)] });
     let (text, g) = gpx_of(&t);
     assert_eq!(g.tracks[0].segments[0].points.len(), 4);
     assert!(text.contains("<krok:strategy>gnss</krok:strategy>"));

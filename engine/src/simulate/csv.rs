@@ -62,11 +62,7 @@ mod tests {
             push_fixed(&mut s, v, d);
             let want = format!("{:.*}", d as usize, v);
             // std prints "-0.000" for tiny negatives; the value is the same number.
-            let want = if want.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') {
-                want.trim_start_matches('-').to_string()
-            } else {
-                want
-            };
+            let want = if want.trim_start_matches('-').chars().all(|c| c == '0' || c == '.') { want.trim_start_matches('-').to_string() } else { want };
             assert_eq!(s, want, "{v} with {d} decimals");
         }
         let mut s = String::new();

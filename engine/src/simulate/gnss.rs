@@ -106,7 +106,8 @@ pub(crate) fn gnss(w: &World, o: &GnssOptions) -> String {
         }
         let indoor_fix = match (&o.indoor_fixes, pose.indoor) {
             (Some(f), true) => {
-                let (size, dir) = *indoor_off.get_or_insert_with(|| (rng.random_range(f.offset_m[0]..=f.offset_m[1].max(f.offset_m[0])), rng.random_range(0.0..std::f64::consts::TAU)));
+                let (size, dir) = *indoor_off
+                    .get_or_insert_with(|| (rng.random_range(f.offset_m[0]..=f.offset_m[1].max(f.offset_m[0])), rng.random_range(0.0..std::f64::consts::TAU)));
                 let dir = dir + f.wander_deg_per_s.to_radians() * interval.sqrt() * gauss(&mut rng);
                 indoor_off = Some((size, dir));
                 Some(([size * dir.sin(), size * dir.cos()], f.claimed_accuracy_m))

@@ -84,11 +84,7 @@ impl GyroBias {
 
     pub(crate) fn at(&self, t: f64) -> Vector3<f64> {
         let ramp = self.ramp * (1.0 - (-t / self.tau).exp());
-        Vector3::new(
-            self.b0[0] + self.walk[0].at(t),
-            self.b0[1] + self.walk[1].at(t),
-            self.b0[2] + ramp + self.walk[2].at(t),
-        )
+        Vector3::new(self.b0[0] + self.walk[0].at(t), self.b0[1] + self.walk[1].at(t), self.b0[2] + ramp + self.walk[2].at(t))
     }
 }
 
@@ -109,7 +105,9 @@ pub(crate) fn gyroscope(w: &World) -> String {
     let sd = w.phone.gyro_noise;
     for (i, &t) in ts.iter().enumerate() {
         let k = w.phone.gyro_scale;
-        let v = body_rate(w, t, &mut cur).component_mul(&Vector3::new(k[0], k[1], k[2])) + bias.at(t) + Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * sd;
+        let v = body_rate(w, t, &mut cur).component_mul(&Vector3::new(k[0], k[1], k[2]))
+            + bias.at(t)
+            + Vector3::new(gauss(&mut rng), gauss(&mut rng), gauss(&mut rng)) * sd;
         row3(&mut out, w, t, &v, 6);
         // The S4 logs at 200 Hz but its values change at 100 Hz: most values appear twice.
         if rng.random_bool(w.phone.gyro_duplicate_fraction.clamp(0.0, 1.0)) {

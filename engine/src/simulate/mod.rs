@@ -84,7 +84,17 @@ pub struct SimOptions {
 
 impl Default for SimOptions {
     fn default() -> Self {
-        SimOptions { seed: 1, duration_s: None, start_unix_ns: None, gnss: None, field: None, out_of_order_fraction: 0.0, gyro_bias_z_dps: None, gyro_scale: None, still_s: None }
+        SimOptions {
+            seed: 1,
+            duration_s: None,
+            start_unix_ns: None,
+            gnss: None,
+            field: None,
+            out_of_order_fraction: 0.0,
+            gyro_bias_z_dps: None,
+            gyro_scale: None,
+            still_s: None,
+        }
     }
 }
 

@@ -28,9 +28,16 @@ impl Terrain {
 pub enum Shape {
     Line,
     /// Constant-radius turn; `turn` in radians, positive = clockwise (to the right).
-    Arc { radius: f64, turn: f64 },
+    Arc {
+        radius: f64,
+        turn: f64,
+    },
     /// A straight flight: one step per tread, `rise` metres per step (negative going down).
-    Flight { steps: u32, tread: f64, rise: f64 },
+    Flight {
+        steps: u32,
+        tread: f64,
+        rise: f64,
+    },
 }
 
 /// One moving segment, placed.
@@ -89,11 +96,19 @@ impl Segment {
 pub enum Item {
     Move(Segment),
     /// Standing still; the walker turns in place from `az_from` to `az_to` (radians).
-    Stop { secs: f64, az_from: f64, az_to: f64 },
+    Stop {
+        secs: f64,
+        az_from: f64,
+        az_to: f64,
+    },
     /// A ground-truth checkpoint at the current position.
-    Mark { label: String },
+    Mark {
+        label: String,
+    },
     /// Change of walking pace from here on (see [`Route::pace`]).
-    Pace { period_factor: f64 },
+    Pace {
+        period_factor: f64,
+    },
 }
 
 /// A route under construction and, when done, the walker's plan.
@@ -153,16 +168,7 @@ impl Route {
     }
 
     fn push(&mut self, shape: Shape, len: f64, terrain: Terrain, hint: Option<f64>) {
-        let seg = Segment {
-            shape,
-            len,
-            start_en: self.en,
-            az0: self.az,
-            up0: self.up,
-            terrain,
-            step_hint_m: hint,
-            indoor: self.indoor,
-        };
+        let seg = Segment { shape, len, start_en: self.en, az0: self.az, up0: self.up, terrain, step_hint_m: hint, indoor: self.indoor };
         let (en, az) = seg.end();
         self.en = en;
         self.az = az;
@@ -249,10 +255,7 @@ impl Route {
         let dist = (east - end[0]).hypot(north - end[1]);
         let ahead = bearing(end) - (self.az + turn);
         if dist < 0.05 || wrap_pi(ahead).abs() > 1e-6 {
-            return Err(SimError::Route(format!(
-                "cannot reach ({east:.2}, {north:.2}) from ({:.2}, {:.2}) with a {radius} m turn",
-                self.en[0], self.en[1]
-            )));
+            return Err(SimError::Route(format!("cannot reach ({east:.2}, {north:.2}) from ({:.2}, {:.2}) with a {radius} m turn", self.en[0], self.en[1])));
         }
         if turn != 0.0 {
             self.arc(turn.to_degrees(), radius);

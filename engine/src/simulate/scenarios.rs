@@ -23,8 +23,16 @@ pub const SCENARIOS: &[ScenarioInfo] = &[
     ScenarioInfo { name: "turns", summary: "a 20 m × 12 m rectangle walked clockwise, 90° turns while walking, GNSS on", duration: "repeats the loop" },
     ScenarioInfo { name: "rest", summary: "25 m walk east, stand 20 s, 25 m more, GNSS on", duration: "lengthens the rest" },
     ScenarioInfo { name: "stairs", summary: "indoors: 15 m, three floors up a U-shaped staircase (10.8 m), 15 m back", duration: "rejected (fixed building)" },
-    ScenarioInfo { name: "fel", summary: "the thesis's FEL course, checkpoints 1-2-3-4-1: 39 m at 40°, three floors up, 39 m at 220°, three floors down by the other staircase", duration: "repeats the course (the thesis walked it five times)" },
-    ScenarioInfo { name: "walk", summary: "a long outdoor walk for benchmarks: loops of a ~540 m route with varied turns, pace changes and occasional rests, GNSS on", duration: "sets its length (default 600 s)" },
+    ScenarioInfo {
+        name: "fel",
+        summary: "the thesis's FEL course, checkpoints 1-2-3-4-1: 39 m at 40°, three floors up, 39 m at 220°, three floors down by the other staircase",
+        duration: "repeats the course (the thesis walked it five times)",
+    },
+    ScenarioInfo {
+        name: "walk",
+        summary: "a long outdoor walk for benchmarks: loops of a ~540 m route with varied turns, pace changes and occasional rests, GNSS on",
+        duration: "sets its length (default 600 s)",
+    },
 ];
 
 /// Everything one simulation needs.
@@ -59,7 +67,9 @@ fn turn_radius(w: &WalkerParams) -> f64 {
 /// Build the named scenario.
 pub fn scenario(name: &str, opts: &SimOptions) -> Result<Scenario, SimError> {
     let info = SCENARIOS.iter().find(|s| s.name.eq_ignore_ascii_case(name)).ok_or_else(|| SimError::UnknownScenario(name.to_string()))?;
-    if let Some(d) = opts.duration_s && (!d.is_finite() || d <= 0.0) {
+    if let Some(d) = opts.duration_s
+        && (!d.is_finite() || d <= 0.0)
+    {
         return Err(SimError::Duration(format!("--duration must be a positive number of seconds, got {d}")));
     }
     let mut rng = stream(opts.seed, "scenario");

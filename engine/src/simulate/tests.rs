@@ -422,7 +422,11 @@ fn gyro_bias_scale_and_still_overrides() {
     let bias_deg = 1.0 * s.truth.duration_s;
     let (a, b) = (integral(&s) - bias_deg, integral(&base) - bias_deg);
     assert!((a / b - 1.02).abs() < 0.003, "scaled {a:.1}° vs {b:.1}°");
-    for bad in [SimOptions { gyro_scale: Some(0.0), ..opts.clone() }, SimOptions { gyro_bias_z_dps: Some(f64::NAN), ..opts.clone() }, SimOptions { still_s: Some(-1.0), ..opts }] {
+    for bad in [
+        SimOptions { gyro_scale: Some(0.0), ..opts.clone() },
+        SimOptions { gyro_bias_z_dps: Some(f64::NAN), ..opts.clone() },
+        SimOptions { still_s: Some(-1.0), ..opts },
+    ] {
         assert!(matches!(simulate("turns", &bad), Err(SimError::Phone(_))), "{bad:?}");
     }
 }

@@ -76,7 +76,17 @@ pub(crate) fn checkpoints(w: &World) -> Vec<TruthCheckpoint> {
             // Checkpoints are where the walker is over the floor: drop sway and bob.
             let (e, n, up) = floor_point(w, m.t).unwrap_or((p.pos[0], p.pos[1], p.pos[2]));
             let (lat, lon) = w.site.to_geodetic(e, n);
-            TruthCheckpoint { t: m.t, timestamp_ns: w.ns(m.t), label: m.label.clone(), east_m: e, north_m: n, up_m: up, floor: w.plan.floor_of(up), lat_deg: lat, lon_deg: lon }
+            TruthCheckpoint {
+                t: m.t,
+                timestamp_ns: w.ns(m.t),
+                label: m.label.clone(),
+                east_m: e,
+                north_m: n,
+                up_m: up,
+                floor: w.plan.floor_of(up),
+                lat_deg: lat,
+                lon_deg: lon,
+            }
         })
         .collect()
 }

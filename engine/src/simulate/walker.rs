@@ -171,7 +171,12 @@ pub(crate) struct Still {
 pub(crate) enum Phase {
     Still(Still),
     /// Steps `k0..k1` of [`Plan::steps`].
-    Walk { t0: f64, t1: f64, k0: usize, k1: usize },
+    Walk {
+        t0: f64,
+        t1: f64,
+        k0: usize,
+        k1: usize,
+    },
 }
 
 impl Phase {
@@ -440,7 +445,22 @@ impl Plan {
     #[allow(clippy::too_many_arguments)]
     fn push_step(&mut self, t0: f64, period: f64, s0: f64, len: f64, up0: f64, rise: f64, terrain: Terrain) {
         let odd = self.steps.len() % 2 == 1;
-        self.steps.push(Step { t0, t1: t0 + period, s0, len, up0, rise, terrain, odd, v: [0.0; 2], vz: [0.0; 2], bob: [0.0; 2], sway: [0.0; 2], surge: [0.0; 2], osc: [0.0; 2] });
+        self.steps.push(Step {
+            t0,
+            t1: t0 + period,
+            s0,
+            len,
+            up0,
+            rise,
+            terrain,
+            odd,
+            v: [0.0; 2],
+            vz: [0.0; 2],
+            bob: [0.0; 2],
+            sway: [0.0; 2],
+            surge: [0.0; 2],
+            osc: [0.0; 2],
+        });
     }
 
     /// Boundary speeds and oscillation amplitudes of the bout's steps: zero at its ends, so

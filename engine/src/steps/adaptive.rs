@@ -143,9 +143,7 @@ fn stretches(win: &[GaitWindow], t: &[f64], p: &AdaptiveParams) -> Vec<Stretch> 
     // A gait keeps its period: a window also needs one a second before or after it with
     // the same step period (±15 %). Noise correlates at random lags that jump about.
     let hops = ((STABLE_S / p.hop_s).round() as usize).max(1);
-    let same = |a: &GaitWindow, b: Option<&GaitWindow>| {
-        b.is_some_and(|b| periodic(b) && (a.step_s - b.step_s).abs() <= 0.15 * a.step_s)
-    };
+    let same = |a: &GaitWindow, b: Option<&GaitWindow>| b.is_some_and(|b| periodic(b) && (a.step_s - b.step_s).abs() <= 0.15 * a.step_s);
     let walking: Vec<&GaitWindow> = win
         .iter()
         .enumerate()
@@ -168,9 +166,7 @@ fn stretches(win: &[GaitWindow], t: &[f64], p: &AdaptiveParams) -> Vec<Stretch> 
     let idx = |x: f64| t.partition_point(|&s| s < x).min(t.len().saturating_sub(1));
     spans
         .into_iter()
-        .filter_map(|(a, b, steps)| {
-            Some(Stretch { i0: idx(a - half), i1: idx(b + half), c0: idx(a - core), c1: idx(b + core), step_s: median(steps)? })
-        })
+        .filter_map(|(a, b, steps)| Some(Stretch { i0: idx(a - half), i1: idx(b + half), c0: idx(a - core), c1: idx(b + core), step_s: median(steps)? }))
         .filter(|s| s.i1 > s.i0)
         .collect()
 }
@@ -246,8 +242,7 @@ pub fn detect(t: &[f64], fs: f64, x: &[f64], range_of: &[f64], p: &AdaptiveParam
             Err(FilterError::TooShort { .. }) => continue,
             Err(e) => return Err(e),
         };
-        let cyc: Vec<Cycle> =
-            cycles(&y, fs).into_iter().filter(|c| (st.i0..=st.i1).contains(&(a + c.peak))).collect();
+        let cyc: Vec<Cycle> = cycles(&y, fs).into_iter().filter(|c| (st.i0..=st.i1).contains(&(a + c.peak))).collect();
         let reach = LOCAL_CYCLES_S * fs;
         let in_core = |c: &Cycle| (st.c0..=st.c1).contains(&(a + c.peak));
         // The cycles do not overlap, so they are in peak order and a cycle's neighbours are

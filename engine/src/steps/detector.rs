@@ -19,12 +19,7 @@ pub struct DetectorParams {
 
 impl DetectorParams {
     /// The thesis's thresholds.
-    pub const THESIS: DetectorParams = DetectorParams {
-        min_peak_to_valley: 1.8,
-        min_interval_s: 0.100,
-        max_interval_s: 0.714,
-        min_step_period_s: 0.25,
-    };
+    pub const THESIS: DetectorParams = DetectorParams { min_peak_to_valley: 1.8, min_interval_s: 0.100, max_interval_s: 0.714, min_step_period_s: 0.25 };
 }
 
 impl Default for DetectorParams {
@@ -137,9 +132,7 @@ mod tests {
         let (t, x) = signal(100.0, 10.0, |t| 2.0 * (2.0 * PI * 0.5 * t).sin());
         assert!(detect(&t, &x, &p).is_empty());
         // A small 20 Hz ripple on a 2 Hz step wave does not add steps.
-        let (t, x) = signal(100.0, 10.0, |t| {
-            1.5 * (2.0 * PI * 2.0 * t).sin() + 0.1 * (2.0 * PI * 20.0 * t).sin()
-        });
+        let (t, x) = signal(100.0, 10.0, |t| 1.5 * (2.0 * PI * 2.0 * t).sin() + 0.1 * (2.0 * PI * 20.0 * t).sin());
         assert_eq!(detect(&t, &x, &p).len(), 20);
     }
 }

@@ -67,16 +67,7 @@ const EXACT_EVERY: usize = 16;
 
 impl<'z> SlidingAcf<'z> {
     fn new(z: &'z [f64], n: usize, klo: usize, khi: usize) -> Self {
-        let mut s = SlidingAcf {
-            z,
-            n,
-            klo,
-            prod: vec![0.0; khi + 1 - klo],
-            start: 0,
-            since_exact: 0,
-            cs: vec![0.0; n + 1],
-            cs2: vec![0.0; n + 1],
-        };
+        let mut s = SlidingAcf { z, n, klo, prod: vec![0.0; khi + 1 - klo], start: 0, since_exact: 0, cs: vec![0.0; n + 1], cs2: vec![0.0; n + 1] };
         s.exact();
         s
     }
@@ -141,10 +132,7 @@ impl<'z> SlidingAcf<'z> {
 
 /// (lag in samples, r) of every local maximum of `r` (indexed from lag `k0`).
 fn peaks(r: &[f64], k0: usize) -> Vec<(usize, f64)> {
-    (1..r.len().saturating_sub(1))
-        .filter(|&i| r[i] > r[i - 1] && r[i] >= r[i + 1])
-        .map(|i| (i + k0, r[i]))
-        .collect()
+    (1..r.len().saturating_sub(1)).filter(|&i| r[i] > r[i - 1] && r[i] >= r[i + 1]).map(|i| (i + k0, r[i])).collect()
 }
 
 /// Lags searched in a window of `n` samples: `k0..=k1` (the correlations are kept one lag

@@ -37,7 +37,12 @@ pub struct BatchAck {
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Invalid field (named)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn post_batch(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, JsonBody(b, raw): JsonBody<Batch>) -> Result<Json<BatchAck>, ApiError> {
+pub async fn post_batch(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(id): Path<String>,
+    JsonBody(b, raw): JsonBody<Batch>,
+) -> Result<Json<BatchAck>, ApiError> {
     let ack = store_batch(&st, &g.tenant_id, &id, &b, Some(&raw)).await?;
     Ok(Json(ack))
 }

@@ -5,7 +5,6 @@ use crate::auth::Auth;
 use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path};
 use crate::jobs::{EvaluationRequest, EvaluationResult};
-use krok_engine::correct::Strategy;
 use crate::model::EvaluationRec;
 use crate::state::AppState;
 use axum::extract::State;
@@ -13,6 +12,7 @@ use axum::http::StatusCode;
 use axum::http::header::CONTENT_TYPE;
 use axum::response::{IntoResponse, Response};
 use krok_engine::System;
+use krok_engine::correct::Strategy;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -129,11 +129,9 @@ pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(b
     let systems: Vec<System> = match body.systems {
         None => vec![System::A, System::B],
         Some(v) if v.is_empty() => return Err(ApiError::invalid_field("systems", "give a and/or b")),
-        Some(v) => v
-            .iter()
-            .enumerate()
-            .map(|(i, s)| s.parse::<System>().map_err(|e| ApiError::invalid_field(format!("systems[{i}]"), e)))
-            .collect::<Result<_, _>>()?,
+        Some(v) => {
+            v.iter().enumerate().map(|(i, s)| s.parse::<System>().map_err(|e| ApiError::invalid_field(format!("systems[{i}]"), e))).collect::<Result<_, _>>()?
+        }
     };
     for sid in &body.sessions {
         // Another tenant's session is as absent as a missing one.

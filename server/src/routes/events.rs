@@ -15,10 +15,10 @@ use axum::extract::State;
 use axum::response::sse::{Event, KeepAlive, Sse};
 use futures_util::stream::{self, Stream};
 use serde::Serialize;
-use utoipa::ToSchema;
 use std::convert::Infallible;
 use std::time::{Duration, Instant};
 use tokio::sync::broadcast::error::RecvError;
+use utoipa::ToSchema;
 
 /// One Server-Sent Event as the stream frames it (`event:` and `data:` lines).
 #[derive(Debug, Serialize, ToSchema)]
@@ -70,7 +70,9 @@ impl StreamSlots {
 
 impl Drop for Slot {
     fn drop(&mut self) {
-        if let Ok(mut m) = self.slots.open.lock() && let Some(n) = m.get_mut(&self.tenant) {
+        if let Ok(mut m) = self.slots.open.lock()
+            && let Some(n) = m.get_mut(&self.tenant)
+        {
             *n = n.saturating_sub(1);
             if *n == 0 {
                 m.remove(&self.tenant);

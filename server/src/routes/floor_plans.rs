@@ -5,12 +5,12 @@ use crate::error::{ApiError, Problem};
 use crate::extract::{Json, Path, Query};
 use crate::model::{FloorInfo, FloorPlan, now_ms};
 use crate::state::AppState;
-use krok_engine::correct::FloorPlanError;
 use axum::body::Body;
 use axum::extract::State;
 use axum::http::header::{CONTENT_LENGTH, CONTENT_TYPE};
 use axum::http::{HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
+use krok_engine::correct::FloorPlanError;
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 

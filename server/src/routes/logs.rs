@@ -130,8 +130,7 @@ pub async fn upload_log(
     let (report, gz, name, place) = blocking(move || -> Result<(ParseReport, Vec<u8>, String, Place), ApiError> {
         let mut ing = ingest::ingest(LogInput::single(name.clone(), &data[..]), &opts).map_err(ingest_error)?;
         // Records at impossible times are skipped (and counted), as malformed lines are.
-        crate::times::drop_implausible(&mut ing.session, Some(&mut ing.report), &name, opts.strict, crate::times::now_s(), max_span_s)
-            .map_err(ingest_error)?;
+        crate::times::drop_implausible(&mut ing.session, Some(&mut ing.report), &name, opts.strict, crate::times::now_s(), max_span_s).map_err(ingest_error)?;
         // Where the log says it was recorded (the MSFT header's SiteID and FloorName).
         let place = (ing.session.meta.site.clone(), ing.session.meta.floor_name.clone());
         let report = ing.report;
@@ -242,12 +241,7 @@ async fn spool(st: &AppState, body: Body) -> Result<Spooled, ApiError> {
 
 pub fn ingest_error(e: IngestError) -> ApiError {
     match &e {
-        IngestError::Malformed(issue) => ApiError::Unprocessable {
-            detail: e.to_string(),
-            field: None,
-            file: Some(issue.file.clone()),
-            line: Some(issue.line),
-        },
+        IngestError::Malformed(issue) => ApiError::Unprocessable { detail: e.to_string(), field: None, file: Some(issue.file.clone()), line: Some(issue.line) },
         IngestError::TooLarge { .. } => ApiError::PayloadTooLarge(e.to_string()),
         IngestError::Archive { file, .. } | IngestError::Invalid { file, .. } => {
             ApiError::Unprocessable { detail: e.to_string(), field: None, file: Some(file.clone()), line: None }

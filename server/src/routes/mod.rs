@@ -3,10 +3,10 @@
 pub mod admin;
 pub mod batches;
 pub mod evaluations;
-pub mod radio_maps;
 pub mod events;
 pub mod floor_plans;
 pub mod logs;
+pub mod radio_maps;
 pub mod sessions;
 pub mod system;
 pub mod track_queries;
@@ -53,12 +53,8 @@ impl Modify for BearerAuth {
 
 fn api_router() -> OpenApiRouter<AppState> {
     let upload = OpenApiRouter::new().routes(routes!(logs::upload_log, logs::download_log)).layer(DefaultBodyLimit::disable());
-    let plans = OpenApiRouter::new()
-        .routes(routes!(floor_plans::put_plan, floor_plans::get_plan))
-        .layer(DefaultBodyLimit::max(floor_plans::PLAN_LIMIT));
-    let maps = OpenApiRouter::new()
-        .routes(routes!(radio_maps::put_map, radio_maps::get_map))
-        .layer(DefaultBodyLimit::max(radio_maps::MAP_LIMIT));
+    let plans = OpenApiRouter::new().routes(routes!(floor_plans::put_plan, floor_plans::get_plan)).layer(DefaultBodyLimit::max(floor_plans::PLAN_LIMIT));
+    let maps = OpenApiRouter::new().routes(routes!(radio_maps::put_map, radio_maps::get_map)).layer(DefaultBodyLimit::max(radio_maps::MAP_LIMIT));
     OpenApiRouter::with_openapi(ApiDoc::openapi())
         .routes(routes!(system::healthz))
         .routes(routes!(system::metrics))
@@ -130,9 +126,11 @@ pub fn app(state: AppState) -> Router {
         .layer(middleware::from_fn_with_state(state.clone(), problems_and_metrics))
         // The request's span names its URI with credentials taken out (push tokens are in
         // the path, some clients put keys in the query), so no log level shows them.
-        .layer(tower_http::trace::TraceLayer::new_for_http().make_span_with(|req: &Request| {
-            tracing::debug_span!("request", method = %req.method(), uri = %redacted_uri(req.uri()), version = ?req.version())
-        }))
+        .layer(
+            tower_http::trace::TraceLayer::new_for_http().make_span_with(
+                |req: &Request| tracing::debug_span!("request", method = %req.method(), uri = %redacted_uri(req.uri()), version = ?req.version()),
+            ),
+        )
         .with_state(state)
 }
 

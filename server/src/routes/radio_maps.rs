@@ -74,7 +74,13 @@ impl BuildRadioMap {
             Some(x) => Err(ApiError::invalid_field(name, format!("{name} is {x}: {why}"))),
         };
         let max_pos_sd_m = check("max_pos_sd_m", self.max_pos_sd_m, d.max_pos_sd_m, |x| x > 0.0 && x <= 100.0, "give 0 < metres ≤ 100")?;
-        let days = check("retire_after_days", self.retire_after_days, d.retire_after_days.unwrap_or(0.0), |x| (0.0..=36_500.0).contains(&x), "give 0 (never) to 36500 days")?;
+        let days = check(
+            "retire_after_days",
+            self.retire_after_days,
+            d.retire_after_days.unwrap_or(0.0),
+            |x| (0.0..=36_500.0).contains(&x),
+            "give 0 (never) to 36500 days",
+        )?;
         let retire_radius_m = check("retire_radius_m", self.retire_radius_m, d.retire_radius_m, |x| x > 0.0 && x <= 1000.0, "give 0 < metres ≤ 1000")?;
         Ok(BuildOptions { from_fused: self.from_fused, max_pos_sd_m, retire_after_days: (days > 0.0).then_some(days), retire_radius_m })
     }
@@ -108,7 +114,12 @@ async fn store(st: &AppState, tenant: &str, site: &str, mut map: RadioMap, sessi
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Not a radio map", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn put_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Path<String>, Json(body): Json<serde_json::Value>) -> Result<Json<RadioMapInfo>, ApiError> {
+pub async fn put_map(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(site): Path<String>,
+    Json(body): Json<serde_json::Value>,
+) -> Result<Json<RadioMapInfo>, ApiError> {
     site_ok(&site)?;
     let map: RadioMap = serde_json::from_value(body).map_err(|e| ApiError::unprocessable(format!("not a radio map: {e}")))?;
     Ok(Json(store(&st, &g.tenant_id, &site, map, Vec::new(), 0).await?))
@@ -126,7 +137,12 @@ pub async fn put_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Path
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "No sessions, or none gave a fingerprint", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn build_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Path<String>, Json(req): Json<BuildRadioMap>) -> Result<Json<RadioMapInfo>, ApiError> {
+pub async fn build_map(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(site): Path<String>,
+    Json(req): Json<BuildRadioMap>,
+) -> Result<Json<RadioMapInfo>, ApiError> {
     site_ok(&site)?;
     if req.sessions.is_empty() || req.sessions.len() > 500 {
         return Err(ApiError::invalid_field("sessions", "give 1 to 500 session ids"));
@@ -174,7 +190,10 @@ pub async fn build_map(State(st): State<AppState>, Auth(g): Auth, Path(site): Pa
     let retired = map.finish_build(&opts);
     if map.fingerprints.is_empty() {
         let why: Vec<String> = from.iter().filter_map(|b| b.skipped.as_ref().map(|s| format!("{}: {s}", b.session_id))).collect();
-        return Err(ApiError::unprocessable(format!("no fingerprints: {}", if why.is_empty() { "the sessions have no WiFi scans".into() } else { why.join("; ") })));
+        return Err(ApiError::unprocessable(format!(
+            "no fingerprints: {}",
+            if why.is_empty() { "the sessions have no WiFi scans".into() } else { why.join("; ") }
+        )));
     }
     Ok(Json(store(&st, &g.tenant_id, &site, map, from, retired).await?))
 }

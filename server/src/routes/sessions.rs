@@ -95,7 +95,9 @@ pub async fn create_session(State(st): State<AppState>, Auth(g): Auth, Json(req)
         }
         _ => return Err(ApiError::invalid_field("start_lat", "give both start_lat and start_lon, or neither")),
     };
-    if let Some(a) = req.start_alt_m && !(a.is_finite() && (-1000.0..=10000.0).contains(&a)) {
+    if let Some(a) = req.start_alt_m
+        && !(a.is_finite() && (-1000.0..=10000.0).contains(&a))
+    {
         return Err(ApiError::invalid_field("start_alt_m", "start_alt_m must be within −1000..10000 metres"));
     }
     let new = NewSession { walker_id: req.walker_id, device: req.device, site: req.site, floor: req.floor, start, start_alt_m: req.start_alt_m };

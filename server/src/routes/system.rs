@@ -26,7 +26,11 @@ pub async fn metrics(State(st): State<AppState>, _: MetricsReader) -> impl IntoR
         Gauge { name: "krok_parse_memory_bytes", help: "Bytes of the parsing memory budget held now.", value: st.memory.in_use() },
         Gauge { name: "krok_session_cache_bytes", help: "Bytes of parsed sessions cached.", value: st.sessions.weight() as u64 },
         Gauge { name: "krok_live_track_state_bytes", help: "Bytes of live-track states kept to extend tracks from.", value: st.live_tracks.weight() as u64 },
-        Gauge { name: "krok_track_cache_bytes", help: "Bytes of tracks cached (engine tracks and served tracks with their reports; at most --track-cache-mib).", value: st.tracks.weight() as u64 },
+        Gauge {
+            name: "krok_track_cache_bytes",
+            help: "Bytes of tracks cached (engine tracks and served tracks with their reports; at most --track-cache-mib).",
+            value: st.tracks.weight() as u64,
+        },
     ];
     ([(CONTENT_TYPE, "text/plain; version=0.0.4")], st.metrics.render(&gauges))
 }

@@ -92,7 +92,11 @@ pub fn parse_time(field: &str, s: &str) -> Result<f64, ApiError> {
 }
 
 fn parse_bbox(s: &str) -> Result<[f64; 4], ApiError> {
-    let v: Vec<f64> = s.split(',').map(|p| p.trim().parse::<f64>()).collect::<Result<_, _>>().map_err(|_| bad("bbox", "bbox must be minlon,minlat,maxlon,maxlat (numbers)"))?;
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad("bbox", "bbox must be minlon,minlat,maxlon,maxlat (numbers)"))?;
     let [a, b, c, d] = v[..] else { return Err(bad("bbox", "bbox must be four numbers: minlon,minlat,maxlon,maxlat")) };
     let lon_ok = |x: f64| x.is_finite() && (-180.0..=180.0).contains(&x);
     let lat_ok = |x: f64| x.is_finite() && (-90.0..=90.0).contains(&x);
@@ -135,7 +139,9 @@ pub async fn list_tracks(State(st): State<AppState>, Auth(g): Auth, Query(q): Qu
     let bbox = q.bbox.as_deref().map(parse_bbox).transpose()?;
     let tolerance = match q.simplify.as_deref() {
         None | Some("") => 0.0,
-        Some(s) => s.parse::<f64>().ok().filter(|v| v.is_finite() && (0.0..=1000.0).contains(v)).ok_or_else(|| bad("simplify", "simplify must be 0–1000 metres"))?,
+        Some(s) => {
+            s.parse::<f64>().ok().filter(|v| v.is_finite() && (0.0..=1000.0).contains(v)).ok_or_else(|| bad("simplify", "simplify must be 0–1000 metres"))?
+        }
     };
     let f = TrackFilter {
         site: text("site", q.site)?,
@@ -210,7 +216,11 @@ pub fn simplify(pts: &[StoredPoint], tol: f64) -> Vec<StoredPoint> {
         let (dx, dy) = (b.east_m - a.east_m, b.north_m - a.north_m);
         let len = dx.hypot(dy);
         let dist = |p: &StoredPoint| {
-            if len == 0.0 { (p.east_m - a.east_m).hypot(p.north_m - a.north_m) } else { ((p.east_m - a.east_m) * dy - (p.north_m - a.north_m) * dx).abs() / len }
+            if len == 0.0 {
+                (p.east_m - a.east_m).hypot(p.north_m - a.north_m)
+            } else {
+                ((p.east_m - a.east_m) * dy - (p.north_m - a.north_m) * dx).abs() / len
+            }
         };
         let far = (i + 1..j).map(|k| (k, dist(&pts[k]))).max_by(|x, y| x.1.total_cmp(&y.1));
         if let Some((k, d)) = far
@@ -255,7 +265,12 @@ pub struct WalkerPosition {
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
         (status = 404, description = "No such walker in this tenant, or no stored track of it covers `t`", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn walker_position(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Query(q): Query<PositionQuery>) -> Result<Json<WalkerPosition>, ApiError> {
+pub async fn walker_position(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(id): Path<String>,
+    Query(q): Query<PositionQuery>,
+) -> Result<Json<WalkerPosition>, ApiError> {
     let t = match q.t.as_deref() {
         None | Some("") => return Err(bad("t", "t is required: RFC 3339 or Unix seconds")),
         Some(s) => parse_time("t", s)?,

@@ -8,9 +8,9 @@ use crate::state::AppState;
 use axum::extract::State;
 use axum::http::header::CONTENT_TYPE;
 use axum::response::{IntoResponse, Response};
-use krok_engine::output::{self, OutputFormat};
-use krok_engine::correct::Strategy;
 use krok_engine::System;
+use krok_engine::correct::Strategy;
+use krok_engine::output::{self, OutputFormat};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
@@ -100,9 +100,7 @@ pub async fn get_track(State(st): State<AppState>, Auth(g): Auth, Path(id): Path
             TrackFormat::Gpx => (OutputFormat::Gpx, "application/gpx+xml"),
         };
         output::write(&out.track, fmt, &mut buf).map_err(|e| match e {
-            output::OutputError::NoAnchor(_) => {
-                ApiError::unprocessable(format!("{e}: create the session with start_lat and start_lon"))
-            }
+            output::OutputError::NoAnchor(_) => ApiError::unprocessable(format!("{e}: create the session with start_lat and start_lon")),
             e => ApiError::Internal(e.to_string()),
         })?;
         Ok((ctype, buf))
@@ -206,7 +204,12 @@ fn full_trust() -> f64 {
         (status = 409, description = "The session has no data yet", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Not scorable (fewer than two checkpoints, no track)", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn get_report(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Query(q): Query<ReportQuery>) -> Result<crate::extract::Json<Report>, ApiError> {
+pub async fn get_report(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(id): Path<String>,
+    Query(q): Query<ReportQuery>,
+) -> Result<crate::extract::Json<Report>, ApiError> {
     let rec = st.store.get_session(&g.tenant_id, &id).await?;
     let strategy = q.strategy.unwrap_or_default();
     let s = crate::stored_tracks::served(&st, &rec, q.system.map(Into::into), strategy).await?;

@@ -149,7 +149,12 @@ pub struct Calibrated {
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
         (status = 422, description = "Nothing to calibrate from (no checkpoint or good GNSS stretch), or an implausible fit", body = Problem, content_type = "application/problem+json"),
     ))]
-pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id): Path<String>, Json(req): Json<Calibrate>) -> Result<Json<Calibrated>, ApiError> {
+pub async fn calibrate_walker(
+    State(st): State<AppState>,
+    Auth(g): Auth,
+    Path(id): Path<String>,
+    Json(req): Json<Calibrate>,
+) -> Result<Json<Calibrated>, ApiError> {
     use krok_engine::correct::{self, Strategy};
     let w = st.store.get_walker(&g.tenant_id, &id).await?;
     let rec = st.store.get_session(&g.tenant_id, &req.session_id).await?;
@@ -158,9 +163,11 @@ pub async fn calibrate_walker(State(st): State<AppState>, Auth(g): Auth, Path(id
     let (ses, pdr, gnss) = crate::compute::corrected_with(&st, &rec, None, Strategy::Gnss, &with).await?;
     let (cal, source) = match correct::calibrate_from_checkpoints(&ses, &pdr.track) {
         Some(c) => (c, "checkpoints"),
-        None => (correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0).ok_or_else(|| {
-            ApiError::unprocessable("the session has no stretch between checkpoints or good (≤ 10 m) GNSS fixes to calibrate from")
-        })?, "gnss"),
+        None => (
+            correct::calibrate_from_gnss(&pdr.track, &gnss, 10.0)
+                .ok_or_else(|| ApiError::unprocessable("the session has no stretch between checkpoints or good (≤ 10 m) GNSS fixes to calibrate from"))?,
+            "gnss",
+        ),
     };
     // The track was made with the session's profile (its walker's, or the default), whose
     // lengths carry the walker's height factor; the profile's a and b are for 1.75 m.

@@ -3,13 +3,13 @@
 
 mod floor_plans;
 mod group_commit;
-mod tracks;
 pub mod postgres;
 mod postgres_jobs;
 mod postgres_listen;
 mod postgres_tracks;
 mod rows;
 pub mod sqlite;
+mod tracks;
 
 use crate::model::*;
 use async_trait::async_trait;

@@ -85,19 +85,18 @@ impl Store for PgStore {
     async fn create_key(&self, k: NewKeyRec<'_>) -> Result<(String, i64)> {
         let id = new_id("key");
         let now = now_ms();
-        let res = sqlx::query(
-            "INSERT INTO api_keys (id, tenant_id, hash, admin, label, created_ms, expires_ms, bootstrap) VALUES ($1, $2, $3, $4, $5, $6, $7, $8)",
-        )
-        .bind(&id)
-        .bind(k.tenant_id)
-        .bind(k.hash)
-        .bind(k.admin)
-        .bind(k.label)
-        .bind(now)
-        .bind(k.expires_ms)
-        .bind(k.bootstrap)
-        .execute(&self.pool)
-        .await;
+        let res =
+            sqlx::query("INSERT INTO api_keys (id, tenant_id, hash, admin, label, created_ms, expires_ms, bootstrap) VALUES ($1, $2, $3, $4, $5, $6, $7, $8)")
+                .bind(&id)
+                .bind(k.tenant_id)
+                .bind(k.hash)
+                .bind(k.admin)
+                .bind(k.label)
+                .bind(now)
+                .bind(k.expires_ms)
+                .bind(k.bootstrap)
+                .execute(&self.pool)
+                .await;
         match res {
             Err(e) if is_unique_violation(&e) => Err(StoreError::Conflict("that key exists".into())),
             Err(e) => Err(e.into()),
@@ -339,7 +338,8 @@ impl Store for PgStore {
             .execute(&mut *tx)
             .await?;
         if r.rows_affected() == 0 {
-            let exists = sqlx::query("SELECT source FROM sessions WHERE tenant_id = $1 AND id = $2").bind(tenant_id).bind(session_id).fetch_optional(&mut *tx).await?;
+            let exists =
+                sqlx::query("SELECT source FROM sessions WHERE tenant_id = $1 AND id = $2").bind(tenant_id).bind(session_id).fetch_optional(&mut *tx).await?;
             return Err(match exists {
                 None => StoreError::NotFound("session"),
                 Some(r) => StoreError::Conflict(format!("the session already has data ({}); create a new session for another log", r.try_get::<String, _>(0)?)),
@@ -359,9 +359,18 @@ impl Store for PgStore {
     }
 
     async fn get_log(&self, session_id: &str) -> Result<Option<StoredLog>> {
-        let row = sqlx::query("SELECT name, content_type, format, size, gz FROM session_logs WHERE session_id = $1").bind(session_id).fetch_optional(&self.pool).await?;
+        let row = sqlx::query("SELECT name, content_type, format, size, gz FROM session_logs WHERE session_id = $1")
+            .bind(session_id)
+            .fetch_optional(&self.pool)
+            .await?;
         row.map(|r| {
-            Ok(StoredLog { name: r.try_get("name")?, content_type: r.try_get("content_type")?, format: r.try_get("format")?, size: r.try_get("size")?, gz: r.try_get("gz")? })
+            Ok(StoredLog {
+                name: r.try_get("name")?,
+                content_type: r.try_get("content_type")?,
+                format: r.try_get("format")?,
+                size: r.try_get("size")?,
+                gz: r.try_get("gz")?,
+            })
         })
         .transpose()
     }
@@ -466,13 +475,11 @@ impl Store for PgStore {
 
     async fn batches_after(&self, session_id: &str, seq: i64) -> Result<(i64, Vec<String>)> {
         // A session without batches after `seq` is one row with no body.
-        let rows = sqlx::query(
-            "SELECT s.rev, b.body FROM sessions s LEFT JOIN batches b ON b.session_id = s.id AND b.seq > $2 WHERE s.id = $1 ORDER BY b.seq",
-        )
-        .bind(session_id)
-        .bind(seq)
-        .fetch_all(&self.pool)
-        .await?;
+        let rows = sqlx::query("SELECT s.rev, b.body FROM sessions s LEFT JOIN batches b ON b.session_id = s.id AND b.seq > $2 WHERE s.id = $1 ORDER BY b.seq")
+            .bind(session_id)
+            .bind(seq)
+            .fetch_all(&self.pool)
+            .await?;
         let rev = match rows.first() {
             Some(r) => r.try_get::<i64, _>(0)?,
             None => return Err(StoreError::NotFound("session")),
@@ -508,9 +515,14 @@ impl Store for PgStore {
     }
 
     async fn push_token_by_hash(&self, hash: &[u8]) -> Result<Option<PushGrant>> {
-        let row = sqlx::query("SELECT id, tenant_id, device, walker_id FROM push_tokens WHERE hash = $1 AND NOT revoked").bind(hash).fetch_optional(&self.pool).await?;
-        row.map(|r| Ok(PushGrant { token_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, device: r.try_get("device")?, walker_id: r.try_get("walker_id")? }))
-            .transpose()
+        let row = sqlx::query("SELECT id, tenant_id, device, walker_id FROM push_tokens WHERE hash = $1 AND NOT revoked")
+            .bind(hash)
+            .fetch_optional(&self.pool)
+            .await?;
+        row.map(|r| {
+            Ok(PushGrant { token_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, device: r.try_get("device")?, walker_id: r.try_get("walker_id")? })
+        })
+        .transpose()
     }
 
     async fn push_session(&self, grant: &PushGrant, external_id: &str) -> Result<SessionRec> {
@@ -697,7 +709,8 @@ impl Store for PgStore {
     }
 
     async fn radio_map_version(&self, tenant_id: &str, site: &str) -> Result<Option<i64>> {
-        let row = sqlx::query("SELECT updated_ms FROM radio_maps WHERE tenant_id = $1 AND site = $2").bind(tenant_id).bind(site).fetch_optional(&self.pool).await?;
+        let row =
+            sqlx::query("SELECT updated_ms FROM radio_maps WHERE tenant_id = $1 AND site = $2").bind(tenant_id).bind(site).fetch_optional(&self.pool).await?;
         Ok(row.map(|r| r.try_get("updated_ms")).transpose()?)
     }
 
@@ -730,4 +743,3 @@ impl Store for PgStore {
         self.pool.close().await;
     }
 }
-

@@ -4,8 +4,8 @@
 //! does with SQLite's one writer; leases are timed by the database's clock, so replicas'
 //! clocks need not agree.
 
-use super::rows::{EVAL_COLS, evaluation_row};
 use super::postgres::PgStore;
+use super::rows::{EVAL_COLS, evaluation_row};
 use super::sqlite::new_id;
 use super::{ClaimedJob, Result, StoreError};
 use crate::model::{EvaluationRec, now_ms};
@@ -58,10 +58,11 @@ impl PgStore {
     }
 
     pub(super) async fn list_evaluations_impl(&self, tenant_id: &str) -> Result<Vec<EvaluationRec>> {
-        let rows = sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {EVAL_COLS} FROM evaluations WHERE tenant_id = $1 ORDER BY created_ms DESC, seq DESC LIMIT 100")))
-            .bind(tenant_id)
-            .fetch_all(&self.pool)
-            .await?;
+        let rows =
+            sqlx::query(sqlx::AssertSqlSafe(format!("SELECT {EVAL_COLS} FROM evaluations WHERE tenant_id = $1 ORDER BY created_ms DESC, seq DESC LIMIT 100")))
+                .bind(tenant_id)
+                .fetch_all(&self.pool)
+                .await?;
         rows.iter().map(evaluation_row).collect()
     }
 
@@ -141,12 +142,13 @@ impl PgStore {
     }
 
     pub(super) async fn cancel_evaluation_impl(&self, tenant_id: &str, id: &str) -> Result<EvaluationRec> {
-        let r = sqlx::query("UPDATE evaluations SET status = 'cancelled', updated_ms = $1 WHERE id = $2 AND tenant_id = $3 AND status IN ('queued', 'running')")
-            .bind(now_ms())
-            .bind(id)
-            .bind(tenant_id)
-            .execute(&self.pool)
-            .await?;
+        let r =
+            sqlx::query("UPDATE evaluations SET status = 'cancelled', updated_ms = $1 WHERE id = $2 AND tenant_id = $3 AND status IN ('queued', 'running')")
+                .bind(now_ms())
+                .bind(id)
+                .bind(tenant_id)
+                .execute(&self.pool)
+                .await?;
         let rec = self.get_evaluation_impl(tenant_id, id).await?;
         if r.rows_affected() == 0 {
             return Err(StoreError::Conflict(format!("the evaluation is {}; only a queued or running one can be cancelled", rec.status)));

@@ -1,8 +1,8 @@
 //! PostgreSQL queries for stored tracks: [`super::tracks`] with `$n` parameters, booleans
 //! and typed NULLs (PostgreSQL cannot infer the type of `$n IS NULL` alone).
 
-use super::rows::{TRACK_COLS, track_hit, track_row};
 use super::Result;
+use super::rows::{TRACK_COLS, track_hit, track_row};
 use crate::model::{TrackFilter, TrackHit, TrackRow};
 use sqlx::Row;
 use sqlx::postgres::PgPool;

@@ -4,13 +4,13 @@
 //! ([`super::group_commit`]); the two take SQLite's write lock in turn, so every write
 //! transaction here begins IMMEDIATE ([`write_tx`]).
 
-use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::group_commit::GroupCommit;
+use super::rows::{EVAL_COLS, SESSION_COLS, WALKER_SELECT, evaluation_row, key_grant, key_info, session_row, tenant_row, walker_row};
 use super::{BatchLimits, ClaimedJob, Result, Store, StoreError};
 use crate::model::*;
 use async_trait::async_trait;
-use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::Row;
+use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePool, SqlitePoolOptions, SqliteSynchronous};
 use std::str::FromStr;
 use std::sync::Arc;
 use std::time::Duration;
@@ -112,12 +112,7 @@ impl Store for SqliteStore {
     async fn create_tenant(&self, name: &str) -> Result<Tenant> {
         let id = new_id("ten");
         let now = now_ms();
-        let res = sqlx::query("INSERT INTO tenants (id, name, created_ms) VALUES (?, ?, ?)")
-            .bind(&id)
-            .bind(name)
-            .bind(now)
-            .execute(&self.writer)
-            .await;
+        let res = sqlx::query("INSERT INTO tenants (id, name, created_ms) VALUES (?, ?, ?)").bind(&id).bind(name).bind(now).execute(&self.writer).await;
         match res {
             Err(e) if is_unique_violation(&e) => Err(StoreError::Conflict(format!("a tenant named `{name}` exists"))),
             Err(e) => Err(e.into()),
@@ -156,10 +151,7 @@ impl Store for SqliteStore {
     }
 
     async fn key_by_hash(&self, hash: &[u8]) -> Result<Option<(KeyGrant, Vec<u8>)>> {
-        let row = sqlx::query("SELECT id, tenant_id, admin, hash, expires_ms FROM api_keys WHERE hash = ?")
-            .bind(hash)
-            .fetch_optional(&self.readers)
-            .await?;
+        let row = sqlx::query("SELECT id, tenant_id, admin, hash, expires_ms FROM api_keys WHERE hash = ?").bind(hash).fetch_optional(&self.readers).await?;
         row.as_ref().map(key_grant).transpose()
     }
 
@@ -328,12 +320,7 @@ impl Store for SqliteStore {
 
     async fn get_session(&self, tenant_id: &str, id: &str) -> Result<SessionRec> {
         let sql = const_format_session("WHERE tenant_id = ? AND id = ?");
-        let row = sqlx::query(sqlx::AssertSqlSafe(sql))
-            .bind(tenant_id)
-            .bind(id)
-            .fetch_optional(&self.readers)
-            .await?
-            .ok_or(StoreError::NotFound("session"))?;
+        let row = sqlx::query(sqlx::AssertSqlSafe(sql)).bind(tenant_id).bind(id).fetch_optional(&self.readers).await?.ok_or(StoreError::NotFound("session"))?;
         session_row(&row)
     }
 
@@ -396,17 +383,11 @@ impl Store for SqliteStore {
             .execute(&mut *tx)
             .await?;
         if r.rows_affected() == 0 {
-            let exists = sqlx::query("SELECT source FROM sessions WHERE tenant_id = ? AND id = ?")
-                .bind(tenant_id)
-                .bind(session_id)
-                .fetch_optional(&mut *tx)
-                .await?;
+            let exists =
+                sqlx::query("SELECT source FROM sessions WHERE tenant_id = ? AND id = ?").bind(tenant_id).bind(session_id).fetch_optional(&mut *tx).await?;
             return Err(match exists {
                 None => StoreError::NotFound("session"),
-                Some(r) => StoreError::Conflict(format!(
-                    "the session already has data ({}); create a new session for another log",
-                    r.try_get::<String, _>(0)?
-                )),
+                Some(r) => StoreError::Conflict(format!("the session already has data ({}); create a new session for another log", r.try_get::<String, _>(0)?)),
             });
         }
         sqlx::query("INSERT INTO session_logs (session_id, name, content_type, format, size, gz) VALUES (?, ?, ?, ?, ?, ?)")
@@ -429,7 +410,13 @@ impl Store for SqliteStore {
             .fetch_optional(&self.readers)
             .await?;
         row.map(|r| {
-            Ok(StoredLog { name: r.try_get("name")?, content_type: r.try_get("content_type")?, format: r.try_get("format")?, size: r.try_get("size")?, gz: r.try_get("gz")? })
+            Ok(StoredLog {
+                name: r.try_get("name")?,
+                content_type: r.try_get("content_type")?,
+                format: r.try_get("format")?,
+                size: r.try_get("size")?,
+                gz: r.try_get("gz")?,
+            })
         })
         .transpose()
     }
@@ -484,13 +471,11 @@ impl Store for SqliteStore {
 
     async fn batches_after(&self, session_id: &str, seq: i64) -> Result<(i64, Vec<String>)> {
         // A session without batches after `seq` is one row with no body.
-        let rows = sqlx::query(
-            "SELECT s.rev, b.body FROM sessions s LEFT JOIN batches b ON b.session_id = s.id AND b.seq > ?2 WHERE s.id = ?1 ORDER BY b.seq",
-        )
-        .bind(session_id)
-        .bind(seq)
-        .fetch_all(&self.readers)
-        .await?;
+        let rows = sqlx::query("SELECT s.rev, b.body FROM sessions s LEFT JOIN batches b ON b.session_id = s.id AND b.seq > ?2 WHERE s.id = ?1 ORDER BY b.seq")
+            .bind(session_id)
+            .bind(seq)
+            .fetch_all(&self.readers)
+            .await?;
         let rev = match rows.first() {
             Some(r) => r.try_get::<i64, _>(0)?,
             None => return Err(StoreError::NotFound("session")),
@@ -531,12 +516,7 @@ impl Store for SqliteStore {
             .fetch_optional(&self.readers)
             .await?;
         row.map(|r| {
-            Ok(PushGrant {
-                token_id: r.try_get("id")?,
-                tenant_id: r.try_get("tenant_id")?,
-                device: r.try_get("device")?,
-                walker_id: r.try_get("walker_id")?,
-            })
+            Ok(PushGrant { token_id: r.try_get("id")?, tenant_id: r.try_get("tenant_id")?, device: r.try_get("device")?, walker_id: r.try_get("walker_id")? })
         })
         .transpose()
     }
@@ -653,7 +633,8 @@ impl Store for SqliteStore {
         super::floor_plans::version(&self.readers, tenant_id, site, floor).await
     }
     async fn radio_map_version(&self, tenant_id: &str, site: &str) -> Result<Option<i64>> {
-        let row = sqlx::query("SELECT updated_ms FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
+        let row =
+            sqlx::query("SELECT updated_ms FROM radio_maps WHERE tenant_id = ? AND site = ?").bind(tenant_id).bind(site).fetch_optional(&self.readers).await?;
         Ok(row.map(|r| r.try_get("updated_ms")).transpose()?)
     }
     async fn get_radio_map(&self, tenant_id: &str, site: &str) -> Result<Option<String>> {
@@ -699,15 +680,17 @@ impl SqliteStore {
     pub(super) async fn create_evaluation_impl(&self, tenant_id: &str, request_json: &str, total: i64) -> Result<EvaluationRec> {
         let id = new_id("evl");
         let now = now_ms();
-        sqlx::query("INSERT INTO evaluations (id, tenant_id, status, request_json, done, total, created_ms, updated_ms) VALUES (?, ?, 'queued', ?, 0, ?, ?, ?)")
-            .bind(&id)
-            .bind(tenant_id)
-            .bind(request_json)
-            .bind(total)
-            .bind(now)
-            .bind(now)
-            .execute(&self.writer)
-            .await?;
+        sqlx::query(
+            "INSERT INTO evaluations (id, tenant_id, status, request_json, done, total, created_ms, updated_ms) VALUES (?, ?, 'queued', ?, 0, ?, ?, ?)",
+        )
+        .bind(&id)
+        .bind(tenant_id)
+        .bind(request_json)
+        .bind(total)
+        .bind(now)
+        .bind(now)
+        .execute(&self.writer)
+        .await?;
         self.get_evaluation_impl(tenant_id, &id).await
     }
 

@@ -1,8 +1,8 @@
 //! SQLite queries for stored tracks (table `tracks`, migrations sqlite 0013 and postgres 0003). Plain SQL: an upsert
 //! guarded by the session's rev, and selects joined to `sessions` for tenant and place.
 
-use super::rows::{TRACK_COLS, track_hit, track_row};
 use super::Result;
+use super::rows::{TRACK_COLS, track_hit, track_row};
 use crate::model::{TrackFilter, TrackHit, TrackRow};
 use sqlx::Row;
 use sqlx::sqlite::SqlitePool;

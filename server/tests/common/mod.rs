@@ -107,7 +107,13 @@ impl TestServer {
     pub async fn uploaded_msft_f8(&self, key: &str, name: &str) -> String {
         let sid = self.session(key, json!({"device": "pixel"})).await;
         let body = real(&format!("msft-indoor/site2/F8/path_data_files/{name}"));
-        let r = self.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", "application/gzip").body(body).send().await.expect("request");
+        let r = self
+            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key))
+            .header("content-type", "application/gzip")
+            .body(body)
+            .send()
+            .await
+            .expect("request");
         ok_json(r, 200).await;
         sid
     }

@@ -51,13 +51,8 @@ pub fn spawn_serve(db: &str, extra: &[&str]) -> (Child, String) {
 
 /// `krok worker` on `db` with `extra` arguments, once it runs.
 pub fn spawn_worker(db: &str, extra: &[&str]) -> Child {
-    let mut child = Command::new(krok_bin())
-        .args(["worker", "--db", db])
-        .args(extra)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("krok worker starts");
+    let mut child =
+        Command::new(krok_bin()).args(["worker", "--db", db]).args(extra).stdout(Stdio::piped()).stderr(Stdio::null()).spawn().expect("krok worker starts");
     let out = child.stdout.take().expect("stdout");
     let mut lines = BufReader::new(out).lines();
     loop {
