@@ -621,18 +621,18 @@ mod tests {
     #[test]
     fn a_fix_far_from_the_prediction_counts_less_without_a_cliff() {
         // The PDR walks east along north = 0 (the truth); WiFi fixes claim σ 2 m and lie on
-        // the truth, but for 100 s, one lands 8 m north: inside the gate (d² ≈ 12 < 13.8).
+        // the truth, but for 100 s, one lands 7 m north: inside the gate (d² ≈ 10 < 13.8).
         let pdr: Vec<TrackPoint> = (0..200).map(|i| pt(i as f64 * 0.5, i as f64 * 0.7, 0.0)).collect();
         let mut meas: Vec<Measurement> =
             (0..100).map(|i| Measurement { t: i as f64, east_m: i as f64 * 1.4, north_m: 0.0, sd_m: 2.0, gate: true, source: 1 }).collect();
-        meas[60].north_m = 8.0;
+        meas[60].north_m = 7.0;
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let run = |dof: f64| fuse(&pdr, &meas, &EkfParams { robust_dof: dof, ..EkfParams::default() }, gate, Smoothing::ForwardOnly);
         let (gauss, robust) = (run(0.0), run(4.0));
         assert!(gauss.accepted[60] && robust.accepted[60]);
         // Step 120 is the fix's (t = 60 s): how far north it pulled the track.
         let (pg, pr) = (gauss.estimates[120].north_m, robust.estimates[120].north_m);
-        // Measured: 1.20 m Gaussian, 0.45 m Student-t (σ 2 → 3.43 m).
+        // Measured: 1.05 m Gaussian, 0.48 m Student-t (σ 2 → 3.10 m, d² = 10.4).
         assert!(pr > 0.0 && pr < 0.6 * pg, "Gaussian {pg:.2} m, Student-t {pr:.2} m");
         // The report says why: its σ was raised; a fix where it was expected keeps its claim.
         assert!(robust.effective_sd_m[60].is_some_and(|s| s > 2.5), "{:?}", robust.effective_sd_m[60]);
