@@ -35,6 +35,10 @@ struct LogResult {
     step_count: Option<StepCount>,
     /// The pipeline's warnings (e.g. motion but no steps).
     warnings: Vec<String>,
+    /// Correcting strategies: every fix's verdict and what each aid gave (the API report's
+    /// `gnss_fixes`, `wifi_fixes`, `aids`, …).
+    #[serde(flatten)]
+    fixes: Option<crate::radiomap_cmd::FixReport>,
 }
 
 /// Step counts over every log with step truth.
@@ -76,14 +80,21 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             for w in &st.warnings {
                 tracing::warn!("{}: {w}", path.display());
             }
-            LogResult { log: ctx(), heading_source: String::new(), eval: None, step_count: eval::step_count(&st.times, &s.true_steps), warnings: st.warnings }
+            LogResult {
+                log: ctx(),
+                heading_source: String::new(),
+                eval: None,
+                step_count: eval::step_count(&st.times, &s.true_steps),
+                warnings: st.warnings,
+                fixes: None,
+            }
         } else {
             // make_track shows the track's warnings.
             let out = make_track(s, &opts, path)?;
             let step_count = eval::step_count(&out.diagnostics.step_times, &s.true_steps);
-            let track = crate::radiomap_cmd::apply(&a.engine, aids, s, out.track).with_context(ctx)?;
+            let (track, fixes) = crate::radiomap_cmd::correct_reported(a.engine.strategy, aids, s, out.track).with_context(ctx)?;
             let ev = eval::evaluate(&track, &s.checkpoints).with_context(ctx)?;
-            LogResult { log: ctx(), heading_source: out.diagnostics.heading_source, eval: Some(ev), step_count, warnings: out.diagnostics.warnings }
+            LogResult { log: ctx(), heading_source: out.diagnostics.heading_source, eval: Some(ev), step_count, warnings: out.diagnostics.warnings, fixes }
         };
         logs.push(r);
     }
@@ -116,6 +127,10 @@ fn print_text(r: &Report) {
         }
         let Some(e) = &l.eval else { continue };
         println!("  heading: {}", l.heading_source);
+        for aid in l.fixes.iter().flat_map(|f| &f.aids) {
+            let sd = aid.median_sd_m.map_or(String::new(), |s| format!(", median σ {s:.2} m"));
+            println!("  aid {}: {} of {} fixes used{sd}", aid.aid, aid.used, aid.offered);
+        }
         println!(
             "  steps {}  walked {:.2} m  (checkpoint path {:.2} m)  end-point error {:.2} m ({:.2} %)",
             e.steps, e.walked_m, e.checkpoint_path_m, e.end_error_m, e.end_error_pct

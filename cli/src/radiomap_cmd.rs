@@ -3,9 +3,10 @@
 use crate::logfile::{EngineArgs, read_log};
 use anyhow::{Context, Result, bail};
 use clap::{Args, Subcommand};
-use krok_engine::correct::{self, Aids, BuildOptions, CorrectOptions, FloorPlan, Placement, RadioMap};
+use krok_engine::correct::{self, AidUse, Aids, BuildOptions, CorrectOptions, DriftFit, FixVerdict, FloorPlan, Placement, RadioMap, WallStats, WifiFix};
 use krok_engine::ingest::{self, Ingested};
 use krok_engine::{Session, Track};
+use serde::Serialize;
 use std::path::{Path, PathBuf};
 
 #[derive(Args, Debug)]
@@ -141,12 +142,37 @@ pub fn apply(args: &EngineArgs, aids: Aids<'_>, session: &Session, pdr: Track) -
 
 /// Correct a PDR track with `strategy` (default options).
 pub fn correct_with(strategy: correct::Strategy, aids: Aids<'_>, session: &Session, pdr: Track) -> Result<Track> {
+    Ok(correct_reported(strategy, aids, session, pdr)?.0)
+}
+
+/// What a correction made of the session's fixes: the fields of the API's report
+/// (`GET /v1/sessions/{id}/report`) beside its evaluation, for `krok eval --json`.
+#[derive(Debug, Serialize)]
+pub struct FixReport {
+    /// Every raw GNSS fix with its verdict: used (and the σ it was given), or why not.
+    pub gnss_fixes: Vec<FixVerdict>,
+    /// Every fix the radio map gave, with whether the filter used it and the σ it got.
+    pub wifi_fixes: Vec<WifiFix>,
+    /// Filter strategies: per aid, fixes offered, used, and their median σ.
+    pub aids: Vec<AidUse>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub walls: Option<WallStats>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wifi_device_offset_db: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drift: Option<DriftFit>,
+}
+
+/// [`correct_with`], and what the correction made of the fixes (`None` for `pdr`).
+pub fn correct_reported(strategy: correct::Strategy, aids: Aids<'_>, session: &Session, pdr: Track) -> Result<(Track, Option<FixReport>)> {
     if strategy == correct::Strategy::Pdr {
-        return Ok(pdr);
+        return Ok((pdr, None));
     }
     let opts = CorrectOptions { strategy, ..CorrectOptions::default() };
     let c = correct::correct_with(session, &pdr, aids, &opts)?;
     let used = c.gnss.iter().filter(|v| v.used).count();
     tracing::info!(strategy = %strategy, gnss_used = used, gnss = c.gnss.len(), wifi_fixes = c.wifi.len(), wifi_device_offset_db = ?c.wifi_device_offset_db, walls = ?c.walls, "corrected");
-    Ok(c.track)
+    let report =
+        FixReport { gnss_fixes: c.gnss, wifi_fixes: c.wifi, aids: c.aids, walls: c.walls, wifi_device_offset_db: c.wifi_device_offset_db, drift: c.drift };
+    Ok((c.track, Some(report)))
 }

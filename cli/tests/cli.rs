@@ -192,7 +192,27 @@ fn radiomap_build_then_eval_with_a_strategy() {
     let out = stdout(&krok(&["eval", &c, "--strategy", "fused", "--radio-map", map.to_str().unwrap(), "--json"]));
     let v: serde_json::Value = serde_json::from_str(&out).unwrap();
     assert_eq!(v["strategy"], "fused");
-    assert!(v["logs"][0]["ipin_score_m"].as_f64().unwrap() < 10.0);
+    let log = &v["logs"][0];
+    assert!(log["ipin_score_m"].as_f64().unwrap() < 10.0);
+    // Every fix with its verdict, as in the API's report, and the aids' sums agree with them.
+    let (gnss, wifi) = (log["gnss_fixes"].as_array().unwrap(), log["wifi_fixes"].as_array().unwrap());
+    assert!(!gnss.is_empty() && !wifi.is_empty(), "{log}");
+    for f in gnss.iter().chain(wifi) {
+        if f["used"].as_bool().unwrap() {
+            assert!(f["effective_sd_m"].as_f64().unwrap() > 0.0, "{f}");
+        } else if f.get("accuracy_m").is_some() {
+            assert!(f["reason"].is_string(), "a refused GNSS fix says why: {f}");
+        }
+    }
+    let used = |fixes: &[serde_json::Value]| fixes.iter().filter(|f| f["used"] == true).count();
+    let aid = |name: &str| log["aids"].as_array().unwrap().iter().find(|a| a["aid"] == name).cloned().unwrap();
+    for (name, fixes) in [("gnss", gnss), ("wifi", wifi)] {
+        assert_eq!(aid(name)["offered"].as_u64().unwrap() as usize, fixes.len(), "{name}");
+        assert_eq!(aid(name)["used"].as_u64().unwrap() as usize, used(fixes), "{name}");
+    }
+    assert!(used(gnss) > 0 && used(wifi) > 0);
+    let text = stdout(&krok(&["eval", &c, "--strategy", "fused", "--radio-map", map.to_str().unwrap()]));
+    assert!(text.contains(&format!("aid wifi: {} of {} fixes used", used(wifi), wifi.len())), "{text}");
     // wifi without a map is refused with a message naming the option.
     let o = krok(&["eval", &c, "--strategy", "wifi"]);
     assert!(!o.status.success() && String::from_utf8_lossy(&o.stderr).contains("--radio-map"));

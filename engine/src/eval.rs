@@ -349,11 +349,7 @@ mod tests {
 
     fn track(points: &[(f64, f64, f64, i32)]) -> Track {
         Track {
-            system: System::B,
             frame: Frame::LogLocal,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
             points: points
                 .iter()
                 .enumerate()

@@ -182,15 +182,7 @@ mod tests {
 
     #[test]
     fn position_is_interpolated_and_clamped() {
-        let tr = Track {
-            system: System::B,
-            frame: Frame::StartRelative,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![pt(0.0, 0.0, 0.0), pt(1.0, 2.0, 0.0), pt(3.0, 2.0, 4.0)],
-            ..Track::empty(System::B)
-        };
+        let tr = Track { points: vec![pt(0.0, 0.0, 0.0), pt(1.0, 2.0, 0.0), pt(3.0, 2.0, 4.0)], ..Track::empty(System::B) };
         assert_eq!(tr.position_at(-1.0), Some((0.0, 0.0)));
         assert_eq!(tr.position_at(0.5), Some((1.0, 0.0)));
         assert_eq!(tr.position_at(2.0), Some((2.0, 2.0)));

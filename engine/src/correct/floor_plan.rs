@@ -286,15 +286,7 @@ mod tests {
     use crate::track::{Frame, System, Track};
 
     fn local_frame() -> TrackFrame {
-        TrackFrame::of(&Track {
-            system: System::B,
-            frame: Frame::LogLocal,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![],
-            ..Track::empty(System::B)
-        })
+        TrackFrame::of(&Track { frame: Frame::LogLocal, ..Track::empty(System::B) })
     }
 
     #[test]
@@ -326,33 +318,10 @@ mod tests {
         assert!(!w.crosses((50.0, 30.0), (70.0, 50.0)), "inside the shop");
         assert!(w.crosses((10.0, 10.0), (-5.0, 10.0)), "out through the outline");
         // Indexed once: placing again (in any local frame) shares the same walls.
-        let shifted = TrackFrame::of(&Track {
-            anchor_offset: (3.0, 4.0),
-            ..Track {
-                system: System::B,
-                frame: Frame::LogLocal,
-                anchor: None,
-                anchor_offset: (0.0, 0.0),
-                declination_deg: None,
-                points: vec![],
-                ..Track::empty(System::B)
-            }
-        });
+        let shifted = TrackFrame::of(&Track { frame: Frame::LogLocal, anchor_offset: (3.0, 4.0), ..Track::empty(System::B) });
         assert!(Arc::ptr_eq(&w, &plan.place(&shifted).unwrap()));
         // A local plan does not place on a geodetic track, nor a geodetic one on a local.
-        let geo = Track {
-            frame: Frame::StartRelative,
-            anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }),
-            ..Track {
-                system: System::B,
-                frame: Frame::LogLocal,
-                anchor: None,
-                anchor_offset: (0.0, 0.0),
-                declination_deg: None,
-                points: vec![],
-                ..Track::empty(System::B)
-            }
-        };
+        let geo = Track { anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track::empty(System::B) };
         assert!(plan.place(&TrackFrame::of(&geo)).is_none());
         assert!(FloorPlan::from_geojson(gj, None).unwrap().place(&local_frame()).is_none());
     }
@@ -362,11 +331,7 @@ mod tests {
         let gj = r#"{"type":"LineString","coordinates":[[14.0,50.0],[14.001,50.0],[14.001,50.001]]}"#;
         let plan = FloorPlan::from_geojson(gj, None).unwrap();
         let at = |lat: f64| {
-            let t = Track {
-                frame: Frame::StartRelative,
-                anchor: Some(crate::geodesy::Geodetic { lat_deg: lat, lon_deg: 14.0, height_m: 0.0 }),
-                ..Track::empty(System::B)
-            };
+            let t = Track { anchor: Some(crate::geodesy::Geodetic { lat_deg: lat, lon_deg: 14.0, height_m: 0.0 }), ..Track::empty(System::B) };
             TrackFrame::of(&t)
         };
         let a = plan.place(&at(50.0)).unwrap();

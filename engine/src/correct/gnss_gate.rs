@@ -238,18 +238,10 @@ const MAX_START_TRIES: usize = 100;
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::track::{Frame, System, Track};
+    use crate::track::{System, Track};
 
     fn frame() -> TrackFrame {
-        TrackFrame::of(&Track {
-            system: System::B,
-            frame: Frame::StartRelative,
-            anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }),
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![],
-            ..Track::empty(System::B)
-        })
+        TrackFrame::of(&Track { anchor: Some(crate::geodesy::Geodetic { lat_deg: 50.0, lon_deg: 14.0, height_m: 0.0 }), ..Track::empty(System::B) })
     }
 
     fn fix(t: f64, north_m: f64, fix_time: f64, acc: f64) -> GnssFix {

@@ -501,15 +501,7 @@ mod tests {
                 map.add_survey_point(CheckpointPos::Local { east_m: x + 1.0, north_m: y }, Some(0), &scan_of(rss(x + 1.0, y, 6.0), 0.0), Some("b".into()));
             }
         }
-        let tr = Track {
-            system: System::B,
-            frame: Frame::LogLocal,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![],
-            ..Track::empty(System::B)
-        };
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
         let frame = TrackFrame::of(&tr);
         let loc = Locator::without_model(&map, &frame, WknnParams::default());
         // Survey offsets against their average: A −3 dB, B +3 dB.
@@ -551,15 +543,7 @@ mod tests {
                 map.add_survey_point(CheckpointPos::Local { east_m: x, north_m: y }, Some(if x < 15.0 { 0 } else { 1 }), &scan(&rss(x, y)), None);
             }
         }
-        let tr = Track {
-            system: System::B,
-            frame: Frame::LogLocal,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![],
-            ..Track::empty(System::B)
-        };
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
         let loc = Locator::new(&map, &TrackFrame::of(&tr), WknnParams::default());
         assert_eq!(loc.placed(), 49);
         let f = loc.locate(&scan(&rss(12.0, 21.0)), None).unwrap();
@@ -582,15 +566,7 @@ mod tests {
         let aps = [("a", 0.0, 0.0), ("b", 30.0, 0.0), ("c", 0.0, 30.0), ("d", 30.0, 30.0)];
         let rss =
             |x: f64, y: f64| -> Vec<(&str, f64)> { aps.iter().map(|(b, ax, ay)| (*b, -40.0 - 25.0 * ((x - ax).hypot(y - ay).max(1.0)).log10())).collect() };
-        let tr = Track {
-            system: System::B,
-            frame: Frame::LogLocal,
-            anchor: None,
-            anchor_offset: (0.0, 0.0),
-            declination_deg: None,
-            points: vec![],
-            ..Track::empty(System::B)
-        };
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
         let build = |survey_of: &dyn Fn(usize, usize) -> &'static str| {
             let mut map = RadioMap::new(None);
             for i in 0..=12 {
