@@ -25,51 +25,17 @@ is missing; about 3 minutes on 2 cores)
 
 from __future__ import annotations
 
-import bisect
 import csv
-import gzip
 import json
 import math
-import os
 import statistics
-import subprocess
 import sys
-import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(os.environ.get("KROK_DATA_DIR", ROOT.parent / "shared" / "data"))
-KROK = ROOT / "target" / "release" / "krok"
+from ipin_walks import each_walk, enu, interp, krok, truth_of
+
 STRATEGIES = ["pdr", "gnss", "wifi", "fused"]
 WINDOW_S = 60.0
-EARTH_M = 6378137.0
-LAT0, LON0 = 49.4613, 11.1115  # one local frame for both IPIN sites
-
-
-def enu(lat: float, lon: float) -> tuple[float, float]:
-    return (math.radians(lon - LON0) * EARTH_M * math.cos(math.radians(LAT0)), math.radians(lat - LAT0) * EARTH_M)
-
-
-def interp(t: float, ts: list[float], vs: list[float]) -> float:
-    i = bisect.bisect_left(ts, t)
-    if i <= 0:
-        return vs[0]
-    if i >= len(ts):
-        return vs[-1]
-    w = (t - ts[i - 1]) / (ts[i] - ts[i - 1]) if ts[i] > ts[i - 1] else 0.0
-    return vs[i - 1] + w * (vs[i] - vs[i - 1])
-
-
-def truth_of(path: Path) -> list[tuple[float, float, float, int]]:
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt", errors="replace") as f:
-        rows = [line.strip().split(";") for line in f if line.startswith("POSI;")]
-    return [(float(c[1]), *enu(float(c[3]), float(c[4])), int(float(c[5]))) for c in rows]
-
-
-def run(*args: str) -> str:
-    return subprocess.run([str(KROK), *args], check=True, capture_output=True, text=True).stdout
 
 
 class Track:
@@ -84,11 +50,9 @@ class Track:
         return interp(t, self.t, self.e), interp(t, self.t, self.n), round(interp(t, self.t, self.floor))
 
 
-def walk(log: Path, others: list[Path], tmp: Path) -> dict:
-    m = tmp / f"{log.name.split('.')[0]}.map.json"
-    subprocess.run([str(KROK), "radiomap", "build", "--out", str(m), *map(str, others)], check=True, capture_output=True)
-    tracks = {s: Track(run("track", str(log), "--strategy", s, "--radio-map", str(m))) for s in STRATEGIES}
-    ev = json.loads(run("eval", str(log), "--strategy", "fused", "--radio-map", str(m), "--json"))["logs"][0]
+def walk(log: Path, m: Path) -> dict:
+    tracks = {s: Track(krok("track", str(log), "--strategy", s, "--radio-map", str(m))) for s in STRATEGIES}
+    ev = json.loads(krok("eval", str(log), "--strategy", "fused", "--radio-map", str(m), "--json"))["logs"][0]
     fixes = {
         "gnss": [(f["t"], *enu(f["lat"], f["lon"])) for f in ev["gnss_fixes"] if f["used"]],
         "wifi": [(f["t"], *enu(f["lat"], f["lon"])) for f in ev["wifi_fixes"] if f.get("lat") is not None],
@@ -149,14 +113,9 @@ def fix_rms(fixes: list[tuple[float, float, float]], truth: list[tuple[float, fl
 
 
 def main() -> int:
-    logs = sorted((DATA / "ipin2023" / "logs").glob("*.txt")) + sorted((DATA / "ipin2023" / "more").glob("*.txt.gz"))
-    if not logs:
-        print(f"no IPIN logs under {DATA} (set KROK_DATA_DIR)", file=sys.stderr)
+    walks = each_walk(walk)
+    if walks is None:
         return 1
-    if not KROK.exists():
-        subprocess.run(["cargo", "build", "--release", "--locked", "--workspace", "--bin", "krok"], cwd=ROOT, check=True)
-    with tempfile.TemporaryDirectory() as d, ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        walks = dict(zip((log.name.split(".")[0] for log in logs), pool.map(lambda log: walk(log, [o for o in logs if o != log], Path(d)), logs)))
     combos = {"median gnss,wifi,fused": ["gnss", "wifi", "fused"], "median pdr,gnss,wifi": ["pdr", "gnss", "wifi"], "mean gnss,wifi": ["gnss", "wifi"]}
     scores: dict[str, list[float]] = {k: [] for k in [*STRATEGIES, *combos]}
     within: dict[str, int] = {k: 0 for k in scores}

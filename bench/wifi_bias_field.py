@@ -22,82 +22,34 @@ if it is missing; about 4 minutes on 2 cores)
 
 from __future__ import annotations
 
-import bisect
 import csv
-import gzip
 import json
 import math
-import os
-import subprocess
 import sys
-import tempfile
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-DATA = Path(os.environ.get("KROK_DATA_DIR", ROOT.parent / "shared" / "data"))
-KROK = ROOT / "target" / "release" / "krok"
+from ipin_walks import each_walk, enu, interp, krok, truth_of
+
 RADIUS_M = 5.0
-EARTH_M = 6378137.0
 
 
-def lines(path: Path):
-    opener = gzip.open if path.suffix == ".gz" else open
-    with opener(path, "rt", errors="replace") as f:
-        yield from f
-
-
-def truth_of(path: Path) -> list[tuple[float, float, float, int]]:
-    """POSI checkpoints: (t, lat, lon, floor)."""
-    out = []
-    for line in lines(path):
-        if line.startswith("POSI;"):
-            c = line.strip().split(";")
-            out.append((float(c[1]), float(c[3]), float(c[4]), int(float(c[5]))))
-    return out
-
-
-def interp(t: float, ts: list[float], vs: list[float]) -> float:
-    i = bisect.bisect_left(ts, t)
-    if i <= 0:
-        return vs[0]
-    if i >= len(ts):
-        return vs[-1]
-    w = (t - ts[i - 1]) / (ts[i] - ts[i - 1]) if ts[i] > ts[i - 1] else 0.0
-    return vs[i - 1] + w * (vs[i] - vs[i - 1])
-
-
-# One local frame for both IPIN sites (they are a few hundred metres apart).
-LAT0, LON0 = 49.4613, 11.1115
-
-
-def enu(lat: float, lon: float) -> tuple[float, float]:
-    return (math.radians(lon - LON0) * EARTH_M * math.cos(math.radians(LAT0)), math.radians(lat - LAT0) * EARTH_M)
-
-
-def walk(log: Path, others: list[Path], tmp: Path) -> list[dict]:
+def walk(log: Path, m: Path) -> list[dict]:
     """The walk's WiFi fixes with their errors and the three places to look them up at."""
-    name = log.name.split(".")[0]
-    m = tmp / f"{name}.map.json"
-    subprocess.run([str(KROK), "radiomap", "build", "--out", str(m), *map(str, others)], check=True, capture_output=True)
-    ev = subprocess.run([str(KROK), "eval", str(log), "--strategy", "fused", "--radio-map", str(m), "--json"], check=True, capture_output=True, text=True)
-    fixes = json.loads(ev.stdout)["logs"][0]["wifi_fixes"]
-    tr = subprocess.run([str(KROK), "track", str(log), "--strategy", "fused", "--radio-map", str(m)], check=True, capture_output=True, text=True)
-    rows = list(csv.DictReader(tr.stdout.splitlines()))
+    fixes = json.loads(krok("eval", str(log), "--strategy", "fused", "--radio-map", str(m), "--json"))["logs"][0]["wifi_fixes"]
+    rows = list(csv.DictReader(krok("track", str(log), "--strategy", "fused", "--radio-map", str(m)).splitlines()))
     tt = [float(r["t"]) for r in rows]
     tla, tlo = [float(r["lat"]) for r in rows], [float(r["lon"]) for r in rows]
     posi = truth_of(log)
-    pt, pla, plo, pfl = [p[0] for p in posi], [p[1] for p in posi], [p[2] for p in posi], [p[3] for p in posi]
+    pt, pe, pn, pfl = [p[0] for p in posi], [p[1] for p in posi], [p[2] for p in posi], [float(p[3]) for p in posi]
     out = []
     for f in fixes:
         t = f["t"]
         if f.get("lat") is None or not pt[0] <= t <= pt[-1]:
             continue
-        true = enu(interp(t, pt, pla), interp(t, pt, plo))
+        true = (interp(t, pt, pe), interp(t, pt, pn))
         fix = enu(f["lat"], f["lon"])
         fused = enu(interp(t, tt, tla), interp(t, tt, tlo))
-        floor = round(interp(t, pt, [float(x) for x in pfl]))
-        out.append({"true": true, "fix": fix, "fused": fused, "floor": floor, "err": (fix[0] - true[0], fix[1] - true[1])})
+        out.append({"true": true, "fix": fix, "fused": fused, "floor": round(interp(t, pt, pfl)), "err": (fix[0] - true[0], fix[1] - true[1])})
     return out
 
 
@@ -110,14 +62,9 @@ def shrunk_mean(errs: list[tuple[float, float]]) -> tuple[float, float]:
 
 
 def main() -> int:
-    logs = sorted((DATA / "ipin2023" / "logs").glob("*.txt")) + sorted((DATA / "ipin2023" / "more").glob("*.txt.gz"))
-    if not logs:
-        print(f"no IPIN logs under {DATA} (set KROK_DATA_DIR)", file=sys.stderr)
+    fixes = each_walk(walk)
+    if fixes is None:
         return 1
-    if not KROK.exists():
-        subprocess.run(["cargo", "build", "--release", "--locked", "--workspace", "--bin", "krok"], cwd=ROOT, check=True)
-    with tempfile.TemporaryDirectory() as d, ThreadPoolExecutor(max_workers=os.cpu_count() or 2) as pool:
-        fixes = dict(zip((log.name.split(".")[0] for log in logs), pool.map(lambda log: walk(log, [o for o in logs if o != log], Path(d)), logs)))
     totals = {k: [0.0, 0] for k in ("before", "true", "fused", "fix")}
     print(f"{'walk':44s} {'fixes':>5s}  RMS error (m): before, corrected at the true / fused / fix position")
     for name, own in sorted(fixes.items()):
