@@ -95,6 +95,7 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
         print!("{md}");
     }
     print!("{}", evaluation::markdown(&groups));
+    print!("{}", evaluation::best_aid::markdown(&evaluation::fused_vs_best(&runs)));
     eprintln!("{} runs of {} logs written to {} ({} skipped)", runs.len(), logs.len(), a.out.display(), failures.len());
     Ok(())
 }
@@ -377,9 +378,11 @@ fn write_outputs(dir: &Path, runs: &[Run], folds_md: Option<&str>) -> Result<()>
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let groups = evaluation::aggregate(runs);
     let write = |p: PathBuf, s: String| crate::atomic::write(&p, s);
-    write(dir.join("report.md"), format!("{}{}", folds_md.unwrap_or(""), evaluation::markdown(&groups)))?;
+    let vs_best = evaluation::fused_vs_best(runs);
+    let md = format!("{}{}{}", folds_md.unwrap_or(""), evaluation::markdown(&groups), evaluation::best_aid::markdown(&vs_best));
+    write(dir.join("report.md"), md)?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
-    let json = serde_json::json!({ "groups": groups, "runs": runs });
+    let json = serde_json::json!({ "groups": groups, "runs": runs, "fused_vs_best": vs_best });
     write(dir.join("report.json"), serde_json::to_string_pretty(&json)?)?;
     write(plots.join("error-vs-distance.svg"), evaluation::error_vs_distance_svg(runs))?;
     write(plots.join("error-cdf.svg"), evaluation::error_cdf_svg(runs))?;

@@ -291,6 +291,36 @@ fn evaluate_leave_one_trial_out_fits_on_the_other_trials() {
     assert!(err.contains("walker"), "{err}");
 }
 
+/// `krok evaluate` holds `fused` to the best of its single aids per log (issue #11's "within
+/// 5 % of the best aid"), in report.md and report.json, from the runs it scored.
+#[test]
+fn evaluate_compares_fused_with_its_best_aid() {
+    let dir = tmp("fused-vs-best");
+    let (logs, out) = (dir.join("logs"), dir.join("out"));
+    for s in ["turns", "straight"] {
+        stdout(&krok(&["simulate", "--scenario", s, "--out", logs.join(s).to_str().unwrap()]));
+    }
+    let md = stdout(&krok(&["evaluate", logs.to_str().unwrap(), "--strategies", "pdr,gnss,fused", "--systems", "b", "--out", out.to_str().unwrap()]));
+    assert!(md.contains("## fused against its best aid") && md.contains("of its best aid (pdr, gnss) or better on"), "{md}");
+    let v: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let rows = v["fused_vs_best"].as_array().unwrap();
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let score = |log: &str, strategy: &str| {
+        let run = v["runs"].as_array().unwrap().iter().find(|r| r["log"] == log && r["strategy"] == strategy).unwrap();
+        run["eval"]["ipin_score_m"].as_f64().unwrap()
+    };
+    for r in rows {
+        let log = r["log"].as_str().unwrap();
+        let (pdr, gnss, fused) = (score(log, "pdr"), score(log, "gnss"), score(log, "fused"));
+        let best = pdr.min(gnss);
+        assert_eq!(r["best_aid"], if gnss < pdr { "gnss" } else { "pdr" }, "{r}");
+        assert!((r["best_m"].as_f64().unwrap() - best).abs() < 1e-9 && (r["fused_m"].as_f64().unwrap() - fused).abs() < 1e-9, "{r}");
+        assert_eq!(r["within"], fused <= 1.05 * best, "{r}");
+    }
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("## fused against its best aid"), "{report}");
+}
+
 /// MSFT's waypoints are metres in the frame of a WGS84 plan (true north); with the plans
 /// beside the logs the headings take the declination at the plan's site (−5.7°). Leave one
 /// floor out, System B, pooled median at the waypoints F4 / F8 / F1, measured 2026-12-24:

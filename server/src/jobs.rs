@@ -197,7 +197,7 @@ async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, Str
         let result = EvaluationResult {
             groups: serde_json::to_value(&groups).map_err(|e| e.to_string())?,
             runs: serde_json::to_value(&runs).map_err(|e| e.to_string())?,
-            markdown: evaluation::markdown(&groups),
+            markdown: format!("{}{}", evaluation::markdown(&groups), evaluation::best_aid::markdown(&evaluation::fused_vs_best(&runs))),
             skipped,
             plots,
         };

@@ -3,12 +3,14 @@
 //! server's evaluation jobs produce the runs and write the outputs.
 
 mod aggregate;
+pub mod best_aid;
 pub mod folds;
 mod plots;
 mod svg;
 mod tables;
 
 pub use aggregate::{Group, MeanStd, Metric, SegmentGroup, aggregate};
+pub use best_aid::{FusedVsBest, fused_vs_best};
 pub use plots::{error_cdf_svg, error_vs_distance_svg, tracks_svg};
 pub use tables::{markdown, runs_csv};
 
