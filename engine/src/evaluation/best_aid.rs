@@ -67,8 +67,12 @@ pub fn markdown(rows: &[FusedVsBest]) -> String {
         return out;
     }
     let _ = writeln!(out, "\n## fused against its best aid\n");
-    let mut systems: Vec<System> = rows.iter().map(|r| r.system).collect();
-    systems.dedup();
+    let mut systems: Vec<System> = Vec::new();
+    for r in rows {
+        if !systems.contains(&r.system) {
+            systems.push(r.system);
+        }
+    }
     for s in &systems {
         let of: Vec<&FusedVsBest> = rows.iter().filter(|r| r.system == *s).collect();
         let within = of.iter().filter(|r| r.within).count();
