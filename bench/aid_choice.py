@@ -25,29 +25,16 @@ is missing; about 3 minutes on 2 cores)
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import statistics
 import sys
 from pathlib import Path
 
-from ipin_walks import each_walk, enu, interp, krok, truth_of
+from ipin_walks import Track, each_walk, enu, interp, krok, truth_of
 
 STRATEGIES = ["pdr", "gnss", "wifi", "fused"]
 WINDOW_S = 60.0
-
-
-class Track:
-    def __init__(self, text: str):
-        rows = list(csv.DictReader(text.splitlines()))
-        self.t = [float(r["t"]) for r in rows]
-        pos = [enu(float(r["lat"]), float(r["lon"])) for r in rows]
-        self.e, self.n = [p[0] for p in pos], [p[1] for p in pos]
-        self.floor = [float(r["floor"] or 0) for r in rows]
-
-    def at(self, t: float) -> tuple[float, float, int]:
-        return interp(t, self.t, self.e), interp(t, self.t, self.n), round(interp(t, self.t, self.floor))
 
 
 def walk(log: Path, m: Path) -> dict:

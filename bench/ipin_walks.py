@@ -1,9 +1,11 @@
 """What aid_choice.py and wifi_bias_field.py share: the 37 IPIN 2023 walks under KROK_DATA_DIR,
-their POSI truth in one local frame, and each walk run against a radio map of the others."""
+their POSI truth and `krok track`'s tracks in one local frame, and each walk run against a
+radio map of the others."""
 
 from __future__ import annotations
 
 import bisect
+import csv
 import gzip
 import math
 import os
@@ -41,6 +43,20 @@ def truth_of(path: Path) -> list[tuple[float, float, float, int]]:
     with opener(path, "rt", errors="replace") as f:
         rows = [line.strip().split(";") for line in f if line.startswith("POSI;")]
     return [(float(c[1]), *enu(float(c[3]), float(c[4])), int(float(c[5]))) for c in rows]
+
+
+class Track:
+    """A `krok track` CSV, in the local frame, to read at any time."""
+
+    def __init__(self, text: str):
+        rows = list(csv.DictReader(text.splitlines()))
+        self.t = [float(r["t"]) for r in rows]
+        pos = [enu(float(r["lat"]), float(r["lon"])) for r in rows]
+        self.e, self.n = [p[0] for p in pos], [p[1] for p in pos]
+        self.floor = [float(r["floor"] or 0) for r in rows]
+
+    def at(self, t: float) -> tuple[float, float, int]:
+        return interp(t, self.t, self.e), interp(t, self.t, self.n), round(interp(t, self.t, self.floor))
 
 
 def krok(*args: str) -> str:

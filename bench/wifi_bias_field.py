@@ -22,13 +22,12 @@ if it is missing; about 4 minutes on 2 cores)
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import sys
 from pathlib import Path
 
-from ipin_walks import each_walk, enu, interp, krok, truth_of
+from ipin_walks import Track, each_walk, enu, interp, krok, truth_of
 
 RADIUS_M = 5.0
 
@@ -36,9 +35,7 @@ RADIUS_M = 5.0
 def walk(log: Path, m: Path) -> list[dict]:
     """The walk's WiFi fixes with their errors and the three places to look them up at."""
     fixes = json.loads(krok("eval", str(log), "--strategy", "fused", "--radio-map", str(m), "--json"))["logs"][0]["wifi_fixes"]
-    rows = list(csv.DictReader(krok("track", str(log), "--strategy", "fused", "--radio-map", str(m)).splitlines()))
-    tt = [float(r["t"]) for r in rows]
-    tla, tlo = [float(r["lat"]) for r in rows], [float(r["lon"]) for r in rows]
+    track = Track(krok("track", str(log), "--strategy", "fused", "--radio-map", str(m)))
     posi = truth_of(log)
     pt, pe, pn, pfl = [p[0] for p in posi], [p[1] for p in posi], [p[2] for p in posi], [float(p[3]) for p in posi]
     out = []
@@ -48,7 +45,7 @@ def walk(log: Path, m: Path) -> list[dict]:
             continue
         true = (interp(t, pt, pe), interp(t, pt, pn))
         fix = enu(f["lat"], f["lon"])
-        fused = enu(interp(t, tt, tla), interp(t, tt, tlo))
+        fused = track.at(t)[:2]
         out.append({"true": true, "fix": fix, "fused": fused, "floor": round(interp(t, pt, pfl)), "err": (fix[0] - true[0], fix[1] - true[1])})
     return out
 

@@ -89,13 +89,11 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
     if runs.is_empty() {
         bail!("no log could be evaluated");
     }
-    write_outputs(&a.out, &runs, fold_md.as_deref())?;
     let groups = evaluation::aggregate(&runs);
-    if let Some(md) = &fold_md {
-        print!("{md}");
-    }
-    print!("{}", evaluation::markdown(&groups));
-    print!("{}", evaluation::best_aid::markdown(&evaluation::fused_vs_best(&runs)));
+    let vs_best = evaluation::fused_vs_best(&runs);
+    let md = format!("{}{}{}", fold_md.as_deref().unwrap_or(""), evaluation::markdown(&groups), evaluation::best_aid::markdown(&vs_best));
+    write_outputs(&a.out, &runs, &groups, &vs_best, &md)?;
+    print!("{md}");
     eprintln!("{} runs of {} logs written to {} ({} skipped)", runs.len(), logs.len(), a.out.display(), failures.len());
     Ok(())
 }
@@ -373,14 +371,12 @@ fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
-fn write_outputs(dir: &Path, runs: &[Run], folds_md: Option<&str>) -> Result<()> {
+/// report.md (`md`), runs.csv, report.json and the plots.
+fn write_outputs(dir: &Path, runs: &[Run], groups: &[evaluation::Group], vs_best: &[evaluation::FusedVsBest], md: &str) -> Result<()> {
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
-    let groups = evaluation::aggregate(runs);
     let write = |p: PathBuf, s: String| crate::atomic::write(&p, s);
-    let vs_best = evaluation::fused_vs_best(runs);
-    let md = format!("{}{}{}", folds_md.unwrap_or(""), evaluation::markdown(&groups), evaluation::best_aid::markdown(&vs_best));
-    write(dir.join("report.md"), md)?;
+    write(dir.join("report.md"), md.to_string())?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
     let json = serde_json::json!({ "groups": groups, "runs": runs, "fused_vs_best": vs_best });
     write(dir.join("report.json"), serde_json::to_string_pretty(&json)?)?;

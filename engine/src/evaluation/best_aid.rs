@@ -4,6 +4,7 @@
 use super::Run;
 use crate::track::System;
 use serde::Serialize;
+use std::collections::HashMap;
 use std::fmt::Write;
 
 /// The single-aid strategies `fused` is compared with (the checkpoint strategies use every
@@ -32,11 +33,15 @@ pub struct FusedVsBest {
 
 /// Every (log, system) with a `fused` run and at least one aid's, in the runs' order.
 pub fn fused_vs_best(runs: &[Run]) -> Vec<FusedVsBest> {
+    // The first scored run of each (log, system, strategy): a job may hold thousands of runs.
+    let mut scored_runs: HashMap<(&str, System, &str), &Run> = HashMap::new();
+    for r in runs.iter().filter(|r| r.eval.is_some()) {
+        scored_runs.entry((r.log.as_str(), r.system, r.strategy.as_str())).or_insert(r);
+    }
     let mut out = Vec::new();
     for fused in runs.iter().filter(|r| r.strategy == "fused") {
         let Some(fe) = &fused.eval else { continue };
-        let aids: Vec<&Run> =
-            AIDS.iter().filter_map(|a| runs.iter().find(|r| r.strategy == *a && r.log == fused.log && r.system == fused.system && r.eval.is_some())).collect();
+        let aids: Vec<&Run> = AIDS.iter().filter_map(|a| scored_runs.get(&(fused.log.as_str(), fused.system, *a)).copied()).collect();
         if aids.is_empty() {
             continue;
         }
