@@ -437,19 +437,20 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// MSFT mean error at the waypoints with the floor's plan: `plan` (walls alone) and `fused`
 /// (walls + the leave-one-out radio map), leave-one-path-out maps; the particle filter's
 /// defaults were chosen on these same paths (label: fitted). Measured (m), site1/F1,
-/// site2/F4, site2/F8, seed 1: plan 2.76 / 2.84 / 1.93, fused 2.25 / 2.87 / 1.85 (pdr 3.03 /
-/// 3.73 / 4.49). Over seeds 1–4 plan is 2.20–2.76 / 2.81–3.40 / 1.88–2.29, fused 2.00–2.25 /
-/// 2.84–3.43 / 1.85–2.01 (`KROK_PARTICLE_SEEDS=1,2,3,4` runs them). Before the headings
-/// took the declination at the plan's site (−5.7°, 2026-12-24): seed 1 plan 2.22 / 2.99 /
-/// 2.00, fused 2.16 / 3.01 / 1.99; seeds 1–4 fused 2.08–2.19 / 3.01–3.90 / 1.86–1.99.
-/// Before the walker's scale was shared (a free
+/// site2/F4, site2/F8, four clouds from seed 1 (the default since 2026-12-25): plan 2.25 /
+/// 3.05 / 1.95, fused 2.05 / 3.08 / 1.89 (pdr 3.03 / 3.73 / 4.49); from seeds 1, 101, 201,
+/// 301 (`KROK_PARTICLE_SEEDS=1,101,201,301` runs them) plan 2.25–2.30 / 3.05–3.19 /
+/// 1.89–1.95, fused 2.03–2.09 / 3.08–3.22 / 1.89–1.99. One cloud, as before: seed 1 plan
+/// 2.76 / 2.84 / 1.93, fused 2.25 / 2.87 / 1.85; seeds 1–4 plan 2.20–2.76 / 2.81–3.40 /
+/// 1.88–2.29, fused 2.00–2.25 / 2.84–3.43 / 1.85–2.01 (seed 1's F4 was luck: see
+/// `msft_four_clouds_are_less_luck_than_one`). Before the walker's scale was shared (a free
 /// scale per particle, no re-spread): plan 2.76 / 3.24 / 1.92, fused 2.38 / 3.26 / 1.95, and
-/// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now 0 …
-/// −3.3 % (plan, per floor, seeds 1–4), asserted within 5 %. The ≤ 2.5 m per-floor target
-/// of issue #11 is met on F1 and F8 on every seed and MISSED on F4 (two short paths start
-/// 40° and 63° off in heading, beyond what the walls undo; a wider heading prior made other
-/// paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.76, 2.25), ("site2/F4", 2.84, 2.87), ("site2/F8", 1.93, 1.85)];
+/// the matched walks were 7.6 % shorter than the dead-reckoned ones (median); now −3.4 …
+/// +0.1 % (plan, per floor, the four seed sets), asserted within 5 %. The ≤ 2.5 m per-floor
+/// target of issue #11 is met on F1 and F8 on every seed set and MISSED on F4 by 0.6 m (two
+/// short paths start 40° and 63° off in heading, beyond what the walls undo; a wider heading
+/// prior made other paths take wrong corridors).
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.25, 2.05), ("site2/F4", 3.05, 3.08), ("site2/F8", 1.95, 1.89)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {
@@ -540,13 +541,46 @@ fn msft_paths_floor_plan_map_matching() {
             if !(pl < p && f < p) {
                 failed.push(format!("{site}: the walls must help: pdr {p:.2} plan {pl:.2} fused {f:.2}"));
             }
-            // Issue #11's target, met on F1 and F8 (every seed 1-4), missed on F4.
+            // Issue #11's target, met on F1 and F8 (every seed set), missed on F4.
             if site != "site2/F4" && f > 2.5 {
                 failed.push(format!("seed {seed} {site}: fused {f:.2} m, target ≤ 2.5 m"));
             }
         }
     }
     assert!(failed.is_empty(), "{}", failed.join("; "));
+}
+
+/// One particle cloud's track is luck on a short walk: which corridor the cloud settles in
+/// is a coin toss that resampling makes for the whole walk (site2/F4 path 5dd3bbd6, 15
+/// steps: 0.95, 0.75, 6.15, 5.97 m for seeds 1–4). The default averages four clouds
+/// (`ParticleParams::runs`). Measured, `plan` mean error on site2/F4 over four seed sets
+/// (one cloud: seeds 1, 2, 3, 4; four clouds: seeds from 1, 101, 201, 301): one cloud
+/// 2.81–3.40 m, four 3.05–3.19 m. Asserted: the four clouds' spread over the seed sets is
+/// under half of one cloud's.
+#[test]
+fn msft_four_clouds_are_less_luck_than_one() {
+    let d = data_or_skip!();
+    let all = logs(&d, "msft-indoor");
+    let site = "site2/F4";
+    let ls = &msft_floors(&all)[site];
+    let plan = msft_plan(&d, site);
+    let floor_mean = |runs: usize, seed: u64| {
+        let mut o = CorrectOptions { strategy: Strategy::Plan, ..Default::default() };
+        (o.particles.runs, o.particles.seed) = (runs, seed);
+        let errors: Vec<f64> = ls
+            .iter()
+            .map(|l| {
+                let c = correct::correct_with(&l.session, &l.pdr, correct::Aids { radio_map: None, floor_plan: Some(&plan) }, &o).unwrap();
+                evaluate(&c.track, &l.session.checkpoints).unwrap().errors.mean
+            })
+            .collect();
+        errors.iter().sum::<f64>() / errors.len() as f64
+    };
+    let spread = |v: &[f64]| v.iter().copied().fold(f64::MIN, f64::max) - v.iter().copied().fold(f64::MAX, f64::min);
+    let one: Vec<f64> = [1, 2, 3, 4].map(|s| floor_mean(1, s)).to_vec();
+    let four: Vec<f64> = [1, 101, 201, 301].map(|s| floor_mean(4, s)).to_vec();
+    println!("{site} plan mean error: one cloud {one:.2?} (spread {:.2} m), four clouds {four:.2?} (spread {:.2} m)", spread(&one), spread(&four));
+    assert!(spread(&four) < 0.5 * spread(&one), "one cloud {one:?}, four {four:?}");
 }
 
 fn envf(k: &str, d: f64) -> f64 {
@@ -821,9 +855,11 @@ mod simulated {
     /// as its path is), entered by a door 10 m wide. `fused` is then the map matcher with the
     /// GNSS fixes; issue #11's target: its error indoors within 1.05 × the better of `plan`
     /// (the walls alone) and `pdr`. A map matcher's error varies with its random numbers
-    /// (here `plan` 2.02–2.75 m over particle seeds 1–4 of one walk), so each figure is the
-    /// mean over particle seeds 1–4. Measured, simulator seeds 1–6: pdr 2.77–5.33 m, plan
-    /// 2.18–2.61 m, fused 2.10–2.44 m (fused ≤ plan on every seed). Before the map matcher
+    /// (here one cloud's `plan` 2.02–2.75 m over particle seeds 1–4 of one walk), so each
+    /// figure is the mean over particle seeds 1–4 (each the default's clouds from that seed).
+    /// Measured, simulator seeds 1–6: pdr 2.77–5.33 m, plan 2.21–2.60 m, fused 2.06–2.42 m
+    /// (fused ≤ plan on every seed; one cloud per seed: plan 2.18–2.61, fused 2.10–2.44 m;
+    /// a walk this long gets fewer than four clouds, `ParticleParams::runs`). Before the map matcher
     /// had the EKF's GNSS bias (fixes taken as independent): fused 3.19–23.41 m (particle
     /// seed 1), worse than pdr on 5 of 6.
     #[test]

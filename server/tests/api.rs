@@ -18,14 +18,7 @@ async fn whole_flow_upload_track_report() {
     let sid = srv.session(&key, json!({"walker_id": w["id"], "device": "pixel", "site": "site1"})).await;
 
     let bytes = msft_log();
-    let r = srv
-        .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
-        .header("content-type", "application/gzip")
-        .body(bytes.clone())
-        .send()
-        .await
-        .unwrap();
-    let report = ok_json(r, 200).await;
+    let report = srv.upload_gzip(&key, &sid, bytes.clone()).await;
     assert_eq!(report["format"], "msft");
     assert!(report["lines_read"].as_u64().unwrap() > 1000, "{report}");
     assert!(report["malformed"].is_u64());

@@ -119,14 +119,7 @@ async fn sessions_keep_their_floor() {
     let log = msft_log();
     for (body, site) in [(json!({"device": "oppo"}), "5dd3d7732a57a34356595932"), (json!({"site": "site1"}), "site1")] {
         let sid = srv.session(&key, body).await;
-        let r = srv
-            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
-            .header("content-type", "application/gzip")
-            .body(log.clone())
-            .send()
-            .await
-            .unwrap();
-        ok_json(r, 200).await;
+        srv.upload_gzip(&key, &sid, log.clone()).await;
         let s = ok_json(srv.get(&format!("/v1/sessions/{sid}"), &key).await, 200).await;
         assert_eq!((s["site"].as_str(), s["floor"].as_str()), (Some(site), Some("F1")), "{s}");
     }

@@ -28,10 +28,6 @@ fn native_zip() -> Vec<u8> {
     common::native_zip("w", 1_700_000_000_000_000_000, 20, 52, &[])
 }
 
-async fn upload(srv: &TestServer, key: &str, sid: &str, ctype: &str, body: Vec<u8>) -> reqwest::Response {
-    srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", ctype).body(body).send().await.unwrap()
-}
-
 #[tokio::test]
 async fn archives_expanding_past_the_limit_are_refused_and_nothing_is_stored() {
     let dir = tempfile::tempdir().unwrap();
@@ -52,13 +48,13 @@ async fn archives_expanding_past_the_limit_are_refused_and_nothing_is_stored() {
         [("gzip of zeros", "application/gzip", zeros), ("repeated lines", "application/gzip", lines), ("zip", "application/zip", zip_bomb)]
     {
         let sid = srv.session(&key, json!({"device": "d"})).await;
-        let p = problem(upload(&srv, &key, &sid, ctype, body).await, 413).await;
+        let p = problem(srv.upload_log(&key, &sid, ctype, body).await, 413).await;
         let d = p["detail"].as_str().unwrap();
         assert!(d.contains("expands past 8 MiB"), "{what}: {p}");
         // The session is as it was, and a good log can still go in.
         let s = ok_json(srv.get(&format!("/v1/sessions/{sid}"), &key).await, 200).await;
         assert_eq!(s["source"], "none", "{what}: {s}");
-        ok_json(upload(&srv, &key, &sid, "application/zip", native_zip()).await, 200).await;
+        ok_json(srv.upload_log(&key, &sid, "application/zip", native_zip()).await, 200).await;
     }
     assert_eq!(srv.running.as_ref().unwrap().state.memory.in_use(), 0, "every hold was released");
 }
@@ -72,7 +68,7 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
     let sid = srv.session(&key, json!({"device": "d", "start_lat": 49.2, "start_lon": 16.6})).await;
     // Someone else holds the whole budget: the upload waits, then is told to come back.
     let held = state.memory.hold(4 << 20, "test").await.unwrap();
-    let r = upload(&srv, &key, &sid, "application/zip", native_zip()).await;
+    let r = srv.upload_log(&key, &sid, "application/zip", native_zip()).await;
     assert_eq!(r.headers().get("retry-after").map(|v| v.to_str().unwrap().to_string()).as_deref(), Some("5"));
     let p = problem(r, 503).await;
     assert!(p["detail"].as_str().unwrap().contains("memory budget for parsing logs (4 MiB) is in use"), "{p}");
@@ -85,7 +81,7 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
         tokio::time::sleep(Duration::from_millis(100)).await;
         drop(again);
     });
-    ok_json(upload(&srv, &key, &sid, "application/zip", native_zip()).await, 200).await;
+    ok_json(srv.upload_log(&key, &sid, "application/zip", native_zip()).await, 200).await;
     release.await.unwrap();
     // A stored log read back (not cached) waits for the budget too. The default track is
     // stored (by this first request, if the refresh loop has not yet: an upload leaves it to

@@ -15,14 +15,7 @@ async fn a_map_built_from_other_sessions_drives_the_wifi_strategy() {
     let mut sids = Vec::new();
     for p in &names {
         let sid = srv.session(&key, json!({"device": "oppo", "site": "f8"})).await;
-        let r = srv
-            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
-            .header("content-type", "application/gzip")
-            .body(krok_testdata::read_gzip(p))
-            .send()
-            .await
-            .unwrap();
-        ok_json(r, 200).await;
+        srv.upload_gzip(&key, &sid, krok_testdata::read_gzip(p)).await;
         sids.push(sid);
     }
     // Held out: the first path (sorted by name), the one whose scans the others' map covers
@@ -94,8 +87,7 @@ async fn a_map_grows_from_a_session_without_checkpoints() {
         let (srv, key) = (&srv, &key);
         async move {
             let sid = srv.session(key, json!({"device": "oppo", "site": "f8"})).await;
-            let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", ctype).body(body).send().await.unwrap();
-            ok_json(r, 200).await;
+            ok_json(srv.upload_log(key, &sid, ctype, body).await, 200).await;
             sid
         }
     };

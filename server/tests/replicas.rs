@@ -88,9 +88,7 @@ async fn two_replicas_share_keys_sessions_uploads_and_jobs() {
     // An upload to A is read back on B, byte for byte, with the same track.
     let up = a.session(&key, json!({"device": "pixel", "start_lat": 49.2, "start_lon": 16.6})).await;
     let log = native_zip("w", 1_700_000_000_000_000_000, 40, 120, &[]);
-    let r =
-        a.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(log.clone()).send().await.unwrap();
-    ok_json(r, 200).await;
+    ok_json(a.upload_log(&key, &up, "application/zip", log.clone()).await, 200).await;
     let r = b.get(&format!("/v1/sessions/{up}/log"), &key).await;
     assert_eq!(r.status(), 200);
     assert_eq!(r.bytes().await.unwrap().to_vec(), log);

@@ -71,9 +71,7 @@ async fn a_served_track_after_a_restart_comes_from_the_table() {
     // An uploaded log too (its track is stored at upload).
     let up = srv.session(&key, json!({"device": "p", "start_lat": 52.0, "start_lon": 4.0})).await;
     let zip = native_zip("walk", 1_700_000_000_000_000_000, 30, 80, &[]);
-    let r =
-        srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(&key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
-    ok_json(r, 200).await;
+    ok_json(srv.upload_log(&key, &up, "application/zip", zip).await, 200).await;
     let paths = [
         format!("/v1/sessions/{sid}/track?format=json"),
         format!("/v1/sessions/{sid}/track?format=gpx"),
@@ -317,9 +315,7 @@ async fn a_walker_profile_change_recomputes_its_sessions_tracks() {
 async fn upload_walk(srv: &TestServer, key: &str, site: &str) -> String {
     let up = srv.session(key, json!({"device": "p", "site": site, "start_lat": 52.0, "start_lon": 4.0})).await;
     let zip = native_zip("walk", 1_700_000_000_000_000_000, 30, 80, &[]);
-    let r =
-        srv.req(Method::POST, &format!("/v1/sessions/{up}/log"), Some(key)).header("content-type", "application/zip").body(zip).send().await.expect("upload");
-    ok_json(r, 200).await;
+    ok_json(srv.upload_log(key, &up, "application/zip", zip).await, 200).await;
     up
 }
 

@@ -16,8 +16,7 @@ async fn strategies_change_the_track_and_the_report_lists_gnss_verdicts() {
     let srv = TestServer::start().await;
     let key = srv.tenant("lab").await;
     let sid = srv.session(&key, json!({"device": "phone"})).await;
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(ipin()).send().await.unwrap();
-    ok_json(r, 200).await;
+    srv.upload_gzip(&key, &sid, ipin()).await;
     let report = |s: &'static str| {
         let srv = &srv;
         let key = key.clone();
@@ -69,8 +68,7 @@ async fn plan_strategy_uses_the_floor_plan_of_the_sessions_floor() {
     let dir = "msft-indoor/site2/F8";
     let sid = srv.session(&key, json!({"device": "oppo", "site": "site2", "floor": "F8"})).await;
     let log = common::real(&format!("{dir}/path_data_files/5dd5f976d48f840006f14b95.txt"));
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log).send().await.unwrap();
-    ok_json(r, 200).await;
+    srv.upload_gzip(&key, &sid, log).await;
     let p = ok_json(srv.get(&format!("/v1/sessions/{sid}/report?strategy=plan"), &key).await, 422).await;
     assert_eq!(p["field"], "strategy");
     let declination = |j: serde_json::Value| j["diagnostics"]["declination_deg"].as_f64();

@@ -14,8 +14,7 @@ async fn a_walkers_profile_sets_the_step_length_of_its_sessions() {
     let wid = w["id"].as_str().unwrap().to_string();
     let sid = srv.session(&key, json!({"walker_id": wid})).await;
     let log = common::real("msft-indoor/site2/F8/path_data_files/5ddbb912c5b77e0006b17a4d.txt");
-    let r = srv.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key)).header("content-type", "application/gzip").body(log).send().await.unwrap();
-    ok_json(r, 200).await;
+    srv.upload_gzip(&key, &sid, log).await;
     let before = walked(&srv, &key, &sid).await;
     // a 0.26 → 0.36: every step 0.1 m longer.
     let r = srv.req(Method::PATCH, &format!("/v1/walkers/{wid}"), Some(&key)).json(&json!({"step_a": 0.36})).send().await.unwrap();
@@ -101,14 +100,7 @@ async fn a_walkers_height_scales_its_step_lengths() {
         // MSFT logs have waypoints: each upload calibrates its own walker, which its own
         // track does not use, so the two differ by the height factor alone.
         let sid = srv.session(&key, json!({"walker_id": w["id"]})).await;
-        let r = srv
-            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(&key))
-            .header("content-type", "application/gzip")
-            .body(log.clone())
-            .send()
-            .await
-            .unwrap();
-        ok_json(r, 200).await;
+        srv.upload_gzip(&key, &sid, log.clone()).await;
         walked_by.push(walked(&srv, &key, &sid).await);
     }
     assert!((walked_by[0] / walked_by[1] - 1.96 / 1.75).abs() < 1e-6, "{walked_by:?}");
@@ -124,14 +116,7 @@ async fn a_walkers_height_scales_its_step_lengths() {
 
 async fn upload(srv: &TestServer, key: &str, wid: &str, name: &str) -> String {
     let sid = srv.session(key, json!({"walker_id": wid})).await;
-    let r = srv
-        .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key))
-        .header("content-type", "application/gzip")
-        .body(common::real(&format!("ipin2023/logs/{name}")))
-        .send()
-        .await
-        .unwrap();
-    ok_json(r, 200).await;
+    srv.upload_gzip(key, &sid, common::real(&format!("ipin2023/logs/{name}"))).await;
     // The upload is answered before its track is made: the background loop calibrates the
     // walker, then stores the track (so the row's being there means the calibration is too).
     for _ in 0..300 {

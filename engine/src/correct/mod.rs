@@ -570,7 +570,8 @@ mod tests {
         let opts = CorrectOptions { strategy: Strategy::Plan, ..Default::default() };
         let c = correct_with(&Session::default(), &pdr, Aids { radio_map: None, floor_plan: Some(&plan) }, &opts).unwrap();
         let w = c.walls.unwrap();
-        assert!(w.contradicted_share() > 0.8 && w.plan_trust == 0.0, "{w:?}");
+        // 32 of 40 steps contradicted (`particles`' test of the same walls).
+        assert!(w.contradicted_share() >= 0.75 && w.plan_trust == 0.0, "{w:?}");
         for (a, b) in c.track.points.iter().zip(&pdr.points) {
             assert!((a.east_m - b.east_m).abs() < 1e-9 && (a.north_m - b.north_m).abs() < 1e-9, "{a:?} {b:?}");
         }

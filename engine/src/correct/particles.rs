@@ -19,6 +19,9 @@
 //! cloud cannot take the step (a door the plan does not show, a plan that is off) the step is
 //! taken through the wall.
 //!
+//! A short walk's track is the mean of four independent clouds ([`ParticleParams::runs`]):
+//! one cloud's choice between corridors is luck its seed decides for the whole walk.
+//!
 //! A Kalman filter cannot do this: walls make the position's distribution many-peaked (this
 //! corridor or the next), which is what a particle set represents and a Gaussian does not.
 //!
@@ -87,7 +90,19 @@ pub struct ParticleParams {
     pub gnss_bias_from_claim: f64,
     /// Seed of the random numbers: the same inputs give the same track.
     pub seed: u64,
+    /// Independent clouds (seeds `seed`, `seed + 1`, …) whose tracks are averaged, at most;
+    /// a walk gets fewer when `runs × count × steps` would pass [`ENSEMBLE_BUDGET`] (an hour
+    /// gets one). Why: on a short walk one cloud's choice between two corridors is a coin
+    /// toss that resampling makes for the whole walk, so one seed's track is luck (MSFT
+    /// path 5dd3bbd6: 0.95, 0.75, 6.15, 5.97 m for seeds 1–4; 4000 particles in one cloud do
+    /// not help), and the average of independent clouds is the posterior mean the single
+    /// cloud only samples (docs/corrections.md, "One seed is luck").
+    pub runs: usize,
 }
+
+/// Particle × step budget of the ensemble ([`ParticleParams::runs`]): four clouds of 1000
+/// for walks up to 500 steps (about four minutes), one for those past 2000.
+pub const ENSEMBLE_BUDGET: usize = 2_000_000;
 
 impl Default for ParticleParams {
     fn default() -> Self {
@@ -111,6 +126,7 @@ impl Default for ParticleParams {
             gnss_bias_tau_s: ekf.gnss_bias_tau_s,
             gnss_bias_from_claim: ekf.gnss_bias_from_claim,
             seed: 1,
+            runs: 4,
         }
     }
 }
@@ -172,6 +188,65 @@ struct Particle {
 /// point's (a plan is one floor's; after a floor change the walk is dead-reckoned and fixed
 /// as the EKF would).
 pub fn match_plan(
+    points: &[TrackPoint],
+    meas: &[Measurement],
+    scale: &[f64],
+    walls: &Walls,
+    p: &ParticleParams,
+    gate: Gate,
+    smoothing: Smoothing,
+) -> (Fusion, WallStats) {
+    let runs = p.runs.min(ENSEMBLE_BUDGET / (p.count.max(1) * points.len().max(1))).max(1);
+    let members: Vec<(Fusion, WallStats)> =
+        (0..runs as u64).map(|i| match_one(points, meas, scale, walls, &ParticleParams { seed: p.seed.wrapping_add(i), ..*p }, gate, smoothing)).collect();
+    average(members, p)
+}
+
+/// The ensemble's track: each point the mean of the members' (its spread the members' own
+/// plus theirs about the mean); a fix's verdict the majority's; the wall counts the members'
+/// mean, rounded, and the plan's trust that of the mean count (one member's doubt is not
+/// the ensemble's).
+fn average(mut members: Vec<(Fusion, WallStats)>, p: &ParticleParams) -> (Fusion, WallStats) {
+    if members.len() == 1 {
+        return members.pop().expect("one member");
+    }
+    let r = members.len() as f64;
+    let (mut f, mut stats) = members[0].clone();
+    for (k, out) in f.estimates.iter_mut().enumerate() {
+        let of = |g: fn(&Estimate) -> f64| members.iter().map(|(m, _)| g(&m.estimates[k])).sum::<f64>() / r;
+        let (e, n) = (of(|x| x.east_m), of(|x| x.north_m));
+        let about = members.iter().map(|(m, _)| (m.estimates[k].east_m - e).powi(2) + (m.estimates[k].north_m - n).powi(2)).sum::<f64>() / (2.0 * r);
+        *out = Estimate {
+            t: out.t,
+            east_m: e,
+            north_m: n,
+            heading_bias_deg: of(|x| x.heading_bias_deg),
+            scale: of(|x| x.scale),
+            pos_sd_m: (of(|x| x.pos_sd_m.powi(2)) + about).sqrt(),
+        };
+    }
+    let most = |g: &dyn Fn(&Fusion) -> bool| 2 * members.iter().filter(|(m, _)| g(m)).count() > members.len();
+    for j in 0..f.accepted.len() {
+        (f.accepted[j], f.gated[j], f.jumps[j]) = (most(&|m| m.accepted[j]), most(&|m| m.gated[j]), most(&|m| m.jumps[j]));
+        let sds: Vec<f64> = members.iter().filter_map(|(m, _)| m.effective_sd_m[j]).collect();
+        f.effective_sd_m[j] = (f.accepted[j] && !sds.is_empty()).then(|| sds.iter().sum::<f64>() / sds.len() as f64);
+    }
+    let mean = |g: fn(&WallStats) -> usize| (members.iter().map(|(_, s)| g(s)).sum::<usize>() as f64 / r).round() as usize;
+    stats.steps_constrained = mean(|s| s.steps_constrained);
+    stats.steps_through_walls = mean(|s| s.steps_through_walls);
+    stats.respreads = mean(|s| s.respreads);
+    stats.steps_contradicted = mean(|s| s.steps_contradicted);
+    stats.plan_trust = plan_trust(stats.steps_contradicted, stats.steps_on_plan, p);
+    stats.walked_after_m = walked(&f.estimates);
+    (f, stats)
+}
+
+fn walked(estimates: &[Estimate]) -> f64 {
+    estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum()
+}
+
+/// One cloud.
+fn match_one(
     points: &[TrackPoint],
     meas: &[Measurement],
     scale: &[f64],
@@ -418,7 +493,7 @@ pub fn match_plan(
         }
     }
     stats.plan_trust = plan_trust(stats.steps_contradicted, stats.steps_on_plan, p);
-    stats.walked_after_m = estimates.windows(2).map(|p| (p[1].east_m - p[0].east_m).hypot(p[1].north_m - p[0].north_m)).sum();
+    stats.walked_after_m = walked(&estimates);
     (Fusion { estimates, accepted, gated, effective_sd_m, jumps }, stats)
 }
 
@@ -720,12 +795,44 @@ mod tests {
     }
 
     #[test]
+    fn a_short_walk_is_the_mean_of_four_clouds() {
+        let (walls, pdr, _) = corridor();
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let (f, _) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
+        let one: Vec<Fusion> = (1..=4)
+            .map(|seed| match_plan(&pdr, &[], &[], &walls, &ParticleParams { seed, runs: 1, ..ParticleParams::default() }, gate, Smoothing::Rts).0)
+            .collect();
+        assert!(one.windows(2).any(|w| w[0].estimates != w[1].estimates), "the seeds differ");
+        for (k, e) in f.estimates.iter().enumerate() {
+            let east = one.iter().map(|m| m.estimates[k].east_m).sum::<f64>() / 4.0;
+            let north = one.iter().map(|m| m.estimates[k].north_m).sum::<f64>() / 4.0;
+            assert!((e.east_m - east).abs() < 1e-9 && (e.north_m - north).abs() < 1e-9, "point {k}");
+            // The σ holds each cloud's own spread and theirs about the mean.
+            let sd2 = one.iter().map(|m| m.estimates[k].pos_sd_m.powi(2)).sum::<f64>() / 4.0;
+            let about = one.iter().map(|m| (m.estimates[k].east_m - east).powi(2) + (m.estimates[k].north_m - north).powi(2)).sum::<f64>() / 8.0;
+            assert!((e.pos_sd_m.powi(2) - (sd2 + about)).abs() < 1e-9, "point {k}");
+        }
+    }
+
+    #[test]
+    fn a_walk_past_the_budget_gets_one_cloud() {
+        // 2001 points × 1000 particles: twice one cloud's share of the budget is past it.
+        let pdr: Vec<TrackPoint> = (0..=2000).map(|i| pt(i as f64 * 0.5, 0.7 * i as f64, 1.0)).collect();
+        let walls = Walls::new(vec![[-1.0, 0.0, 2000.0, 0.0]]);
+        let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
+        let (f, _) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::ForwardOnly);
+        let (one, _) = match_plan(&pdr, &[], &[], &walls, &ParticleParams { runs: 1, ..ParticleParams::default() }, gate, Smoothing::ForwardOnly);
+        assert_eq!(f, one);
+    }
+
+    #[test]
     fn a_plan_the_walk_contradicts_is_not_trusted() {
         let (walls, pdr) = rooms();
         let gate = Gate { chi2: 13.8, reopen_after_s: 30.0 };
         let (_, stats) = match_plan(&pdr, &[], &[], &walls, &ParticleParams::default(), gate, Smoothing::Rts);
         assert_eq!(stats.steps_on_plan, 40, "{stats:?}");
-        assert!(stats.contradicted_share() > 0.8 && stats.plan_trust == 0.0, "{stats:?}");
+        // 32 of 40 steps contradicted (the four clouds' mean; seed 1's cloud alone 33 or more).
+        assert!(stats.contradicted_share() >= 0.75 && stats.plan_trust == 0.0, "{stats:?}");
     }
 
     #[test]

@@ -106,16 +106,18 @@ impl TestServer {
     /// A new session with the MSFT site2/F8 path `name` (gzip) uploaded; its id.
     pub async fn uploaded_msft_f8(&self, key: &str, name: &str) -> String {
         let sid = self.session(key, json!({"device": "pixel"})).await;
-        let body = real(&format!("msft-indoor/site2/F8/path_data_files/{name}"));
-        let r = self
-            .req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key))
-            .header("content-type", "application/gzip")
-            .body(body)
-            .send()
-            .await
-            .expect("request");
-        ok_json(r, 200).await;
+        self.upload_gzip(key, &sid, real(&format!("msft-indoor/site2/F8/path_data_files/{name}"))).await;
         sid
+    }
+
+    /// Post `body` as session `sid`'s log with content type `ctype`.
+    pub async fn upload_log(&self, key: &str, sid: &str, ctype: &str, body: Vec<u8>) -> Response {
+        self.req(Method::POST, &format!("/v1/sessions/{sid}/log"), Some(key)).header("content-type", ctype).body(body).send().await.expect("request")
+    }
+
+    /// Post a gzip log to session `sid`, assert it was taken; returns the ingest report.
+    pub async fn upload_gzip(&self, key: &str, sid: &str, body: Vec<u8>) -> Value {
+        ok_json(self.upload_log(key, sid, "application/gzip", body).await, 200).await
     }
 
     /// Poll an evaluation job until it is done or failed (20 s at most); returns its record.
