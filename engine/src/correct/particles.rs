@@ -101,7 +101,7 @@ pub struct ParticleParams {
 }
 
 /// Particle × step budget of the ensemble ([`ParticleParams::runs`]): four clouds of 1000
-/// for walks up to 500 steps (about four minutes), one for those past 2000.
+/// for walks up to 500 steps (about four minutes), two up to 1000, one past that.
 pub const ENSEMBLE_BUDGET: usize = 2_000_000;
 
 impl Default for ParticleParams {
@@ -196,15 +196,15 @@ pub fn match_plan(
     gate: Gate,
     smoothing: Smoothing,
 ) -> (Fusion, WallStats) {
-    let runs = p.runs.min(ENSEMBLE_BUDGET / (p.count.max(1) * points.len().max(1))).max(1);
+    let runs = p.runs.min(ENSEMBLE_BUDGET / p.count.max(1).saturating_mul(points.len().max(1))).max(1);
     let members: Vec<(Fusion, WallStats)> =
         (0..runs as u64).map(|i| match_one(points, meas, scale, walls, &ParticleParams { seed: p.seed.wrapping_add(i), ..*p }, gate, smoothing)).collect();
     average(members, p)
 }
 
 /// The ensemble's track: each point the mean of the members' (its spread the members' own
-/// plus theirs about the mean); a fix's verdict the majority's; the wall counts the members'
-/// mean, rounded, and the plan's trust that of the mean count (one member's doubt is not
+/// plus theirs about the mean); a fix's verdict the majority's (a tie refuses it); the wall
+/// counts the members' mean, rounded, and the plan's trust that of the mean count (one member's doubt is not
 /// the ensemble's).
 fn average(mut members: Vec<(Fusion, WallStats)>, p: &ParticleParams) -> (Fusion, WallStats) {
     if members.len() == 1 {
