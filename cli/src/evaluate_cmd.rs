@@ -7,7 +7,7 @@ use clap::Args;
 use indicatif::{ProgressBar, ProgressStyle};
 use krok_engine::correct::Strategy;
 use krok_engine::evaluation::folds::{self, FoldBy, FoldReport, StepFit};
-use krok_engine::evaluation::{self, Run};
+use krok_engine::evaluation::{self, Run, baseline};
 use krok_engine::pipeline::{self, TrackOptions};
 use krok_engine::{System, eval};
 use std::path::{Path, PathBuf};
@@ -43,6 +43,11 @@ pub struct EvaluateArgs {
     /// group, pooled, and the in-sample figure beside it.
     #[arg(long, value_name = "BY")]
     pub folds: Option<FoldBy>,
+    /// Compare with an earlier evaluation: its `runs.csv` (or the folder holding it). Each
+    /// log × strategy × system is scored before and after; report.md gains the section
+    /// "Against the baseline" and report.json its `baseline`.
+    #[arg(long, value_name = "RUNS_CSV")]
+    pub baseline: Option<PathBuf>,
     #[command(flatten)]
     pub engine: EngineArgs,
 }
@@ -54,6 +59,8 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
             bail!("unknown strategy `{s}` (known: {})", known.join(", "));
         }
     }
+    // Read before the runs: a baseline that cannot be read should not cost an evaluation.
+    let baseline = a.baseline.as_deref().map(read_baseline).transpose()?;
     let map = crate::radiomap_cmd::map_of(&a.engine)?;
     let plan = crate::radiomap_cmd::plan_of(&a.engine)?;
     let mut logs = Vec::new();
@@ -91,8 +98,16 @@ pub fn run(a: &EvaluateArgs) -> Result<()> {
     }
     let groups = evaluation::aggregate(&runs);
     let vs_best = evaluation::fused_vs_best(&runs);
-    let md = format!("{}{}{}", fold_md.as_deref().unwrap_or(""), evaluation::markdown(&groups), evaluation::best_aid::markdown(&vs_best));
-    write_outputs(&a.out, &runs, &groups, &vs_best, &md)?;
+    let against = baseline.map(|(label, before)| {
+        let now: Vec<baseline::Scored> = runs.iter().filter_map(baseline::Scored::of).collect();
+        (label, baseline::compare(&before, &now))
+    });
+    let md = format!(
+        "{}{}",
+        fold_md.as_deref().unwrap_or(""),
+        evaluation::report_markdown(&groups, &vs_best, against.as_ref().map(|(label, c)| (label.as_str(), c)))
+    );
+    write_outputs(&a.out, &runs, &groups, &vs_best, against.as_ref().map(|(_, c)| c), &md)?;
     print!("{md}");
     eprintln!("{} runs of {} logs written to {} ({} skipped)", runs.len(), logs.len(), a.out.display(), failures.len());
     Ok(())
@@ -371,14 +386,32 @@ fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
     Ok(())
 }
 
+/// The baseline's label (its path) and scored runs: `path` is a runs.csv, or a folder with one.
+fn read_baseline(path: &Path) -> Result<(String, Vec<baseline::Scored>)> {
+    let file = if path.is_dir() { path.join("runs.csv") } else { path.to_path_buf() };
+    let text = std::fs::read_to_string(&file).with_context(|| format!("reading the baseline {}", file.display()))?;
+    let rows = baseline::read_runs_csv(&text).with_context(|| format!("the baseline {}", file.display()))?;
+    Ok((file.display().to_string(), rows))
+}
+
 /// report.md (`md`), runs.csv, report.json and the plots.
-fn write_outputs(dir: &Path, runs: &[Run], groups: &[evaluation::Group], vs_best: &[evaluation::FusedVsBest], md: &str) -> Result<()> {
+fn write_outputs(
+    dir: &Path,
+    runs: &[Run],
+    groups: &[evaluation::Group],
+    vs_best: &[evaluation::FusedVsBest],
+    against: Option<&baseline::Comparison>,
+    md: &str,
+) -> Result<()> {
     let plots = dir.join("plots");
     std::fs::create_dir_all(&plots).with_context(|| format!("creating {}", plots.display()))?;
     let write = |p: PathBuf, s: String| crate::atomic::write(&p, s);
     write(dir.join("report.md"), md.to_string())?;
     write(dir.join("runs.csv"), evaluation::runs_csv(runs))?;
-    let json = serde_json::json!({ "groups": groups, "runs": runs, "fused_vs_best": vs_best });
+    let mut json = serde_json::json!({ "groups": groups, "runs": runs, "fused_vs_best": vs_best });
+    if let Some(c) = against {
+        json["baseline"] = serde_json::to_value(c)?;
+    }
     write(dir.join("report.json"), serde_json::to_string_pretty(&json)?)?;
     write(plots.join("error-vs-distance.svg"), evaluation::error_vs_distance_svg(runs))?;
     write(plots.join("error-cdf.svg"), evaluation::error_cdf_svg(runs))?;

@@ -321,6 +321,58 @@ fn evaluate_compares_fused_with_its_best_aid() {
     assert!(report.contains("## fused against its best aid"), "{report}");
 }
 
+/// `krok evaluate --baseline` scores each log × strategy × system against an earlier
+/// evaluation's runs.csv: the same options give the same scores (nothing better or worse),
+/// other options give each run's before (the baseline's score) and after (this one's).
+#[test]
+fn evaluate_against_a_baseline_matches_every_run_before_and_after() {
+    let dir = tmp("baseline");
+    let (logs, first, same, other) = (dir.join("logs"), dir.join("first"), dir.join("same"), dir.join("other"));
+    for s in ["turns", "straight"] {
+        stdout(&krok(&["simulate", "--scenario", s, "--out", logs.join(s).to_str().unwrap()]));
+    }
+    let evaluate = |out: &Path, extra: &[&str]| {
+        let mut args = vec!["evaluate", logs.to_str().unwrap(), "--strategies", "pdr,gnss", "--systems", "b", "--out", out.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        stdout(&krok(&args));
+        serde_json::from_str::<serde_json::Value>(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap()
+    };
+    let base = evaluate(&first, &[]);
+    let score = |v: &serde_json::Value, log: &str, strategy: &str| {
+        let run = v["runs"].as_array().unwrap().iter().find(|r| r["log"] == log && r["strategy"] == strategy).unwrap();
+        run["eval"]["ipin_score_m"].as_f64().unwrap()
+    };
+    // The same options against the folder: every run matched, nothing moved.
+    let v = evaluate(&same, &["--baseline", first.to_str().unwrap()]);
+    let groups = v["baseline"]["groups"].as_array().unwrap();
+    assert_eq!(groups.len(), 2, "{groups:?}");
+    for g in groups {
+        assert_eq!((g["runs"].as_u64(), g["better"].as_u64(), g["worse"].as_u64()), (Some(2), Some(0), Some(0)), "{g}");
+        assert!((g["mean_before"].as_f64().unwrap() - g["mean_after"].as_f64().unwrap()).abs() < 1e-3, "{g}");
+    }
+    assert_eq!((v["baseline"]["only_now"].as_u64(), v["baseline"]["only_before"].as_u64()), (Some(0), Some(0)));
+    // Other options against the file: before is the baseline's score (to the CSV's 3
+    // decimals), after this evaluation's.
+    let v = evaluate(&other, &["--baseline", first.join("runs.csv").to_str().unwrap(), "--step-detector", "thesis"]);
+    let runs = v["baseline"]["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "{runs:?}");
+    for r in runs {
+        let (log, strategy) = (r["log"].as_str().unwrap(), r["strategy"].as_str().unwrap());
+        assert_eq!(r["metric"], "ipin_score_m");
+        assert!((r["before"].as_f64().unwrap() - score(&base, log, strategy)).abs() < 6e-4, "{r}");
+        assert!((r["after"].as_f64().unwrap() - score(&v, log, strategy)).abs() < 1e-9, "{r}");
+    }
+    let md = std::fs::read_to_string(other.join("report.md")).unwrap();
+    assert!(md.contains("## Against the baseline (") && md.contains("| pdr | b | ipin_score_m | 2 |"), "{md}");
+    // A baseline that cannot be read stops before any run, naming the line and column.
+    let bad = dir.join("bad.csv");
+    std::fs::write(&bad, "log,strategy,system,mean_m\nturns,pdr,b,1.0\nstraight,pdr,b,far\n").unwrap();
+    let o = krok(&["evaluate", logs.to_str().unwrap(), "--systems", "b", "--out", dir.join("never").to_str().unwrap(), "--baseline", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && err.contains("line 3") && err.contains("mean_m is \"far\""), "{err}");
+    assert!(!dir.join("never").exists());
+}
+
 /// MSFT's waypoints are metres in the frame of a WGS84 plan (true north); with the plans
 /// beside the logs the headings take the declination at the plan's site (−5.7°). Leave one
 /// floor out, System B, pooled median at the waypoints F4 / F8 / F1, measured 2026-12-24:

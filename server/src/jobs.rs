@@ -11,6 +11,7 @@ use crate::model::EvaluationRec;
 use crate::state::AppState;
 use crate::store::ClaimedJob;
 use krok_engine::correct::Strategy;
+use krok_engine::evaluation::baseline::{self, Scored};
 use krok_engine::evaluation::{self, Run};
 use krok_engine::{System, eval};
 use serde::{Deserialize, Serialize};
@@ -22,6 +23,10 @@ pub struct EvaluationRequest {
     pub sessions: Vec<String>,
     pub strategies: Vec<String>,
     pub systems: Vec<System>,
+    /// An earlier evaluation of the tenant to compare every run with (jobs stored before it
+    /// existed have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<String>,
 }
 
 /// A finished job's tables and plots.
@@ -33,6 +38,9 @@ pub struct EvaluationResult {
     pub skipped: Vec<Skipped>,
     /// SVG plots by name.
     pub plots: Vec<(String, String)>,
+    /// Against the request's baseline evaluation ([`evaluation::baseline::Comparison`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub baseline: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -184,8 +192,23 @@ async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, Str
         let why: Vec<String> = skipped.iter().map(|s| format!("{}: {}", s.session_id, s.reason)).collect();
         return Err(format!("no session could be evaluated ({})", why.join("; ")));
     }
+    let before = match &req.baseline {
+        Some(b) => Some(baseline_result(state, &job.tenant_id, b).await?),
+        None => None,
+    };
     compute::blocking(move || -> Result<String, String> {
         let groups = evaluation::aggregate(&runs);
+        let against = match before {
+            Some((id, json)) => {
+                // Parsed here, off the runtime: a stored result holds every run and plot.
+                let earlier: EvaluationResult =
+                    serde_json::from_str(&json).map_err(|e| format!("the baseline evaluation {id}'s stored result is corrupt: {e}"))?;
+                let before: Vec<Scored> = earlier.runs.as_array().map(|v| v.iter().filter_map(Scored::of_json).collect()).unwrap_or_default();
+                let now: Vec<Scored> = runs.iter().filter_map(Scored::of).collect();
+                Some((format!("evaluation {id}"), baseline::compare(&before, &now)))
+            }
+            None => None,
+        };
         let mut plots =
             vec![("error-vs-distance".to_string(), evaluation::error_vs_distance_svg(&runs)), ("error-cdf".to_string(), evaluation::error_cdf_svg(&runs))];
         let mut logs: Vec<&str> = runs.iter().map(|r| r.log.as_str()).collect();
@@ -197,15 +220,23 @@ async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, Str
         let result = EvaluationResult {
             groups: serde_json::to_value(&groups).map_err(|e| e.to_string())?,
             runs: serde_json::to_value(&runs).map_err(|e| e.to_string())?,
-            markdown: format!("{}{}", evaluation::markdown(&groups), evaluation::best_aid::markdown(&evaluation::fused_vs_best(&runs))),
+            markdown: evaluation::report_markdown(&groups, &evaluation::fused_vs_best(&runs), against.as_ref().map(|(label, c)| (label.as_str(), c))),
             skipped,
             plots,
+            baseline: against.map(|(_, c)| serde_json::to_value(c)).transpose().map_err(|e| e.to_string())?,
         };
         serde_json::to_string(&result).map_err(|e| e.to_string())
     })
     .await
     .map_err(|e| e.to_string())?
     .map(Some)
+}
+
+/// The baseline evaluation's id and stored result JSON (it was done when the job was posted).
+async fn baseline_result(state: &AppState, tenant: &str, id: &str) -> Result<(String, String), String> {
+    let rec = state.store.get_evaluation(tenant, id).await.map_err(|e| format!("the baseline evaluation {id}: {e}"))?;
+    let json = rec.result_json.ok_or_else(|| format!("the baseline evaluation {id} has no result ({})", rec.status))?;
+    Ok((id.to_string(), json))
 }
 
 /// A job has no client to send back: when the memory budget is spent it waits and tries

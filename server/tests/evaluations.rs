@@ -44,6 +44,51 @@ async fn evaluation_job_gives_tables_and_plots() {
     assert_eq!(list.as_array().unwrap().len(), 1);
 }
 
+/// An evaluation against a baseline (an earlier one of the tenant, done) matches every
+/// session × strategy × system with its run there: the same request gives the same scores.
+/// A baseline of another tenant is a 404, one not done a 422 naming the field.
+#[tokio::test]
+async fn an_evaluation_compares_with_its_baseline() {
+    krok_testdata::data_or_skip!();
+    let srv = TestServer::start().await;
+    let key = srv.tenant("lab").await;
+    let other = srv.tenant("other").await;
+    let a = srv.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let b = srv.uploaded_msft_f8(&key, "5ddbb8dac5b77e0006b17a3f.txt.gz").await;
+    let first = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [a, b], "systems": ["b"]})).await, 202).await;
+    let first_id = first["id"].as_str().unwrap().to_string();
+    let before = srv.evaluation_finished(&key, &first_id).await;
+    assert_eq!(before["status"], "done", "{before}");
+    assert!(before["baseline"].is_null(), "no baseline asked: {before}");
+    let job = ok_json(srv.post_json("/v1/evaluations", &key, json!({"sessions": [a, b], "systems": ["b"], "baseline": first_id})).await, 202).await;
+    assert_eq!(job["request"]["baseline"], first_id.as_str());
+    let v = srv.evaluation_finished(&key, job["id"].as_str().unwrap()).await;
+    assert_eq!(v["status"], "done", "{v}");
+    let c = &v["baseline"];
+    let g = &c["groups"][0];
+    assert_eq!((g["strategy"].as_str(), g["system"].as_str(), g["runs"].as_u64()), (Some("pdr"), Some("b"), Some(2)), "{c}");
+    assert_eq!((g["better"].as_u64(), g["worse"].as_u64(), c["only_now"].as_u64(), c["only_before"].as_u64()), (Some(0), Some(0), Some(0), Some(0)), "{c}");
+    for r in c["runs"].as_array().unwrap() {
+        let log = r["log"].as_str().unwrap();
+        let earlier = before["runs"].as_array().unwrap().iter().find(|x| x["log"] == log).unwrap();
+        assert_eq!(r["before"], earlier["eval"]["errors"]["mean"], "{r}");
+        assert_eq!(r["before"], r["after"], "{r}");
+        assert_eq!(r["metric"], "mean_m");
+    }
+    assert!(v["markdown"].as_str().unwrap().contains(&format!("## Against the baseline (evaluation {first_id})")), "{v}");
+    // Another tenant's evaluation, or none, is a 404.
+    assert_eq!(srv.post_json("/v1/evaluations", &other, json!({"sessions": [srv.session(&other, json!({})).await], "baseline": first_id})).await.status(), 404);
+    assert_eq!(srv.post_json("/v1/evaluations", &key, json!({"sessions": [a], "baseline": "nope"})).await.status(), 404);
+    // One not done yet (no worker runs it here) has nothing to compare with.
+    let idle = TestServer::start_with(tempfile::tempdir().expect("dir"), |c| krok_server::Config { evaluation_workers: 0, ..c }).await;
+    let key = idle.tenant("lab").await;
+    let a = idle.uploaded_msft_f8(&key, "5ddbb912c5b77e0006b17a4d.txt.gz").await;
+    let queued = ok_json(idle.post_json("/v1/evaluations", &key, json!({"sessions": [a]})).await, 202).await;
+    let p = ok_json(idle.post_json("/v1/evaluations", &key, json!({"sessions": [a], "baseline": queued["id"]})).await, 422).await;
+    assert_eq!(p["field"], "baseline");
+    assert!(p["detail"].as_str().unwrap().contains("queued, not done"), "{p}");
+}
+
 #[tokio::test]
 async fn evaluations_are_tenant_scoped_and_validated() {
     krok_testdata::data_or_skip!();

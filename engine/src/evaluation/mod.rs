@@ -3,6 +3,7 @@
 //! server's evaluation jobs produce the runs and write the outputs.
 
 mod aggregate;
+pub mod baseline;
 pub mod best_aid;
 pub mod folds;
 mod plots;
@@ -18,6 +19,18 @@ use crate::eval::{CheckpointError, Evaluation, StepCount};
 use crate::session::Checkpoint;
 use crate::track::{System, Track};
 use serde::Serialize;
+
+/// A report's Markdown, as `krok evaluate` and the server's evaluation jobs give it: the
+/// thesis's tables, fused against its best aid, and, given a baseline (its label and the
+/// comparison), every run against it.
+pub fn report_markdown(groups: &[Group], vs_best: &[FusedVsBest], against: Option<(&str, &baseline::Comparison)>) -> String {
+    let mut md = markdown(groups);
+    md.push_str(&best_aid::markdown(vs_best));
+    if let Some((label, c)) = against {
+        md.push_str(&baseline::markdown(c, label));
+    }
+    md
+}
 
 /// One evaluated track.
 #[derive(Debug, Clone, Serialize)]

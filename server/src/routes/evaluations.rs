@@ -32,6 +32,9 @@ pub struct NewEvaluation {
     /// Systems, `a` and/or `b` (default both).
     #[schema(value_type = Option<Vec<String>>)]
     pub systems: Option<Vec<String>>,
+    /// An earlier evaluation of this tenant, done: every run is compared with the same
+    /// session × strategy × system there (`baseline` in the result, and a Markdown section).
+    pub baseline: Option<String>,
 }
 
 /// An evaluation job: its state, progress and, once done, its tables.
@@ -59,6 +62,10 @@ pub struct EvaluationView {
     pub skipped: Option<Vec<SkippedView>>,
     /// Paths of the SVG plots.
     pub plots: Option<Vec<String>>,
+    /// Against the requested baseline: per strategy × system the runs matched, mean and median
+    /// before → after, runs better / worse by over 5 % and 0.05; every run's before and after.
+    #[schema(value_type = Option<Object>)]
+    pub baseline: Option<serde_json::Value>,
 }
 
 #[derive(Debug, Serialize, ToSchema)]
@@ -73,14 +80,15 @@ fn view(rec: EvaluationRec, full: bool) -> Result<EvaluationView, ApiError> {
         _ => None,
     };
     let plots = result.as_ref().map(|r| r.plots.iter().map(|(n, _)| format!("/v1/evaluations/{}/plots/{n}", rec.id)).collect());
-    let (groups, runs, markdown, skipped) = match result {
+    let (groups, runs, markdown, skipped, baseline) = match result {
         Some(r) => (
             Some(r.groups),
             Some(r.runs),
             Some(r.markdown),
             Some(r.skipped.into_iter().map(|s| SkippedView { session_id: s.session_id, reason: s.reason }).collect()),
+            r.baseline,
         ),
-        None => (None, None, None, None),
+        None => (None, None, None, None, None),
     };
     Ok(EvaluationView {
         request: serde_json::from_str(&rec.request_json).unwrap_or(serde_json::Value::Null),
@@ -96,6 +104,7 @@ fn view(rec: EvaluationRec, full: bool) -> Result<EvaluationView, ApiError> {
         markdown,
         skipped,
         plots,
+        baseline,
     })
 }
 
@@ -105,10 +114,10 @@ fn view(rec: EvaluationRec, full: bool) -> Result<EvaluationView, ApiError> {
         (status = 202, description = "Queued; poll GET /v1/evaluations/{id}", body = EvaluationView),
         (status = 400, description = "Bad JSON", body = Problem, content_type = "application/problem+json"),
         (status = 401, description = "No or unknown key", body = Problem, content_type = "application/problem+json"),
-        (status = 404, description = "A session is not in this tenant", body = Problem, content_type = "application/problem+json"),
+        (status = 404, description = "A session or the baseline evaluation is not in this tenant", body = Problem, content_type = "application/problem+json"),
         (status = 413, description = "Body too large", body = Problem, content_type = "application/problem+json"),
         (status = 415, description = "Not JSON", body = Problem, content_type = "application/problem+json"),
-        (status = 422, description = "Unknown strategy or system, no sessions, or more runs than a tenant may queue (`--max-queued-runs`)", body = Problem, content_type = "application/problem+json"),
+        (status = 422, description = "Unknown strategy or system, no sessions, a baseline evaluation not done, or more runs than a tenant may queue (`--max-queued-runs`)", body = Problem, content_type = "application/problem+json"),
         (status = 429, description = "The tenant's queued and running evaluations plus this one would be more runs than it may queue (`--max-queued-runs`; the detail gives both), or too many failed authentications from this address; retry after `Retry-After` seconds",
             body = Problem, content_type = "application/problem+json", headers(("Retry-After" = u64, description = "Seconds to wait"))),
     ))]
@@ -137,6 +146,13 @@ pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(b
         // Another tenant's session is as absent as a missing one.
         st.store.get_session(&g.tenant_id, sid).await?;
     }
+    if let Some(b) = &body.baseline {
+        // Another tenant's evaluation is a 404 too; one still running has nothing to compare.
+        let rec = st.store.get_evaluation(&g.tenant_id, b).await?;
+        if rec.status != "done" {
+            return Err(ApiError::invalid_field("baseline", format!("evaluation {b} is {}, not done", rec.status)));
+        }
+    }
     let total = (body.sessions.len() * strategies.len() * systems.len()) as i64;
     let cap = st.max_queued_runs;
     if total > cap {
@@ -150,7 +166,7 @@ pub async fn create_evaluation(State(st): State<AppState>, Auth(g): Auth, Json(b
             retry_after_s: QUEUE_RETRY_AFTER_S,
         });
     }
-    let req = EvaluationRequest { sessions: body.sessions, strategies, systems };
+    let req = EvaluationRequest { sessions: body.sessions, strategies, systems, baseline: body.baseline };
     let json = serde_json::to_string(&req).map_err(|e| ApiError::Internal(e.to_string()))?;
     let rec = st.store.create_evaluation(&g.tenant_id, &json, total).await?;
     st.jobs.notify_one();
