@@ -9,6 +9,9 @@
 #
 # Usage: bash bench/accuracy.sh [OUT_DIR]   (default: target/accuracy; KROK_DATA_DIR as for the tests)
 # Extra `krok evaluate` options go in KROK_EVAL_ARGS, e.g. KROK_EVAL_ARGS="--step-detector thesis".
+# BASELINE=EARLIER_OUT_DIR compares every run with the same run of an earlier `accuracy.sh`
+# (`krok evaluate --baseline`), e.g. before and after a change:
+#   bash bench/accuracy.sh target/acc-before; <change>; BASELINE=target/acc-before bash bench/accuracy.sh target/acc-after
 set -euo pipefail
 
 ROOT=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
@@ -26,10 +29,13 @@ rm -rf "$IPIN" && mkdir -p "$IPIN"
 for f in "$DATA"/ipin2023/logs/*.txt "$DATA"/ipin2023/more/*.txt.gz; do ln -s "$(cd "$(dirname "$f")" && pwd)/$(basename "$f")" "$IPIN/"; done
 
 run() {  # name, folds, path, extra options
+    local against=()
+    [ -z "${BASELINE:-}" ] || against=(--baseline "$BASELINE/$1")
     # shellcheck disable=SC2086
-    "$KROK" evaluate "$3" --folds "$2" --systems a,b ${4:-} ${KROK_EVAL_ARGS:-} --out "$OUT/$1" >/dev/null
+    "$KROK" evaluate "$3" --folds "$2" --systems a,b ${4:-} ${KROK_EVAL_ARGS:-} "${against[@]}" --out "$OUT/$1" >/dev/null
     printf '\n# %s (leave one %s out)\n\n' "$1" "$2"
     sed -n '/^### /,/^## Whole run/p' "$OUT/$1/report.md" | grep -v '^## Whole run'
+    [ -z "${BASELINE:-}" ] || sed -n '/^## Against the baseline/,$p' "$OUT/$1/report.md"
 }
 run ipin trial "$IPIN"
 # MSFT paths are in their floor plan's local metres: the plan beside them says where on
