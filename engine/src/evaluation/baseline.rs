@@ -12,8 +12,8 @@ use std::fmt::Write;
 
 /// A run counts as better or worse when its score moved by more than this share…
 pub const TOLERANCE: f64 = 0.05;
-/// …and by more than this much (metres, or percentage points for step counts): a 0.02 m
-/// walk that became 0.03 m did not get 50 % worse in any way a user cares about.
+/// …and by more than this much (metres, or percentage points for step counts): a score of
+/// 0.02 m that became 0.03 m did not get 50 % worse in any way a user cares about.
 pub const MIN_CHANGE: f64 = 0.05;
 /// Largest changes listed in the Markdown.
 const LARGEST: usize = 10;
@@ -63,9 +63,7 @@ impl Scored {
         };
         Some(Scored { log: r.log.clone(), strategy: r.strategy.clone(), system: r.system.to_string(), metric, score })
     }
-}
 
-impl Scored {
     /// The score of a run as [`Run`] serializes it (the server's stored evaluations), the same
     /// as [`Scored::of`] on the run itself; `None` for a run with nothing scored.
     pub fn of_json(r: &serde_json::Value) -> Option<Scored> {
