@@ -387,7 +387,7 @@ fn find_logs(p: &Path, out: &mut Vec<PathBuf>) -> Result<()> {
 }
 
 /// The baseline's label (its path) and scored runs: `path` is a runs.csv, or a folder with one.
-fn read_baseline(path: &Path) -> Result<(String, Vec<baseline::Scored>)> {
+fn read_baseline(path: &Path) -> Result<(String, baseline::Baseline)> {
     let file = if path.is_dir() { path.join("runs.csv") } else { path.to_path_buf() };
     let text = std::fs::read_to_string(&file).with_context(|| format!("reading the baseline {}", file.display()))?;
     let rows = baseline::read_runs_csv(&text).with_context(|| format!("the baseline {}", file.display()))?;

@@ -11,7 +11,7 @@ use crate::model::EvaluationRec;
 use crate::state::AppState;
 use crate::store::ClaimedJob;
 use krok_engine::correct::Strategy;
-use krok_engine::evaluation::baseline::{self, Scored};
+use krok_engine::evaluation::baseline::{self, Baseline, Scored};
 use krok_engine::evaluation::{self, Run};
 use krok_engine::{System, eval};
 use serde::{Deserialize, Serialize};
@@ -203,9 +203,8 @@ async fn run(state: &AppState, claim: &ClaimedJob) -> Result<Option<String>, Str
                 // Parsed here, off the runtime: a stored result holds every run and plot.
                 let earlier: EvaluationResult =
                     serde_json::from_str(&json).map_err(|e| format!("the baseline evaluation {id}'s stored result is corrupt: {e}"))?;
-                let before: Vec<Scored> = earlier.runs.as_array().map(|v| v.iter().filter_map(Scored::of_json).collect()).unwrap_or_default();
                 let now: Vec<Scored> = runs.iter().filter_map(Scored::of).collect();
-                Some((format!("evaluation {id}"), baseline::compare(&before, &now)))
+                Some((format!("evaluation {id}"), baseline::compare(&Baseline::from_runs_json(&earlier.runs), &now)))
             }
             None => None,
         };

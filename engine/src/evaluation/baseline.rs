@@ -80,6 +80,23 @@ impl Scored {
     }
 }
 
+/// An earlier evaluation's scored runs, and how many of its runs scored nothing (skipped,
+/// and said so in the comparison).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Baseline {
+    pub runs: Vec<Scored>,
+    pub unscored: usize,
+}
+
+impl Baseline {
+    /// From an evaluation's `runs` as [`Run`] serializes them (the server's stored jobs).
+    pub fn from_runs_json(runs: &serde_json::Value) -> Baseline {
+        let all = runs.as_array().map_or(&[][..], Vec::as_slice);
+        let scored: Vec<Scored> = all.iter().filter_map(Scored::of_json).collect();
+        Baseline { unscored: all.len() - scored.len(), runs: scored }
+    }
+}
+
 /// Why a baseline `runs.csv` could not be read.
 #[derive(Debug, thiserror::Error)]
 pub enum BaselineError {
@@ -94,7 +111,7 @@ pub enum BaselineError {
 /// The scored rows of a `runs.csv`. Columns are found by name (extra ones are ignored), a row
 /// with none of the score columns filled is skipped (a run that scored nothing), and a value
 /// that is not a number is an error naming its line and column.
-pub fn read_runs_csv(text: &str) -> Result<Vec<Scored>, BaselineError> {
+pub fn read_runs_csv(text: &str) -> Result<Baseline, BaselineError> {
     let mut rdr = csv::ReaderBuilder::new().flexible(false).from_reader(text.as_bytes());
     let header = rdr.headers().map_err(|e| BaselineError::Line { line: 1, reason: e.to_string() })?.clone();
     let col = |name: &'static str| header.iter().position(|h| h.trim() == name);
@@ -105,7 +122,7 @@ pub fn read_runs_csv(text: &str) -> Result<Vec<Scored>, BaselineError> {
     if metrics.is_empty() {
         return Err(BaselineError::MissingColumn("mean_m"));
     }
-    let mut out = Vec::new();
+    let (mut out, mut unscored) = (Vec::new(), 0);
     for rec in rdr.records() {
         let rec = rec.map_err(|e| BaselineError::Line { line: e.position().map_or(0, |p| p.line()), reason: e.to_string() })?;
         let line = rec.position().map_or(0, |p| p.line());
@@ -124,13 +141,16 @@ pub fn read_runs_csv(text: &str) -> Result<Vec<Scored>, BaselineError> {
             found = Some((m, x.abs()));
             break;
         }
-        let Some((metric, score)) = found else { continue };
+        let Some((metric, score)) = found else {
+            unscored += 1;
+            continue;
+        };
         out.push(Scored { log: field(log).to_string(), strategy: field(strategy).to_string(), system: field(system).to_string(), metric, score });
     }
     if out.is_empty() {
         return Err(BaselineError::Empty);
     }
-    Ok(out)
+    Ok(Baseline { runs: out, unscored })
 }
 
 /// One strategy and system (and metric) before and after, over the runs both sides have.
@@ -171,6 +191,8 @@ pub struct Comparison {
     /// baseline's runs this one has not.
     pub only_now: usize,
     pub only_before: usize,
+    /// The baseline's runs that scored nothing (not compared).
+    pub unscored_before: usize,
 }
 
 /// Whether `after` is better (−1), worse (1) or the same (0) as `before`.
@@ -187,7 +209,8 @@ fn verdict(before: f64, after: f64) -> i8 {
 
 /// Match the runs by (log, strategy, system, metric); groups in the order they first appear
 /// in `now`.
-pub fn compare(before: &[Scored], now: &[Scored]) -> Comparison {
+pub fn compare(baseline: &Baseline, now: &[Scored]) -> Comparison {
+    let before = &baseline.runs;
     let key = |s: &Scored| (s.log.clone(), s.strategy.clone(), s.system.clone(), s.metric);
     let mut earlier: HashMap<_, f64> = HashMap::new();
     for b in before {
@@ -234,7 +257,7 @@ pub fn compare(before: &[Scored], now: &[Scored]) -> Comparison {
         })
         .collect();
     runs.sort_by(|x, y| (y.after - y.before).abs().total_cmp(&(x.after - x.before).abs()));
-    Comparison { groups, runs, only_now, only_before }
+    Comparison { groups, runs, only_now, only_before, unscored_before: baseline.unscored }
 }
 
 /// The comparison as a Markdown section; `label` names the baseline.
@@ -272,6 +295,9 @@ pub fn markdown(c: &Comparison, label: &str) -> String {
     if c.only_now + c.only_before > 0 {
         let _ = writeln!(out, "\nUnmatched: {} runs here are not in the baseline, {} of the baseline's are not here.", c.only_now, c.only_before);
     }
+    if c.unscored_before > 0 {
+        let _ = writeln!(out, "\n{} of the baseline's runs scored nothing and were not compared.", c.unscored_before);
+    }
     out
 }
 
@@ -289,7 +315,7 @@ mod tests {
         // w1 4 → 3 better; w2 2 → 2.2 worse (10 % and 0.2); w3 1 → 1.04 the same (4 %,
         // 0.04); fused w1 3 → 3.5 worse; "gone" and "new" are unmatched.
         let now = [s("w1", "pdr", 3.0), s("w2", "pdr", 2.2), s("w3", "pdr", 1.04), s("w1", "fused", 3.5), s("new", "pdr", 1.0)];
-        let c = compare(&before, &now);
+        let c = compare(&Baseline { runs: before.to_vec(), unscored: 2 }, &now);
         assert_eq!((c.only_now, c.only_before), (1, 1));
         let pdr = &c.groups[0];
         assert_eq!((pdr.strategy.as_str(), pdr.runs, pdr.better, pdr.worse), ("pdr", 3, 1, 1));
@@ -304,6 +330,7 @@ mod tests {
         assert!(md.contains("| pdr | b | mean_m | 3 | 2.33 → 2.08 (-0.25) | 2.00 → 2.20 (+0.20) | 1 | 1 |"), "{md}");
         assert!(!md.contains("| w3 |"), "an unchanged run is not listed: {md}");
         assert!(md.contains("1 runs here are not in the baseline, 1 of the baseline's"), "{md}");
+        assert!(md.contains("2 of the baseline's runs scored nothing"), "{md}");
     }
 
     #[test]
@@ -335,9 +362,10 @@ mod tests {
         for (r, metric) in [(run(Some(3.5)), Metric::IpinScoreM), (run(None), Metric::MeanM)] {
             let of = Scored::of(&r).expect("scored");
             assert_eq!(of.metric, metric);
-            assert_eq!(Scored::of_json(&serde_json::to_value(&r).expect("serializes")), Some(of.clone()));
+            let json = serde_json::to_value(std::slice::from_ref(&r)).expect("serializes");
+            assert_eq!(Baseline::from_runs_json(&json), Baseline { runs: vec![of.clone()], unscored: 0 });
             // And as the CSV krok writes gives it.
-            assert_eq!(read_runs_csv(&super::super::runs_csv(std::slice::from_ref(&r))).expect("reads"), vec![of]);
+            assert_eq!(read_runs_csv(&super::super::runs_csv(std::slice::from_ref(&r))).expect("reads").runs, vec![of]);
         }
     }
 
@@ -356,8 +384,8 @@ mod tests {
                     b.txt,pdr,b,10,2.0,,,x\n\
                     \"c,d.csv\",pdr,a,10,,,-2.5,x\n\
                     e.txt,pdr,b,10,,,,x\n";
-        let rows = read_runs_csv(text).expect("reads");
-        assert_eq!(rows.len(), 3, "the row that scored nothing is skipped: {rows:?}");
+        let Baseline { runs: rows, unscored } = read_runs_csv(text).expect("reads");
+        assert_eq!((rows.len(), unscored), (3, 1), "the row that scored nothing is skipped and counted: {rows:?}");
         assert_eq!((rows[0].metric, rows[0].score), (Metric::IpinScoreM, 3.1));
         assert_eq!((rows[1].metric, rows[1].score), (Metric::MeanM, 2.0));
         assert_eq!((rows[2].log.as_str(), rows[2].system.as_str(), rows[2].metric, rows[2].score), ("c,d.csv", "a", Metric::StepErrorPct, 2.5));
@@ -373,7 +401,8 @@ mod tests {
         assert!(e.contains("line 2"), "a short row is an error, not a shifted column: {e}");
         assert!(matches!(read_runs_csv("log,strategy,system,mean_m\n"), Err(BaselineError::Empty)));
         // Not finite: scored by the next column that is, else nothing.
-        let rows = read_runs_csv("log,strategy,system,ipin_score_m,mean_m\na,pdr,b,NaN,1.5\nb,pdr,b,inf,\n").expect("reads");
-        assert_eq!(rows, vec![Scored { log: "a".into(), strategy: "pdr".into(), system: "b".into(), metric: Metric::MeanM, score: 1.5 }]);
+        let b = read_runs_csv("log,strategy,system,ipin_score_m,mean_m\na,pdr,b,NaN,1.5\nb,pdr,b,inf,\n").expect("reads");
+        assert_eq!(b.runs, vec![Scored { log: "a".into(), strategy: "pdr".into(), system: "b".into(), metric: Metric::MeanM, score: 1.5 }]);
+        assert_eq!(b.unscored, 1);
     }
 }
