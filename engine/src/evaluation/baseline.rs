@@ -50,17 +50,20 @@ pub struct Scored {
     pub score: f64,
 }
 
+/// The metrics in the order a run is scored by: the first one it has a finite value of.
+const ORDER: [Metric; 3] = [Metric::IpinScoreM, Metric::MeanM, Metric::StepErrorPct];
+
+/// A run's headline from its values in [`ORDER`] (a step error taken as its magnitude); the
+/// one rule for a run, its JSON and a `runs.csv` row.
+fn headline(values: [Option<f64>; 3]) -> Option<(Metric, f64)> {
+    ORDER.into_iter().zip(values).find_map(|(m, v)| v.filter(|v| v.is_finite()).map(|v| (m, v.abs())))
+}
+
 impl Scored {
     /// The score of an evaluated run; `None` for a run with nothing scored.
     pub fn of(r: &Run) -> Option<Scored> {
         let e = r.eval.as_ref();
-        let (metric, score) = if let Some(s) = e.and_then(|e| e.ipin_score_m) {
-            (Metric::IpinScoreM, s)
-        } else if let Some(m) = e.map(|e| e.errors.mean).filter(|m| m.is_finite()) {
-            (Metric::MeanM, m)
-        } else {
-            (Metric::StepErrorPct, r.step_count.as_ref()?.error_pct.abs())
-        };
+        let (metric, score) = headline([e.and_then(|e| e.ipin_score_m), e.map(|e| e.errors.mean), r.step_count.as_ref().map(|c| c.error_pct)])?;
         Some(Scored { log: r.log.clone(), strategy: r.strategy.clone(), system: r.system.to_string(), metric, score })
     }
 
@@ -68,13 +71,7 @@ impl Scored {
     /// as [`Scored::of`] on the run itself; `None` for a run with nothing scored.
     pub fn of_json(r: &serde_json::Value) -> Option<Scored> {
         let e = &r["eval"];
-        let (metric, score) = if let Some(s) = e["ipin_score_m"].as_f64() {
-            (Metric::IpinScoreM, s)
-        } else if let Some(m) = e["errors"]["mean"].as_f64().filter(|m| m.is_finite()) {
-            (Metric::MeanM, m)
-        } else {
-            (Metric::StepErrorPct, r["step_count"]["error_pct"].as_f64()?.abs())
-        };
+        let (metric, score) = headline([e["ipin_score_m"].as_f64(), e["errors"]["mean"].as_f64(), r["step_count"]["error_pct"].as_f64()])?;
         let text = |k: &str| r[k].as_str().map(str::to_string);
         Some(Scored { log: text("log")?, strategy: text("strategy")?, system: text("system")?, metric, score })
     }
@@ -117,9 +114,8 @@ pub fn read_runs_csv(text: &str) -> Result<Baseline, BaselineError> {
     let col = |name: &'static str| header.iter().position(|h| h.trim() == name);
     let need = |name: &'static str| col(name).ok_or(BaselineError::MissingColumn(name));
     let (log, strategy, system) = (need("log")?, need("strategy")?, need("system")?);
-    let metrics: Vec<(Metric, usize)> =
-        [Metric::IpinScoreM, Metric::MeanM, Metric::StepErrorPct].into_iter().filter_map(|m| Some((m, col(m.column())?))).collect();
-    if metrics.is_empty() {
+    let metrics = ORDER.map(|m| col(m.column()));
+    if metrics.iter().all(Option::is_none) {
         return Err(BaselineError::MissingColumn("mean_m"));
     }
     let (mut out, mut unscored) = (Vec::new(), 0);
@@ -127,21 +123,16 @@ pub fn read_runs_csv(text: &str) -> Result<Baseline, BaselineError> {
         let rec = rec.map_err(|e| BaselineError::Line { line: e.position().map_or(0, |p| p.line()), reason: e.to_string() })?;
         let line = rec.position().map_or(0, |p| p.line());
         let field = |i: usize| rec.get(i).unwrap_or("").trim();
-        let mut found = None;
-        for &(m, i) in &metrics {
-            let v = field(i);
-            if v.is_empty() {
-                continue;
+        let mut values = [None; 3];
+        for ((m, i), v) in ORDER.into_iter().zip(metrics).zip(&mut values) {
+            let text = i.map_or("", field);
+            if !text.is_empty() {
+                // NaN / inf parse, and `headline` takes them as nothing scored (a track too
+                // short to score writes NaN), not as bad input.
+                *v = Some(text.parse().map_err(|_| BaselineError::Line { line, reason: format!("{} is {text:?}, not a number", m.column()) })?);
             }
-            let x: f64 = v.parse().map_err(|_| BaselineError::Line { line, reason: format!("{} is {v:?}, not a number", m.column()) })?;
-            // NaN / inf: nothing scored (a track too short to score writes NaN), not bad input.
-            if !x.is_finite() {
-                continue;
-            }
-            found = Some((m, x.abs()));
-            break;
         }
-        let Some((metric, score)) = found else {
+        let Some((metric, score)) = headline(values) else {
             unscored += 1;
             continue;
         };
