@@ -140,8 +140,17 @@ fn ipin_trials_scores_per_strategy() {
 /// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
 /// With the fixes' σ from the map's error model (`WknnParams::sd_from_model`, the default
 /// before 2026-12-22): 2.61 / 2.79 m; with the WiFi bias at σ 3 m (the default before
-/// 2026-12-23): 2.26 / 2.39 m.
-const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.98, 2.33);
+/// 2026-12-23): 2.26 / 2.39 m; before the beacons joined the scans (2026-12-25): 1.98 / 2.33 m.
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.96, 2.17);
+
+/// Each IPIN walk with the other repetitions of its trial (a trial walked once is left out).
+fn same_trial_others(all: &[Log]) -> Vec<(&Log, Vec<&Log>)> {
+    let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
+    all.iter()
+        .map(|l| (l, all.iter().filter(|o| trial(o) == trial(l) && o.name != l.name).collect::<Vec<_>>()))
+        .filter(|(_, others)| !others.is_empty())
+        .collect()
+}
 
 /// The IPIN repetitions walk each route three times on two phones, which read the same
 /// APs 5–8 dB apart. With the phones' offsets learned (the map's surveys brought to one
@@ -153,14 +162,9 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
     let mut all = logs(&d, "ipin2023/logs");
     all.extend(logs(&d, "ipin2023/more"));
     assert_eq!(all.len(), 37);
-    let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
     let (mut on, mut off) = (vec![], vec![]);
     let mut by_phone: BTreeMap<String, Vec<f64>> = BTreeMap::new();
-    for l in &all {
-        let others: Vec<&Log> = all.iter().filter(|o| trial(o) == trial(l) && o.name != l.name).collect();
-        if others.is_empty() {
-            continue;
-        }
+    for (l, others) in same_trial_others(&all) {
         let map = loo_map(&others, usize::MAX);
         let score = |learn: bool| {
             let mut o = CorrectOptions { strategy: Strategy::Wifi, ..Default::default() };
@@ -198,6 +202,60 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
     assert!(a <= 1.05 * IPIN_REPETITIONS_WIFI.0 && (b - IPIN_REPETITIONS_WIFI.1).abs() < 0.05, "{a:.2} / {b:.2} m, measured {:?}", IPIN_REPETITIONS_WIFI);
 }
 
+/// Measured on the 36 IPIN walks with another repetition, each on a map of its trial's other
+/// repetitions (first checkpoint only): mean / median IPIN score of `wifi` and `fused` with the
+/// beacons in the scans (the default) and without (`beacon_window_s` 0). On maps of all 36
+/// other walks (`krok evaluate … --leave-one-out-maps`, docs/corrections.md) `wifi` 2.36 / 2.10
+/// → 2.23 / 2.06 m and `fused` 2.07 / 1.98 → 1.97 / 1.81 m (too slow for this suite).
+const IPIN_BEACONS: [(f64, f64); 4] = [(1.96, 1.71), (1.80, 1.64), (1.98, 1.72), (1.84, 1.67)];
+
+/// Bluetooth beacons join the WiFi scans (`correct::beacons`): the IPIN phones log six
+/// beacons (two on the ground floor, four in the basement) between their WiFi scans, and a
+/// map that hears them too places a walk better where they are.
+#[test]
+fn ipin_beacons_in_the_radio_map() {
+    let d = data_or_skip!();
+    let mut all = logs(&d, "ipin2023/logs");
+    all.extend(logs(&d, "ipin2023/more"));
+    assert_eq!(all.len(), 37);
+    let off = correct::ScanFilter { beacon_window_s: 0.0, ..correct::ScanFilter::default() };
+    let (mut with, mut without) = ([vec![], vec![]], [vec![], vec![]]);
+    let beacons = |m: &RadioMap| m.fingerprints.iter().filter(|f| f.rssi.keys().any(|b| b.starts_with(correct::beacons::BEACON_PREFIX))).count();
+    for (l, others) in same_trial_others(&all) {
+        assert!(!l.session.ble.is_empty(), "{}: no beacon sightings", l.name);
+        let (on, no) = (loo_map(&others, usize::MAX), loo_map_with(&others, usize::MAX, off));
+        assert!(beacons(&on) > 0 && beacons(&no) == 0, "{}: {} / {} fingerprints hear a beacon", l.name, beacons(&on), beacons(&no));
+        for (k, s) in [Strategy::Wifi, Strategy::Fused].into_iter().enumerate() {
+            with[k].push(run(l, s, Some(&on)).0);
+            without[k].push(run(l, s, Some(&no)).0);
+        }
+        let i = with[0].len() - 1;
+        println!("{:<44} wifi {:.2} → {:.2} m, fused {:.2} → {:.2} m (without → with beacons)", l.name, without[0][i], with[0][i], without[1][i], with[1][i]);
+    }
+    assert_eq!(with[0].len(), 36, "trial 52 has one repetition");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let median = |v: &[f64]| {
+        let mut v = v.to_vec();
+        v.sort_by(f64::total_cmp);
+        (v[(v.len() - 1) / 2] + v[v.len() / 2]) / 2.0
+    };
+    let got = [
+        (mean(&with[0]), median(&with[0])),
+        (mean(&with[1]), median(&with[1])),
+        (mean(&without[0]), median(&without[0])),
+        (mean(&without[1]), median(&without[1])),
+    ];
+    println!(
+        "mean / median IPIN score: wifi {:.2} / {:.2} → {:.2} / {:.2} m, fused {:.2} / {:.2} → {:.2} / {:.2} m",
+        got[2].0, got[2].1, got[0].0, got[0].1, got[3].0, got[3].1, got[1].0, got[1].1
+    );
+    for (g, m) in got.iter().zip(IPIN_BEACONS) {
+        assert!(g.0 <= m.0 + 0.03 && g.1 <= m.1 + 0.03, "{got:?}, measured {IPIN_BEACONS:?}");
+    }
+    // With the beacons both aids do better on the whole.
+    assert!(got[0].0 < got[2].0 && got[1].0 < got[3].0, "{got:?}");
+}
+
 /// Crowdsourced radio maps: a trial's map seeded by one surveyed walk (checkpoints) and
 /// grown from its other walks placed by their own fused tracks (first checkpoint only, the
 /// seed map's WiFi, GNSS; scans kept where the track's σ ≤ 2 m), against the seed alone and
@@ -210,7 +268,6 @@ fn ipin_radio_map_grows_from_walks_nobody_surveyed() {
     let mut all = logs(&d, "ipin2023/logs");
     all.extend(logs(&d, "ipin2023/more"));
     all.sort_by(|a, b| a.name.cmp(&b.name));
-    let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
     let opts = correct::BuildOptions { from_fused: true, max_pos_sd_m: envf("CROWD_SD", 2.0), ..Default::default() };
     let score = |l: &Log, s: Strategy, map: &RadioMap| {
         let mut o = CorrectOptions { strategy: s, ..Default::default() };
@@ -221,8 +278,7 @@ fn ipin_radio_map_grows_from_walks_nobody_surveyed() {
     let (mut seed_s, mut grown_s, mut surveyed_s) = (vec![], vec![], vec![]);
     let (mut kept, mut offered) = (0usize, 0usize);
     let (mut placed_kept, mut placed_dropped) = (vec![], vec![]);
-    for h in &all {
-        let others: Vec<&Log> = all.iter().filter(|o| trial(o) == trial(h) && o.name != h.name).collect();
+    for (h, others) in same_trial_others(&all) {
         if others.len() < 2 {
             continue;
         }

@@ -5,6 +5,7 @@
 //! made from it. Only the checkpoint strategies see the checkpoints after the first: every
 //! other strategy is handed a slice holding the first checkpoint alone (see [`Sources`]).
 
+pub mod beacons;
 pub mod calibrate;
 pub mod checkpoints;
 pub mod drift_fit;
@@ -32,7 +33,7 @@ pub use particles::{ParticleParams, WallStats};
 pub use radiomap::{BuildOptions, Fingerprint, Placement, RadioMap, RadioMapError, ScanFilter};
 pub use wknn::{WifiFix, WknnParams};
 
-use crate::session::{Checkpoint, GnssFix, Session, WifiScan};
+use crate::session::{BleReading, Checkpoint, GnssFix, Session, WifiScan};
 use crate::track::{Track, TrackPoint};
 use checkpoints::Anchor;
 use serde::{Deserialize, Serialize};
@@ -219,6 +220,8 @@ pub struct Sources<'a> {
     checkpoints: &'a [Checkpoint],
     gnss: &'a [GnssFix],
     wifi: &'a [WifiScan],
+    /// Beacon sightings, heard with the WiFi scans ([`beacons`]).
+    ble: &'a [BleReading],
 }
 
 impl<'a> Sources<'a> {
@@ -233,6 +236,7 @@ impl<'a> Sources<'a> {
             checkpoints: if s.reads_checkpoints() { cps } else { &cps[..cps.len().min(1)] },
             gnss: if s.uses_gnss() { &session.gnss } else { &session.gnss[..0] },
             wifi: if s.uses_wifi() { &session.wifi } else { &session.wifi[..0] },
+            ble: if s.uses_wifi() { &session.ble } else { &session.ble[..0] },
         }
     }
 }
@@ -305,10 +309,12 @@ fn correct_sources(src: &Sources<'_>, pdr: &Track, aids: Aids<'_>, opts: &Correc
     let mut device_offset_db = None;
     if let Some(m) = map.filter(|_| s.uses_wifi()) {
         let mut loc = wknn::Locator::new(m, &frame, opts.wknn);
+        loc.listens_to_beacons(!src.ble.is_empty());
         if loc.placed() == 0 {
             tracing::warn!("no radio-map fingerprint can be placed in this track's frame");
         }
-        let scans: Vec<&WifiScan> = src.wifi.iter().filter(|w| w.t >= span.0 && w.t <= span.1).collect();
+        let merged = beacons::radio_scans(src.wifi, src.ble, &m.filter);
+        let scans: Vec<&WifiScan> = merged.iter().filter(|w| w.t >= span.0 && w.t <= span.1).collect();
         if opts.wknn.learn_device_offset {
             device_offset_db = loc.learn_device_offset(&scans, |t| pdr.floor_at(t));
         }

@@ -10,6 +10,7 @@
 //! stops voting ([`RadioMap::retire_vanished_aps`]).
 
 use super::Corrected;
+use super::beacons::{BEACON_PREFIX, radio_scans};
 use super::checkpoints::{self, Anchor};
 use super::frame::TrackFrame;
 use super::wknn::{ErrorModel, Locator, WknnParams};
@@ -28,11 +29,18 @@ pub struct ScanFilter {
     /// goes between scans and only adds to the signal distance. Default −85 (−75…−95 tried
     /// leave-one-out: −85 gave the best fused IPIN scores, MSFT about even).
     pub min_rssi_dbm: f64,
+    /// Bluetooth LE beacon sightings of this long before a scan join it as more readings
+    /// ([`super::beacons`]), seconds; 0: beacons are not used. Default 3 (IPIN phones scan
+    /// WiFi every 2–4 s; 2 and 5 s gave the same IPIN figures, docs/corrections.md).
+    pub beacon_window_s: f64,
+    /// Beacon readings weaker than this are dropped, dBm. Default −95, chosen leave one
+    /// IPIN trial out of −100 / −95 / −90 / −85 (8 of the 13 folds).
+    pub beacon_min_rssi_dbm: f64,
 }
 
 impl Default for ScanFilter {
     fn default() -> Self {
-        ScanFilter { max_age_s: 5.0, min_rssi_dbm: -85.0 }
+        ScanFilter { max_age_s: 5.0, min_rssi_dbm: -85.0, beacon_window_s: 3.0, beacon_min_rssi_dbm: -95.0 }
     }
 }
 
@@ -41,7 +49,8 @@ impl Default for ScanFilter {
 pub fn scan_vector(scan: &WifiScan, f: &ScanFilter) -> BTreeMap<String, f64> {
     let mut v: BTreeMap<String, f64> = BTreeMap::new();
     for r in &scan.readings {
-        if r.age_s.is_some_and(|a| a > f.max_age_s) || !r.rssi_dbm.is_finite() || r.rssi_dbm < f.min_rssi_dbm {
+        let floor = if r.bssid.starts_with(BEACON_PREFIX) { f.beacon_min_rssi_dbm } else { f.min_rssi_dbm };
+        if r.age_s.is_some_and(|a| a > f.max_age_s) || !r.rssi_dbm.is_finite() || r.rssi_dbm < floor {
             continue;
         }
         let e = v.entry(r.bssid.clone()).or_insert(r.rssi_dbm);
@@ -103,10 +112,11 @@ pub struct RadioMap {
     errors: ErrorCache,
 }
 
-/// The first [`ErrorModel`] made for a map, with the parameters and the fingerprint count it
-/// was made with (`fingerprints` is public: a count that changed means a stale model).
+/// The first [`ErrorModel`] made for a map, without and with beacons, with the parameters
+/// and the fingerprint count it was made with (`fingerprints` is public: a count that
+/// changed means a stale model).
 #[derive(Debug, Clone, Default)]
-struct ErrorCache(std::sync::OnceLock<(WknnParams, usize, Option<ErrorModel>)>);
+struct ErrorCache([std::sync::OnceLock<(WknnParams, usize, Option<ErrorModel>)>; 2]);
 
 impl PartialEq for ErrorCache {
     /// A cache says nothing about the map it caches for.
@@ -144,16 +154,18 @@ impl RadioMap {
     }
 
     /// The map's cross-validated fix errors under `params` (see [`ErrorModel`]), measured
-    /// in the map's own frame once and reused by every track it is placed in.
-    pub fn error_model(&self, params: &WknnParams) -> Option<ErrorModel> {
+    /// in the map's own frame once and reused by every track it is placed in; `beacons`:
+    /// for a phone that listens to beacons (the map's own beacon readings count), or one
+    /// that does not (its fixes are WiFi's alone, and so are the model's).
+    pub fn error_model(&self, params: &WknnParams, beacons: bool) -> Option<ErrorModel> {
         let fit = || {
             let frame = self
                 .fingerprints
                 .first()
                 .map_or_else(|| TrackFrame::around(&CheckpointPos::Local { east_m: 0.0, north_m: 0.0 }), |f| TrackFrame::around(&f.pos));
-            Locator::without_model(self, &frame, *params).fit_errors()
+            Locator::without_model(self, &frame, *params).fit_errors(beacons)
         };
-        let (p, n, m) = self.errors.0.get_or_init(|| (*params, self.fingerprints.len(), fit()));
+        let (p, n, m) = self.errors.0[usize::from(beacons)].get_or_init(|| (*params, self.fingerprints.len(), fit()));
         if p == params && *n == self.fingerprints.len() { m.clone() } else { fit() }
     }
 
@@ -252,7 +264,7 @@ impl RadioMap {
         let frame = TrackFrame::of(track);
         let (Some(first), Some(last)) = (track.points.first(), track.points.last()) else { return 0 };
         let mut added = 0;
-        for scan in session.wifi.iter().filter(|s| s.t >= first.t && s.t <= last.t) {
+        for scan in radio_scans(&session.wifi, &session.ble, &self.filter).iter().filter(|s| s.t >= first.t && s.t <= last.t) {
             let i = track.points.partition_point(|p| p.t <= scan.t).min(track.points.len() - 1);
             let sd = corrected.estimates.get(i).map_or(f64::INFINITY, |e| e.pos_sd_m);
             if sd > max_pos_sd_m {
@@ -341,7 +353,7 @@ impl RadioMap {
         let corrected = Track { points: pts, ..pdr.clone() };
         let (t0, t1) = (cps[0].t, cps[cps.len() - 1].t);
         let before = self.fingerprints.len();
-        for scan in session.wifi.iter().filter(|s| s.t >= t0 && s.t <= t1) {
+        for scan in radio_scans(&session.wifi, &session.ble, &self.filter).iter().filter(|s| s.t >= t0 && s.t <= t1) {
             let Some((e, n)) = corrected.position_at(scan.t) else { continue };
             let i = cps.partition_point(|c| c.t <= scan.t).saturating_sub(1);
             let floor = cps[i].floor;

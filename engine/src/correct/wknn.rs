@@ -5,12 +5,13 @@
 //! `min_shared` shared APs. The k nearest are averaged with weights 1/distance²; the
 //! position uncertainty is their weighted spread (plus a floor), the floor their weighted vote.
 
+use super::beacons::BEACON_PREFIX;
 use super::frame::TrackFrame;
 use super::gnss_gate::RejectReason;
 use super::radiomap::{RadioMap, scan_vector};
 use crate::session::WifiScan;
 use serde::{Deserialize, Serialize};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
@@ -101,8 +102,15 @@ pub struct Locator<'a> {
     map: &'a RadioMap,
     /// Fingerprint index → (east, north) in the track frame (`None`: not placeable).
     pos: Vec<Option<(f64, f64)>>,
-    /// BSSID → fingerprints hearing it.
-    heard_by: HashMap<&'a str, Vec<usize>>,
+    /// BSSID → its index among the map's BSSIDs, numbered in their sorted order (so a
+    /// fingerprint's readings in index order are in BSSID order, as its map iterates them).
+    ids: HashMap<&'a str, u32>,
+    /// Per BSSID index: whether it is a beacon's.
+    is_beacon: Vec<bool>,
+    /// Per fingerprint: its readings as (BSSID index, dBm), in index order.
+    fps: Vec<Vec<(u32, f64)>>,
+    /// Per BSSID index: the fingerprints hearing it.
+    heard_by: Vec<Vec<usize>>,
     /// Fingerprint index → the survey it came from (its `source`; each unnamed point is
     /// its own): cross-validation leaves a whole survey out.
     group: Vec<usize>,
@@ -114,6 +122,18 @@ pub struct Locator<'a> {
     /// Fingerprint index → what its survey's phone reads above the map's average phone,
     /// dB (subtracted from its RSSI; see [`survey_offsets`]).
     fp_offset_db: Vec<f64>,
+    /// The survey groups that logged beacon sightings (some fingerprint hears a beacon).
+    beacon_groups: HashSet<usize>,
+    /// Whether the session's phone logs beacon sightings ([`Locator::listens_to_beacons`]).
+    session_beacons: bool,
+}
+
+/// A scan's readings as the map's BSSID indices ([`Locator::query`]).
+struct Query {
+    /// (BSSID index, dBm) of the APs the map knows, in index order.
+    known: Vec<(u32, f64)>,
+    /// How many APs the scan heard, known or not.
+    len: usize,
 }
 
 /// The k nearest fingerprints of one scan, combined.
@@ -179,16 +199,21 @@ impl<'a> Locator<'a> {
     /// Place `map` in `frame`; its error model comes from [`RadioMap::error_model`].
     pub fn new(map: &'a RadioMap, frame: &TrackFrame, params: WknnParams) -> Self {
         let mut loc = Self::without_model(map, frame, params);
-        loc.errors = map.error_model(&params);
+        loc.errors = map.error_model(&params, false);
         loc
     }
 
     pub(super) fn without_model(map: &'a RadioMap, frame: &TrackFrame, params: WknnParams) -> Self {
         let pos: Vec<Option<(f64, f64)>> = map.fingerprints.iter().map(|f| frame.place(&f.pos)).collect();
-        let mut heard_by: HashMap<&str, Vec<usize>> = HashMap::new();
-        for (i, f) in map.fingerprints.iter().enumerate() {
-            for b in f.rssi.keys() {
-                heard_by.entry(b.as_str()).or_default().push(i);
+        // Signal distances compare numbers, not strings: every BSSID gets an index once.
+        let names: std::collections::BTreeSet<&str> = map.fingerprints.iter().flat_map(|f| f.rssi.keys().map(String::as_str)).collect();
+        let is_beacon: Vec<bool> = names.iter().map(|b| b.starts_with(BEACON_PREFIX)).collect();
+        let ids: HashMap<&str, u32> = names.into_iter().zip(0u32..).collect();
+        let fps: Vec<Vec<(u32, f64)>> = map.fingerprints.iter().map(|f| f.rssi.iter().map(|(b, &r)| (ids[b.as_str()], r)).collect()).collect();
+        let mut heard_by: Vec<Vec<usize>> = vec![Vec::new(); ids.len()];
+        for (i, f) in fps.iter().enumerate() {
+            for &(b, _) in f {
+                heard_by[b as usize].push(i);
             }
         }
         let mut names: HashMap<&str, usize> = HashMap::new();
@@ -206,7 +231,34 @@ impl<'a> Locator<'a> {
             })
             .collect();
         let fp_offset_db = if params.learn_device_offset { survey_offsets(map, &pos, &group) } else { vec![0.0; n] };
-        Locator { map, pos, heard_by, group, params, floors: map.floors(), errors: None, device_offset_db: 0.0, fp_offset_db }
+        let beacon_groups = map.fingerprints.iter().zip(&group).filter(|(f, _)| f.rssi.keys().any(|b| b.starts_with(BEACON_PREFIX))).map(|(_, &g)| g).collect();
+        Locator {
+            map,
+            pos,
+            ids,
+            is_beacon,
+            fps,
+            heard_by,
+            group,
+            params,
+            floors: map.floors(),
+            errors: None,
+            device_offset_db: 0.0,
+            fp_offset_db,
+            beacon_groups,
+            session_beacons: false,
+        }
+    }
+
+    /// Say whether the session's phone logs beacon sightings (off until said). Beacons count
+    /// in the signal distance only between a scan and a fingerprint whose phones both
+    /// listened: a phone that did not says nothing of them, and its silence would push its
+    /// fixes away from every beacon.
+    pub fn listens_to_beacons(&mut self, yes: bool) {
+        if yes != self.session_beacons && !self.beacon_groups.is_empty() {
+            self.errors = self.map.error_model(&self.params, yes);
+        }
+        self.session_beacons = yes;
     }
 
     /// How many fingerprints could be placed in the frame.
@@ -219,28 +271,46 @@ impl<'a> Locator<'a> {
         self.errors.as_ref()
     }
 
-    pub(super) fn fit_errors(&self) -> Option<ErrorModel> {
+    /// `beacons`: the queries' phones listen to beacons (each fingerprint's survey's own say).
+    pub(super) fn fit_errors(&self, beacons: bool) -> Option<ErrorModel> {
         let placed: Vec<usize> = (0..self.map.fingerprints.len()).filter(|&i| self.pos[i].is_some()).collect();
         let stride = placed.len().div_ceil(MODEL_QUERIES).max(1);
         let mut v = Vec::new();
         for &i in placed.iter().step_by(stride) {
             let f = &self.map.fingerprints[i];
-            let (Some((e, n)), Some(knn)) = (self.pos[i], self.knn(&f.rssi, f.floor, Some(self.group[i]))) else { continue };
+            let beacons = beacons && self.beacon_groups.contains(&self.group[i]);
+            let (Some((e, n)), Some(knn)) = (self.pos[i], self.knn(&self.fps[i], f.rssi.len(), f.floor, Some(self.group[i]), beacons)) else { continue };
             v.push((knn.best_distance_db, (knn.east_m - e).hypot(knn.north_m - n)));
         }
         ErrorModel::fit(v)
     }
 
-    /// Signal distance between a scan and fingerprint `i`, and how many APs they share.
-    fn distance(&self, q: &BTreeMap<String, f64>, i: usize) -> (f64, usize) {
-        let fp = &self.map.fingerprints[i].rssi;
+    /// A scan's RSSI vector with its BSSIDs as the map's indices; the APs the whole map never
+    /// heard are left out (they say nothing about position), but count in `len`.
+    fn query(&self, q: &BTreeMap<String, f64>) -> Query {
+        Query { known: q.iter().filter_map(|(b, &r)| self.ids.get(b.as_str()).map(|&id| (id, r))).collect(), len: q.len() }
+    }
+
+    /// Signal distance between a scan and fingerprint `i`, and how many APs they share;
+    /// beacons count only with `beacons` (both phones listened to them). Both lists are in
+    /// index order, so each side finds the other's readings by walking along it.
+    fn distance(&self, q: &[(u32, f64)], i: usize, beacons: bool) -> (f64, usize) {
+        let fp = &self.fps[i];
         let miss = self.params.missing_rssi_dbm;
+        let counts = |b: u32| beacons || !self.is_beacon[b as usize];
+        // `other`'s reading of BSSID `b`, walking `at` forward (the calls come in index order).
+        let find = |other: &[(u32, f64)], at: &mut usize, b: u32| {
+            while *at < other.len() && other[*at].0 < b {
+                *at += 1;
+            }
+            other.get(*at).filter(|x| x.0 == b).map(|x| x.1)
+        };
         // The scan's phone and the fingerprint's both brought to the map's average phone.
         let dev = self.device_offset_db - self.fp_offset_db[i];
         let offset = if self.params.offset_invariant {
-            let (mut s, mut c) = (0.0, 0usize);
-            for (b, &r) in q {
-                if let Some(&f) = fp.get(b) {
+            let (mut s, mut c, mut at) = (0.0, 0usize, 0usize);
+            for &(b, r) in q {
+                if let Some(f) = find(fp, &mut at, b).filter(|_| counts(b)) {
                     s += r - dev - f;
                     c += 1;
                 }
@@ -249,14 +319,10 @@ impl<'a> Locator<'a> {
         } else {
             0.0
         };
-        let (mut sum, mut n, mut shared) = (0.0, 0usize, 0usize);
-        for (b, &r) in q {
-            // APs the whole map never heard say nothing about position.
-            if !self.heard_by.contains_key(b.as_str()) {
-                continue;
-            }
-            let d = match fp.get(b) {
-                Some(&f) => {
+        let (mut sum, mut n, mut shared, mut at) = (0.0, 0usize, 0usize, 0usize);
+        for &(b, r) in q.iter().filter(|x| counts(x.0)) {
+            let d = match find(fp, &mut at, b) {
+                Some(f) => {
                     shared += 1;
                     r - dev - f - offset
                 }
@@ -266,8 +332,9 @@ impl<'a> Locator<'a> {
             sum += d * d;
             n += 1;
         }
-        for (b, &f) in fp {
-            if !q.contains_key(b) {
+        let mut at = 0usize;
+        for &(b, f) in fp.iter().filter(|x| counts(x.0)) {
+            if find(q, &mut at, b).is_none() {
                 let f = f - self.fp_offset_db[i];
                 sum += (f - miss) * (f - miss);
                 n += 1;
@@ -288,11 +355,12 @@ impl<'a> Locator<'a> {
             let (mut diffs, mut located) = (Vec::new(), 0usize);
             for scan in scans {
                 let q = scan_vector(scan, &self.map.filter);
-                let Some(k) = self.knn(&q, floor_of(scan.t), None) else { continue };
+                let qi = self.query(&q);
+                let Some(k) = self.knn(&qi.known, qi.len, floor_of(scan.t), None, self.session_beacons) else { continue };
                 located += 1;
                 let fp = &self.map.fingerprints[k.nearest].rssi;
                 let off = self.fp_offset_db[k.nearest];
-                diffs.extend(q.iter().filter_map(|(b, r)| fp.get(b).map(|f| r - (f - off))));
+                diffs.extend(q.iter().filter(|(b, _)| !b.starts_with(BEACON_PREFIX)).filter_map(|(b, r)| fp.get(b).map(|f| r - (f - off))));
             }
             if located < OFFSET_MIN_SCANS || diffs.is_empty() {
                 self.device_offset_db = 0.0;
@@ -314,7 +382,8 @@ impl<'a> Locator<'a> {
     /// `base_sd_m`.
     pub fn locate(&self, scan: &WifiScan, floor_hint: Option<i32>) -> Option<WifiFix> {
         let q = scan_vector(scan, &self.map.filter);
-        let k = self.knn(&q, floor_hint, None)?;
+        let qi = self.query(&q);
+        let k = self.knn(&qi.known, qi.len, floor_hint, None, self.session_beacons)?;
         if k.best_distance_db > self.params.max_distance_db {
             return None;
         }
@@ -346,21 +415,32 @@ impl<'a> Locator<'a> {
         })
     }
 
-    /// The k nearest fingerprints of an RSSI vector, leaving out one survey group.
-    fn knn(&self, q: &BTreeMap<String, f64>, floor_hint: Option<i32>, leave_out: Option<usize>) -> Option<Knn> {
+    /// The k nearest fingerprints of a scan (`known`: its readings the map knows, as in
+    /// [`Query`]; `len`: how many APs it heard), leaving out one survey group.
+    /// `beacons`: whether the scan's phone listened to beacons.
+    fn knn(&self, known: &[(u32, f64)], len: usize, floor_hint: Option<i32>, leave_out: Option<usize>, beacons: bool) -> Option<Knn> {
         let hint = floor_hint.filter(|f| self.floors.contains(f));
-        if q.len() < self.params.min_shared {
+        if len < self.params.min_shared {
             return None;
         }
-        let mut cand: Vec<usize> = q.keys().filter_map(|b| self.heard_by.get(b.as_str())).flatten().copied().collect();
-        cand.sort_unstable();
-        cand.dedup();
+        // Every fingerprint that shares an AP, once (a mark per fingerprint: the lists are long,
+        // a common AP is heard by most of a map, and sorting them cost more than the distances).
+        let mut marked = vec![false; self.map.fingerprints.len()];
+        let mut cand: Vec<usize> = Vec::new();
+        // A beacon that does not count brings no fingerprint (one sharing nothing else
+        // could not reach `min_shared`).
+        let counted = known.iter().filter(|&&(b, _)| beacons || !self.is_beacon[b as usize]);
+        for &i in counted.flat_map(|&(b, _)| &self.heard_by[b as usize]) {
+            if !std::mem::replace(&mut marked[i], true) {
+                cand.push(i);
+            }
+        }
         let mut scored: Vec<(f64, usize)> = cand
             .into_iter()
             .filter(|&i| self.pos[i].is_some() && Some(self.group[i]) != leave_out)
             .filter(|&i| hint.is_none() || self.map.fingerprints[i].floor == hint)
             .filter_map(|i| {
-                let (d, shared) = self.distance(q, i);
+                let (d, shared) = self.distance(known, i, beacons && self.beacon_groups.contains(&self.group[i]));
                 (shared >= self.params.min_shared).then_some((d, i))
             })
             .collect();
@@ -368,9 +448,11 @@ impl<'a> Locator<'a> {
             return None;
         }
         let k = self.params.k.max(1).min(scored.len());
-        scored.select_nth_unstable_by(k - 1, |a, b| a.0.total_cmp(&b.0));
+        // Ties go to the earlier fingerprint, whatever order the candidates came in.
+        let nearer = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        scored.select_nth_unstable_by(k - 1, nearer);
         let mut nn = scored[..k].to_vec();
-        nn.sort_by(|a, b| a.0.total_cmp(&b.0));
+        nn.sort_by(nearer);
         let w: Vec<f64> = nn.iter().map(|(d, _)| 1.0 / (d * d).max(1e-6)).collect();
         let wsum: f64 = w.iter().sum();
         let (mut e, mut n) = (0.0, 0.0);
@@ -422,7 +504,7 @@ fn survey_offsets(map: &RadioMap, pos: &[Option<(f64, f64)>], group: &[usize]) -
             }
             let (a, b, fa, fb) = if group[i] < group[j] { (group[i], group[j], fi, fj) } else { (group[j], group[i], fj, fi) };
             let d = diffs.entry((a, b)).or_default();
-            d.extend(fa.rssi.iter().filter_map(|(bssid, ra)| fb.rssi.get(bssid).map(|rb| ra - rb)));
+            d.extend(fa.rssi.iter().filter(|(b, _)| !b.starts_with(BEACON_PREFIX)).filter_map(|(bssid, ra)| fb.rssi.get(bssid).map(|rb| ra - rb)));
         }
     }
     let pairs: Vec<(usize, usize, f64, f64)> = diffs
@@ -561,6 +643,60 @@ mod tests {
     }
 
     #[test]
+    fn a_beacon_tells_apart_what_wifi_cannot_and_a_phone_that_does_not_listen_is_not_pushed_off() {
+        // A corridor along x where the WiFi is the same everywhere (four far APs), with a
+        // beacon at x = 0 (−60 dBm there, 3 dB weaker per metre). Two surveys (one spot
+        // each 2 m, interleaved) listened to it.
+        let wifi = [("a", -60.0), ("b", -65.0), ("c", -70.0), ("d", -75.0)];
+        let beacon = |x: f64| -60.0 - 3.0 * x;
+        let reading = |x: f64, listens: bool| -> Vec<(String, f64)> {
+            let mut r: Vec<(String, f64)> = wifi.iter().map(|(b, v)| (b.to_string(), *v)).collect();
+            if listens && beacon(x) >= -95.0 {
+                r.push((format!("{BEACON_PREFIX}u:1:1"), beacon(x)));
+            }
+            r
+        };
+        let scan_at = |x: f64, listens: bool| WifiScan {
+            t: 0.0,
+            readings: reading(x, listens)
+                .into_iter()
+                .map(|(bssid, rssi_dbm)| WifiReading { bssid, ssid: String::new(), rssi_dbm, frequency_mhz: None, age_s: None })
+                .collect(),
+        };
+        let mut map = RadioMap::new(None);
+        for i in 0..=20 {
+            let x = 2.0 * i as f64;
+            map.add_survey_point(CheckpointPos::Local { east_m: x, north_m: 0.0 }, None, &scan_at(x, true), Some(if i % 2 == 0 { "s1" } else { "s2" }.into()));
+        }
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
+        let mut loc = Locator::new(&map, &TrackFrame::of(&tr), WknnParams::default());
+        loc.listens_to_beacons(true);
+        // Near the beacon the phone that listens is placed by it.
+        let near = loc.locate(&scan_at(3.0, true), None).unwrap();
+        assert!((near.east_m - 3.0).abs() < 1.5, "{near:?}");
+        // Far from it, hearing nothing of it is news too: not near it.
+        let far = loc.locate(&scan_at(30.0, true), None).unwrap();
+        assert!(far.east_m > 12.0, "{far:?}");
+        // A phone that logs no beacons at all: WiFi alone, as if the map had none (the
+        // corridor's middle, not pushed away from the beacon's end).
+        let mut deaf = Locator::new(&map, &TrackFrame::of(&tr), WknnParams::default());
+        deaf.listens_to_beacons(false);
+        let mut plain = RadioMap::new(None);
+        for i in 0..=20 {
+            let x = 2.0 * i as f64;
+            plain.add_survey_point(
+                CheckpointPos::Local { east_m: x, north_m: 0.0 },
+                None,
+                &scan_at(x, false),
+                Some(if i % 2 == 0 { "s1" } else { "s2" }.into()),
+            );
+        }
+        let without = Locator::new(&plain, &TrackFrame::of(&tr), WknnParams::default()).locate(&scan_at(3.0, false), None).unwrap();
+        let got = deaf.locate(&scan_at(3.0, false), None).unwrap();
+        assert_eq!((got.east_m, got.sd_m), (without.east_m, without.sd_m));
+    }
+
+    #[test]
     fn error_model_follows_the_coverage_of_the_map() {
         // Same log-distance world as above; two surveys of the 30 m square.
         let aps = [("a", 0.0, 0.0), ("b", 30.0, 0.0), ("c", 0.0, 30.0), ("d", 30.0, 30.0)];
@@ -600,7 +736,10 @@ mod tests {
         assert!(m.bins.iter().any(|b| b.1 > 10.0), "{m:?}");
         assert!(loc.locate(&scan(&rss(12.0, 21.0)), None).is_some_and(|f| f.sd_m < 4.0));
         let outside = scan(&rss(70.0, 15.0));
-        assert!(loc.locate(&outside, None).is_none(), "{:?} {m:?}", loc.knn(&scan_vector(&outside, &halves.filter), None, None).map(|k| k.best_distance_db));
+        assert!(loc.locate(&outside, None).is_none(), "{:?} {m:?}", {
+            let q = loc.query(&scan_vector(&outside, &halves.filter));
+            loc.knn(&q.known, q.len, None, None, false).map(|k| k.best_distance_db)
+        });
         // The bins never get better with signal distance.
         assert!(m.bins.windows(2).all(|w| w[0].0 <= w[1].0 && w[0].1 <= w[1].1));
     }
