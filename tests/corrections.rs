@@ -140,8 +140,10 @@ fn ipin_trials_scores_per_strategy() {
 /// walk on a map of the other repetitions of its trial: (phones' offsets learned, not).
 /// With the fixes' σ from the map's error model (`WknnParams::sd_from_model`, the default
 /// before 2026-12-22): 2.61 / 2.79 m; with the WiFi bias at σ 3 m (the default before
-/// 2026-12-23): 2.26 / 2.39 m; before the beacons joined the scans (2026-12-25): 1.98 / 2.33 m.
-const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.96, 2.17);
+/// 2026-12-23): 2.26 / 2.39 m; before the beacons joined the scans (2026-12-25): 1.98 / 2.33 m;
+/// with the neighbours ranked by the RMS dB distance (before the powed Sørensen, the same
+/// day): 1.96 / 2.17 m.
+const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.96, 2.19);
 
 /// Each IPIN walk with the other repetitions of its trial (a trial walked once is left out).
 fn same_trial_others(all: &[Log]) -> Vec<(&Log, Vec<&Log>)> {
@@ -206,8 +208,10 @@ fn ipin_repetitions_wifi_learns_each_phones_offset() {
 /// repetitions (first checkpoint only): mean / median IPIN score of `wifi` and `fused` with the
 /// beacons in the scans (the default) and without (`beacon_window_s` 0). On maps of all 36
 /// other walks (`krok evaluate … --leave-one-out-maps`, docs/corrections.md) `wifi` 2.36 / 2.10
-/// → 2.23 / 2.06 m and `fused` 2.07 / 1.98 → 1.97 / 1.81 m (too slow for this suite).
-const IPIN_BEACONS: [(f64, f64); 4] = [(1.96, 1.71), (1.80, 1.64), (1.98, 1.72), (1.84, 1.67)];
+/// → 2.23 / 2.06 m and `fused` 2.07 / 1.98 → 1.97 / 1.81 m (too slow for this suite). With the
+/// neighbours ranked by the RMS dB distance (before the powed Sørensen, 2026-12-25): (1.96,
+/// 1.71), (1.80, 1.64), (1.98, 1.72), (1.84, 1.67).
+const IPIN_BEACONS: [(f64, f64); 4] = [(1.96, 1.67), (1.80, 1.55), (1.98, 1.78), (1.85, 1.72)];
 
 /// Bluetooth beacons join the WiFi scans (`correct::beacons`): the IPIN phones log six
 /// beacons (two on the ground floor, four in the basement) between their WiFi scans, and a
@@ -391,9 +395,11 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 }
 
 /// MSFT mean error at the waypoints per floor, leave-one-out radio maps (no GNSS indoors,
-/// so fused = wifi). Measured (m): pdr 3.03 / 3.73 / 4.49, wifi and fused 2.96 / 3.78 /
-/// 4.39 for site1/F1, site2/F4, site2/F8 (headings turned by the declination at the plan's
-/// site, −5.7°, since 2026-12-24; before: pdr 3.06 / 4.11 / 4.21, wifi 2.96 / 4.14 / 4.06)
+/// so fused = wifi). Measured (m): pdr 3.03 / 3.73 / 4.49, wifi and fused 2.98 / 3.78 /
+/// 4.45 for site1/F1, site2/F4, site2/F8 (neighbours ranked by the powed Sørensen distance
+/// since 2026-12-25; by the RMS dB distance 2.96 / 3.78 / 4.39; headings turned by the
+/// declination at the plan's site, −5.7°, since 2026-12-24; before: pdr 3.06 / 4.11 / 4.21,
+/// wifi 2.96 / 4.14 / 4.06)
 /// (with the thesis's step detector, the default until
 /// 2026-12-22: pdr 3.34 / 4.27 / 4.17, wifi 3.19 / 4.30 / 4.04). Issue target ≤ 3 m: MISSED, and out of reach of
 /// any fingerprinting on these maps: the other paths of a floor pass within 3 m of only a
@@ -401,7 +407,7 @@ fn non_checkpoint_strategies_ignore_later_checkpoints() {
 /// 2.44 / 3.40 / 3.29 m (`msft_coverage_bound`). Each map's cross-validated error model
 /// refuses the fixes it expects over 20 m off. Asserted: within 10 % of
 /// the measurement, and never worse than PDR by more than 10 % on a floor.
-const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.03, 2.96), ("site2/F4", 3.73, 3.78), ("site2/F8", 4.49, 4.39)];
+const MSFT_WIFI: [(&str, f64, f64); 3] = [("site1/F1", 3.03, 2.98), ("site2/F4", 3.73, 3.78), ("site2/F8", 4.49, 4.45)];
 
 fn msft_floors(all: &[Log]) -> BTreeMap<String, Vec<&Log>> {
     let mut by_site: BTreeMap<String, Vec<&Log>> = BTreeMap::new();
@@ -494,7 +500,8 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// (walls + the leave-one-out radio map), leave-one-path-out maps; the particle filter's
 /// defaults were chosen on these same paths (label: fitted). Measured (m), site1/F1,
 /// site2/F4, site2/F8, four clouds from seed 1 (the default since 2026-12-25): plan 2.25 /
-/// 3.05 / 1.95, fused 2.05 / 3.08 / 1.89 (pdr 3.03 / 3.73 / 4.49); from seeds 1, 101, 201,
+/// 3.05 / 1.95, fused 2.06 / 3.08 / 1.92 (pdr 3.03 / 3.73 / 4.49; fused 2.05 / 3.08 / 1.89
+/// before the beacons and the powed WiFi ranking, 2026-12-25); from seeds 1, 101, 201,
 /// 301 (`KROK_PARTICLE_SEEDS=1,101,201,301` runs them) plan 2.25–2.30 / 3.05–3.19 /
 /// 1.89–1.95, fused 2.03–2.09 / 3.08–3.22 / 1.89–1.99. One cloud, as before: seed 1 plan
 /// 2.76 / 2.84 / 1.93, fused 2.25 / 2.87 / 1.85; seeds 1–4 plan 2.20–2.76 / 2.81–3.40 /
@@ -506,7 +513,7 @@ fn msft_plan(data: &Path, site: &str) -> correct::FloorPlan {
 /// target of issue #11 is met on F1 and F8 on every seed set and MISSED on F4 by 0.6 m (two
 /// short paths start 40° and 63° off in heading, beyond what the walls undo; a wider heading
 /// prior made other paths take wrong corridors).
-const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.25, 2.05), ("site2/F4", 3.05, 3.08), ("site2/F8", 1.95, 1.89)];
+const MSFT_PLAN: [(&str, f64, f64); 3] = [("site1/F1", 2.25, 2.06), ("site2/F4", 3.05, 3.08), ("site2/F8", 1.95, 1.92)];
 
 #[test]
 fn msft_paths_floor_plan_map_matching() {

@@ -31,7 +31,7 @@ pub use gnss_gate::{FixVerdict, GnssGates, RejectReason};
 pub use note::{CorrectionNote, FixNote, FixSource};
 pub use particles::{ParticleParams, WallStats};
 pub use radiomap::{BuildOptions, Fingerprint, Placement, RadioMap, RadioMapError, ScanFilter};
-pub use wknn::{WifiFix, WknnParams};
+pub use wknn::{Ranking, WifiFix, WknnParams};
 
 use crate::session::{BleReading, Checkpoint, GnssFix, Session, WifiScan};
 use crate::track::{Track, TrackPoint};

@@ -29,6 +29,9 @@ pub struct WknnParams {
     /// Remove the mean RSSI difference over the shared APs before comparing (phones differ
     /// by several dB in what they report for the same signal).
     pub offset_invariant: bool,
+    /// How the k nearest fingerprints are chosen and weighed ([`Ranking`]). The RMS
+    /// distance in dB still gates a fix (`max_distance_db`) and looks up its error model.
+    pub ranking: Ranking,
     /// Scans whose best signal distance is worse than this give no fix, dB. Default 14
     /// (the MSFT leave-one-out fixes past it were mostly > 10 m off).
     pub max_distance_db: f64,
@@ -56,11 +59,33 @@ impl Default for WknnParams {
             min_shared: 3,
             base_sd_m: 6.0,
             offset_invariant: false,
+            ranking: Ranking::default(),
             max_distance_db: 14.0,
             max_error_m: 20.0,
             learn_device_offset: true,
             sd_from_model: false,
         }
+    }
+}
+
+/// Which signal distance ranks a scan's neighbours (their weights are 1 / distance²).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Ranking {
+    /// RMS RSSI difference in dB over the APs either side heard.
+    Rms,
+    /// Sørensen (Bray–Curtis) distance over the "powed" readings ((RSSI − missing) /
+    /// −missing)^beta, 0 for an AP not heard (Torres-Sospedra et al. 2015, "Comprehensive
+    /// analysis of distance and similarity measures for Wi-Fi fingerprinting indoor
+    /// positioning systems"). A strong AP, heard only near its spot, then weighs more than
+    /// one at the noise floor, which dBm differences treat alike. Default, beta 2: chosen
+    /// leave one IPIN trial out from RMS and beta 1, 2, e, 3.5 (docs/corrections.md).
+    PowedSorensen { beta: f64 },
+}
+
+impl Default for Ranking {
+    fn default() -> Self {
+        Ranking::PowedSorensen { beta: 2.0 }
     }
 }
 
@@ -84,7 +109,7 @@ pub struct WifiFix {
     pub floor: Option<i32>,
     /// Share of the neighbours' weight voting for `floor`.
     pub floor_confidence: f64,
-    /// Signal distance of the nearest fingerprint, dB.
+    /// RMS signal distance of the nearest fingerprint (by `WknnParams::ranking`), dB.
     pub best_distance_db: f64,
     /// Used by the filter.
     pub used: bool,
@@ -136,6 +161,15 @@ struct Query {
     len: usize,
 }
 
+/// A scan's signal distance to one fingerprint ([`Locator::distance`]).
+struct Distance {
+    rms_db: f64,
+    /// What ranks the neighbours ([`Ranking`]).
+    rank: f64,
+    /// APs both heard.
+    shared: usize,
+}
+
 /// The k nearest fingerprints of one scan, combined.
 struct Knn {
     east_m: f64,
@@ -144,8 +178,9 @@ struct Knn {
     var: f64,
     floor: Option<i32>,
     floor_confidence: f64,
+    /// RMS signal distance of the nearest fingerprint (by the ranking), dB.
     best_distance_db: f64,
-    /// Index of the nearest fingerprint.
+    /// Index of the nearest fingerprint (by the ranking).
     nearest: usize,
 }
 
@@ -291,10 +326,12 @@ impl<'a> Locator<'a> {
         Query { known: q.iter().filter_map(|(b, &r)| self.ids.get(b.as_str()).map(|&id| (id, r))).collect(), len: q.len() }
     }
 
-    /// Signal distance between a scan and fingerprint `i`, and how many APs they share;
-    /// beacons count only with `beacons` (both phones listened to them). Both lists are in
-    /// index order, so each side finds the other's readings by walking along it.
-    fn distance(&self, q: &[(u32, f64)], i: usize, beacons: bool) -> (f64, usize) {
+    /// Signal distance between a scan and fingerprint `i`: the RMS difference in dB, the
+    /// ranking distance of `params.ranking` (the RMS again for [`Ranking::Rms`]), and how
+    /// many APs they share; beacons count only with `beacons` (both phones listened to
+    /// them). Both lists are in index order, so each side finds the other's readings by
+    /// walking along it.
+    fn distance(&self, q: &[(u32, f64)], i: usize, beacons: bool) -> Distance {
         let fp = &self.fps[i];
         let miss = self.params.missing_rssi_dbm;
         let counts = |b: u32| beacons || !self.is_beacon[b as usize];
@@ -319,18 +356,30 @@ impl<'a> Locator<'a> {
         } else {
             0.0
         };
+        // Sørensen over powed readings: Σ|p − p'| / Σ(p + p'), 0 for an AP not heard.
+        let beta = match self.params.ranking {
+            Ranking::PowedSorensen { beta } => Some(beta),
+            Ranking::Rms => None,
+        };
+        let powed = |level: f64| beta.map_or(0.0, |b| ((level - miss).max(0.0) / -miss).powf(b));
+        let (mut num, mut den) = (0.0, 0.0);
         let (mut sum, mut n, mut shared, mut at) = (0.0, 0usize, 0usize, 0usize);
         for &(b, r) in q.iter().filter(|x| counts(x.0)) {
-            let d = match find(fp, &mut at, b) {
+            // The scan's reading brought to the map's average phone.
+            let level = r - self.device_offset_db;
+            let (d, p) = match find(fp, &mut at, b) {
                 Some(f) => {
                     shared += 1;
-                    r - dev - f - offset
+                    (r - dev - f - offset, powed(f - self.fp_offset_db[i] + offset))
                 }
                 // Heard by the scan only: the fingerprint's phone heard nothing to level.
-                None => r - self.device_offset_db - miss,
+                None => (level - miss, 0.0),
             };
             sum += d * d;
             n += 1;
+            let pq = powed(level);
+            num += (pq - p).abs();
+            den += pq + p;
         }
         let mut at = 0usize;
         for &(b, f) in fp.iter().filter(|x| counts(x.0)) {
@@ -338,9 +387,18 @@ impl<'a> Locator<'a> {
                 let f = f - self.fp_offset_db[i];
                 sum += (f - miss) * (f - miss);
                 n += 1;
+                let p = powed(f);
+                num += p;
+                den += p;
             }
         }
-        (if n > 0 { (sum / n as f64).sqrt() } else { f64::INFINITY }, shared)
+        let rms_db = if n > 0 { (sum / n as f64).sqrt() } else { f64::INFINITY };
+        let rank = match beta {
+            Some(_) if den > 0.0 => num / den,
+            Some(_) => f64::INFINITY,
+            None => rms_db,
+        };
+        Distance { rms_db, rank, shared }
     }
 
     /// The session phone's RSSI offset against the map, learned from its scans (`floor_of`:
@@ -435,13 +493,14 @@ impl<'a> Locator<'a> {
                 cand.push(i);
             }
         }
-        let mut scored: Vec<(f64, usize)> = cand
+        // (ranking distance, fingerprint, RMS dB).
+        let mut scored: Vec<(f64, usize, f64)> = cand
             .into_iter()
             .filter(|&i| self.pos[i].is_some() && Some(self.group[i]) != leave_out)
             .filter(|&i| hint.is_none() || self.map.fingerprints[i].floor == hint)
             .filter_map(|i| {
-                let (d, shared) = self.distance(known, i, beacons && self.beacon_groups.contains(&self.group[i]));
-                (shared >= self.params.min_shared).then_some((d, i))
+                let d = self.distance(known, i, beacons && self.beacon_groups.contains(&self.group[i]));
+                (d.shared >= self.params.min_shared).then_some((d.rank, i, d.rms_db))
             })
             .collect();
         if scored.is_empty() {
@@ -449,21 +508,23 @@ impl<'a> Locator<'a> {
         }
         let k = self.params.k.max(1).min(scored.len());
         // Ties go to the earlier fingerprint, whatever order the candidates came in.
-        let nearer = |a: &(f64, usize), b: &(f64, usize)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
+        let nearer = |a: &(f64, usize, f64), b: &(f64, usize, f64)| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1));
         scored.select_nth_unstable_by(k - 1, nearer);
         let mut nn = scored[..k].to_vec();
         nn.sort_by(nearer);
-        let w: Vec<f64> = nn.iter().map(|(d, _)| 1.0 / (d * d).max(1e-6)).collect();
+        // The floor keeps an exact match finite; Sørensen distances are fractions, dB ones not.
+        let floor = if matches!(self.params.ranking, Ranking::Rms) { 1e-6 } else { 1e-12 };
+        let w: Vec<f64> = nn.iter().map(|(d, _, _)| 1.0 / (d * d).max(floor)).collect();
         let wsum: f64 = w.iter().sum();
         let (mut e, mut n) = (0.0, 0.0);
-        for ((_, i), wi) in nn.iter().zip(&w) {
+        for ((_, i, _), wi) in nn.iter().zip(&w) {
             let (pe, pn) = self.pos[*i].unwrap_or_default();
             e += wi * pe / wsum;
             n += wi * pn / wsum;
         }
         let mut var = 0.0;
         let mut votes: BTreeMap<i32, f64> = BTreeMap::new();
-        for ((_, i), wi) in nn.iter().zip(&w) {
+        for ((_, i, _), wi) in nn.iter().zip(&w) {
             let (pe, pn) = self.pos[*i].unwrap_or_default();
             var += wi / wsum * ((pe - e).powi(2) + (pn - n).powi(2)) / 2.0;
             if let Some(f) = self.map.fingerprints[*i].floor {
@@ -471,7 +532,7 @@ impl<'a> Locator<'a> {
             }
         }
         let (floor, floor_confidence) = votes.into_iter().max_by(|a, b| a.1.total_cmp(&b.1)).map_or((None, 0.0), |(f, c)| (Some(f), c));
-        Some(Knn { east_m: e, north_m: n, var, floor, floor_confidence, best_distance_db: nn[0].0, nearest: nn[0].1 })
+        Some(Knn { east_m: e, north_m: n, var, floor, floor_confidence, best_distance_db: nn[0].2, nearest: nn[0].1 })
     }
 }
 
@@ -640,6 +701,49 @@ mod tests {
         assert_eq!(loc.locate(&scan(&s), None).unwrap().east_m, f.east_m);
         // Too few APs: no fix.
         assert!(loc.locate(&scan(&rss(12.0, 21.0)[..2]), None).is_none());
+    }
+
+    #[test]
+    fn the_powed_sorensen_distance_by_hand() {
+        // Scan {a −50, b −70}, fingerprint 0 {a −60, c −80}; missing −100, beta 2: powed
+        // a 0.25 / 0.16, b 0.09 / 0, c 0 / 0.04, so (0.09 + 0.09 + 0.04) / (0.41 + 0.09 + 0.04);
+        // RMS √((10² + 30² + 20²) / 3) dB. (Fingerprint 1 only makes the map know b.)
+        let mut map = RadioMap::new(None);
+        let at = |e: f64| CheckpointPos::Local { east_m: e, north_m: 0.0 };
+        map.add_survey_point(at(0.0), None, &scan(&[("a", -60.0), ("c", -80.0)]), None);
+        map.add_survey_point(at(50.0), None, &scan(&[("b", -75.0), ("d", -60.0)]), None);
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
+        let p = WknnParams { learn_device_offset: false, ..WknnParams::default() };
+        assert_eq!(p.ranking, Ranking::PowedSorensen { beta: 2.0 });
+        let loc = Locator::without_model(&map, &TrackFrame::of(&tr), p);
+        let q = loc.query(&scan_vector(&scan(&[("a", -50.0), ("b", -70.0)]), &map.filter));
+        let d = loc.distance(&q.known, 0, false);
+        assert!((d.rank - 0.22 / 0.54).abs() < 1e-12, "{}", d.rank);
+        assert!((d.rms_db - (1400.0f64 / 3.0).sqrt()).abs() < 1e-12, "{}", d.rms_db);
+        assert_eq!(d.shared, 1);
+        let rms = Locator::without_model(&map, &TrackFrame::of(&tr), WknnParams { ranking: Ranking::Rms, ..p });
+        let d = rms.distance(&q.known, 0, false);
+        assert_eq!(d.rank, d.rms_db);
+    }
+
+    #[test]
+    fn a_strong_ap_that_agrees_outweighs_weak_ones_under_the_powed_ranking() {
+        // The scan: a strong AP and three at −80 dBm. X agrees on the strong one and is
+        // 10 dB off on each weak one (RMS 8.7 dB); Y is 15 dB off on the strong one and
+        // agrees on the weak ones (RMS 7.5 dB). Near a strong AP its reading changes
+        // fastest with distance, so X is the likelier spot; dB differences rank Y first.
+        let mut map = RadioMap::new(None);
+        let at = |e: f64| CheckpointPos::Local { east_m: e, north_m: 0.0 };
+        map.add_survey_point(at(0.0), None, &scan(&[("a", -40.0), ("b", -70.0), ("c", -70.0), ("d", -70.0)]), None);
+        map.add_survey_point(at(20.0), None, &scan(&[("a", -55.0), ("b", -80.0), ("c", -80.0), ("d", -80.0)]), None);
+        let tr = Track { frame: Frame::LogLocal, ..Track::empty(System::B) };
+        let p = WknnParams { k: 1, learn_device_offset: false, ..WknnParams::default() };
+        let here = scan(&[("a", -40.0), ("b", -80.0), ("c", -80.0), ("d", -80.0)]);
+        let powed = Locator::without_model(&map, &TrackFrame::of(&tr), p).locate(&here, None).unwrap();
+        let rms = Locator::without_model(&map, &TrackFrame::of(&tr), WknnParams { ranking: Ranking::Rms, ..p }).locate(&here, None).unwrap();
+        assert_eq!((powed.east_m, rms.east_m), (0.0, 20.0));
+        // The gate and the error model still read the dB distance, of the one chosen.
+        assert!((powed.best_distance_db - 75.0f64.sqrt()).abs() < 1e-9, "{powed:?}");
     }
 
     #[test]
