@@ -145,6 +145,15 @@ fn ipin_trials_scores_per_strategy() {
 /// day): 1.96 / 2.17 m.
 const IPIN_REPETITIONS_WIFI: (f64, f64) = (1.96, 2.19);
 
+/// The 37 IPIN 2023 walks (`logs/` and the repetitions in `more/`), by name.
+fn ipin_walks(data: &Path) -> Vec<Log> {
+    let mut all = logs(data, "ipin2023/logs");
+    all.extend(logs(data, "ipin2023/more"));
+    all.sort_by(|a, b| a.name.cmp(&b.name));
+    assert_eq!(all.len(), 37);
+    all
+}
+
 /// Each IPIN walk with the other repetitions of its trial (a trial walked once is left out).
 fn same_trial_others(all: &[Log]) -> Vec<(&Log, Vec<&Log>)> {
     let trial = |l: &Log| l.name.split("_repetition").next().unwrap_or_default().to_string();
@@ -161,9 +170,7 @@ fn same_trial_others(all: &[Log]) -> Vec<(&Log, Vec<&Log>)> {
 #[test]
 fn ipin_repetitions_wifi_learns_each_phones_offset() {
     let d = data_or_skip!();
-    let mut all = logs(&d, "ipin2023/logs");
-    all.extend(logs(&d, "ipin2023/more"));
-    assert_eq!(all.len(), 37);
+    let all = ipin_walks(&d);
     let (mut on, mut off) = (vec![], vec![]);
     let mut by_phone: BTreeMap<String, Vec<f64>> = BTreeMap::new();
     for (l, others) in same_trial_others(&all) {
@@ -219,9 +226,7 @@ const IPIN_BEACONS: [(f64, f64); 4] = [(1.96, 1.67), (1.80, 1.55), (1.98, 1.78),
 #[test]
 fn ipin_beacons_in_the_radio_map() {
     let d = data_or_skip!();
-    let mut all = logs(&d, "ipin2023/logs");
-    all.extend(logs(&d, "ipin2023/more"));
-    assert_eq!(all.len(), 37);
+    let all = ipin_walks(&d);
     let off = correct::ScanFilter { beacon_window_s: 0.0, ..correct::ScanFilter::default() };
     let (mut with, mut without) = ([vec![], vec![]], [vec![], vec![]]);
     let beacons = |m: &RadioMap| m.fingerprints.iter().filter(|f| f.rssi.keys().any(|b| b.starts_with(correct::beacons::BEACON_PREFIX))).count();
@@ -269,9 +274,7 @@ fn ipin_beacons_in_the_radio_map() {
 #[test]
 fn ipin_radio_map_grows_from_walks_nobody_surveyed() {
     let d = data_or_skip!();
-    let mut all = logs(&d, "ipin2023/logs");
-    all.extend(logs(&d, "ipin2023/more"));
-    all.sort_by(|a, b| a.name.cmp(&b.name));
+    let all = ipin_walks(&d);
     let opts = correct::BuildOptions { from_fused: true, max_pos_sd_m: envf("CROWD_SD", 2.0), ..Default::default() };
     let score = |l: &Log, s: Strategy, map: &RadioMap| {
         let mut o = CorrectOptions { strategy: s, ..Default::default() };

@@ -147,8 +147,9 @@ pub struct Locator<'a> {
     /// Fingerprint index → what its survey's phone reads above the map's average phone,
     /// dB (subtracted from its RSSI; see [`survey_offsets`]).
     fp_offset_db: Vec<f64>,
-    /// The survey groups that logged beacon sightings (some fingerprint hears a beacon).
-    beacon_groups: HashSet<usize>,
+    /// Per fingerprint: whether its survey logged beacon sightings (some fingerprint of
+    /// the survey hears one).
+    survey_listened: Vec<bool>,
     /// Whether the session's phone logs beacon sightings ([`Locator::listens_to_beacons`]).
     session_beacons: bool,
 }
@@ -266,7 +267,8 @@ impl<'a> Locator<'a> {
             })
             .collect();
         let fp_offset_db = if params.learn_device_offset { survey_offsets(map, &pos, &group) } else { vec![0.0; n] };
-        let beacon_groups = map.fingerprints.iter().zip(&group).filter(|(f, _)| f.rssi.keys().any(|b| b.starts_with(BEACON_PREFIX))).map(|(_, &g)| g).collect();
+        let listening: HashSet<usize> = fps.iter().zip(&group).filter(|(f, _)| f.iter().any(|&(b, _)| is_beacon[b as usize])).map(|(_, &g)| g).collect();
+        let survey_listened = group.iter().map(|g| listening.contains(g)).collect();
         Locator {
             map,
             pos,
@@ -280,7 +282,7 @@ impl<'a> Locator<'a> {
             errors: None,
             device_offset_db: 0.0,
             fp_offset_db,
-            beacon_groups,
+            survey_listened,
             session_beacons: false,
         }
     }
@@ -290,7 +292,7 @@ impl<'a> Locator<'a> {
     /// listened: a phone that did not says nothing of them, and its silence would push its
     /// fixes away from every beacon.
     pub fn listens_to_beacons(&mut self, yes: bool) {
-        if yes != self.session_beacons && !self.beacon_groups.is_empty() {
+        if yes != self.session_beacons && self.survey_listened.contains(&true) {
             self.errors = self.map.error_model(&self.params, yes);
         }
         self.session_beacons = yes;
@@ -313,7 +315,7 @@ impl<'a> Locator<'a> {
         let mut v = Vec::new();
         for &i in placed.iter().step_by(stride) {
             let f = &self.map.fingerprints[i];
-            let beacons = beacons && self.beacon_groups.contains(&self.group[i]);
+            let beacons = beacons && self.survey_listened[i];
             let (Some((e, n)), Some(knn)) = (self.pos[i], self.knn(&self.fps[i], f.rssi.len(), f.floor, Some(self.group[i]), beacons)) else { continue };
             v.push((knn.best_distance_db, (knn.east_m - e).hypot(knn.north_m - n)));
         }
@@ -326,6 +328,12 @@ impl<'a> Locator<'a> {
         Query { known: q.iter().filter_map(|(b, &r)| self.ids.get(b.as_str()).map(|&id| (id, r))).collect(), len: q.len() }
     }
 
+    /// Whether BSSID index `b` counts in a comparison: a WiFi AP always, a beacon only with
+    /// `beacons` (both phones listened to beacons).
+    fn counts(&self, b: u32, beacons: bool) -> bool {
+        beacons || !self.is_beacon[b as usize]
+    }
+
     /// Signal distance between a scan and fingerprint `i`: the RMS difference in dB, the
     /// ranking distance of `params.ranking` (the RMS again for [`Ranking::Rms`]), and how
     /// many APs they share; beacons count only with `beacons` (both phones listened to
@@ -334,7 +342,7 @@ impl<'a> Locator<'a> {
     fn distance(&self, q: &[(u32, f64)], i: usize, beacons: bool) -> Distance {
         let fp = &self.fps[i];
         let miss = self.params.missing_rssi_dbm;
-        let counts = |b: u32| beacons || !self.is_beacon[b as usize];
+        let counts = |b: u32| self.counts(b, beacons);
         // `other`'s reading of BSSID `b`, walking `at` forward (the calls come in index order).
         let find = |other: &[(u32, f64)], at: &mut usize, b: u32| {
             while *at < other.len() && other[*at].0 < b {
@@ -487,7 +495,7 @@ impl<'a> Locator<'a> {
         let mut cand: Vec<usize> = Vec::new();
         // A beacon that does not count brings no fingerprint (one sharing nothing else
         // could not reach `min_shared`).
-        let counted = known.iter().filter(|&&(b, _)| beacons || !self.is_beacon[b as usize]);
+        let counted = known.iter().filter(|&&(b, _)| self.counts(b, beacons));
         for &i in counted.flat_map(|&(b, _)| &self.heard_by[b as usize]) {
             if !std::mem::replace(&mut marked[i], true) {
                 cand.push(i);
@@ -499,7 +507,7 @@ impl<'a> Locator<'a> {
             .filter(|&i| self.pos[i].is_some() && Some(self.group[i]) != leave_out)
             .filter(|&i| hint.is_none() || self.map.fingerprints[i].floor == hint)
             .filter_map(|i| {
-                let d = self.distance(known, i, beacons && self.beacon_groups.contains(&self.group[i]));
+                let d = self.distance(known, i, beacons && self.survey_listened[i]);
                 (d.shared >= self.params.min_shared).then_some((d.rank, i, d.rms_db))
             })
             .collect();
