@@ -424,9 +424,18 @@ impl<'a> Locator<'a> {
                 let qi = self.query(&q);
                 let Some(k) = self.knn(&qi.known, qi.len, floor_of(scan.t), None, self.session_beacons) else { continue };
                 located += 1;
-                let fp = &self.map.fingerprints[k.nearest].rssi;
-                let off = self.fp_offset_db[k.nearest];
-                diffs.extend(q.iter().filter(|(b, _)| !b.starts_with(BEACON_PREFIX)).filter_map(|(b, r)| fp.get(b).map(|f| r - (f - off))));
+                // The WiFi APs both heard (beacons' RSSI is not the WiFi radio's), walking
+                // the two index-ordered lists side by side.
+                let (fp, off) = (&self.fps[k.nearest], self.fp_offset_db[k.nearest]);
+                let mut at = 0;
+                for &(b, r) in qi.known.iter().filter(|(b, _)| self.counts(*b, false)) {
+                    while at < fp.len() && fp[at].0 < b {
+                        at += 1;
+                    }
+                    if let Some(&(_, f)) = fp.get(at).filter(|(i, _)| *i == b) {
+                        diffs.push(r - (f - off));
+                    }
+                }
             }
             if located < OFFSET_MIN_SCANS || diffs.is_empty() {
                 self.device_offset_db = 0.0;
