@@ -162,6 +162,15 @@ struct Query {
     len: usize,
 }
 
+/// `readings`' dBm of BSSID index `b`, walking `at` forward: the readings are in index order,
+/// and so must the calls be.
+fn reading_of(readings: &[(u32, f64)], at: &mut usize, b: u32) -> Option<f64> {
+    while *at < readings.len() && readings[*at].0 < b {
+        *at += 1;
+    }
+    readings.get(*at).filter(|x| x.0 == b).map(|x| x.1)
+}
+
 /// A scan's signal distance to one fingerprint ([`Locator::distance`]).
 struct Distance {
     rms_db: f64,
@@ -343,19 +352,12 @@ impl<'a> Locator<'a> {
         let fp = &self.fps[i];
         let miss = self.params.missing_rssi_dbm;
         let counts = |b: u32| self.counts(b, beacons);
-        // `other`'s reading of BSSID `b`, walking `at` forward (the calls come in index order).
-        let find = |other: &[(u32, f64)], at: &mut usize, b: u32| {
-            while *at < other.len() && other[*at].0 < b {
-                *at += 1;
-            }
-            other.get(*at).filter(|x| x.0 == b).map(|x| x.1)
-        };
         // The scan's phone and the fingerprint's both brought to the map's average phone.
         let dev = self.device_offset_db - self.fp_offset_db[i];
         let offset = if self.params.offset_invariant {
             let (mut s, mut c, mut at) = (0.0, 0usize, 0usize);
             for &(b, r) in q {
-                if let Some(f) = find(fp, &mut at, b).filter(|_| counts(b)) {
+                if let Some(f) = reading_of(fp, &mut at, b).filter(|_| counts(b)) {
                     s += r - dev - f;
                     c += 1;
                 }
@@ -375,7 +377,7 @@ impl<'a> Locator<'a> {
         for &(b, r) in q.iter().filter(|x| counts(x.0)) {
             // The scan's reading brought to the map's average phone.
             let level = r - self.device_offset_db;
-            let (d, p) = match find(fp, &mut at, b) {
+            let (d, p) = match reading_of(fp, &mut at, b) {
                 Some(f) => {
                     shared += 1;
                     (r - dev - f - offset, powed(f - self.fp_offset_db[i] + offset))
@@ -391,7 +393,7 @@ impl<'a> Locator<'a> {
         }
         let mut at = 0usize;
         for &(b, f) in fp.iter().filter(|x| counts(x.0)) {
-            if find(q, &mut at, b).is_none() {
+            if reading_of(q, &mut at, b).is_none() {
                 let f = f - self.fp_offset_db[i];
                 sum += (f - miss) * (f - miss);
                 n += 1;
@@ -426,13 +428,9 @@ impl<'a> Locator<'a> {
                 located += 1;
                 // The WiFi APs both heard (beacons' RSSI is not the WiFi radio's), walking
                 // the two index-ordered lists side by side.
-                let (fp, off) = (&self.fps[k.nearest], self.fp_offset_db[k.nearest]);
-                let mut at = 0;
+                let (fp, off, mut at) = (&self.fps[k.nearest], self.fp_offset_db[k.nearest], 0);
                 for &(b, r) in qi.known.iter().filter(|(b, _)| self.counts(*b, false)) {
-                    while at < fp.len() && fp[at].0 < b {
-                        at += 1;
-                    }
-                    if let Some(&(_, f)) = fp.get(at).filter(|(i, _)| *i == b) {
+                    if let Some(f) = reading_of(fp, &mut at, b) {
                         diffs.push(r - (f - off));
                     }
                 }
