@@ -56,7 +56,20 @@ async fn archives_expanding_past_the_limit_are_refused_and_nothing_is_stored() {
         assert_eq!(s["source"], "none", "{what}: {s}");
         ok_json(srv.upload_log(&key, &sid, "application/zip", native_zip()).await, 200).await;
     }
-    assert_eq!(srv.running.as_ref().unwrap().state.memory.in_use(), 0, "every hold was released");
+    assert_eq!(released(&srv.running.as_ref().unwrap().state).await, 0, "every hold was released");
+}
+
+/// Bytes the memory budget still holds once nothing is left to release them: an upload's
+/// response comes before the refresh loop has read the new log back to store its track
+/// (under the budget too), so the count is read again for up to 10 s until it is 0.
+async fn released(state: &krok_server::state::AppState) -> u64 {
+    for _ in 0..100 {
+        if state.memory.in_use() == 0 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    }
+    state.memory.in_use()
 }
 
 #[tokio::test]
@@ -99,7 +112,7 @@ async fn parsing_waits_for_the_memory_budget_then_answers_503() {
     let r = srv.get(&format!("/v1/sessions/{sid}/log"), &key).await;
     assert_eq!(r.headers()["content-length"].to_str().unwrap(), native_zip().len().to_string());
     assert_eq!(r.bytes().await.unwrap().as_ref(), &native_zip()[..]);
-    assert_eq!(state.memory.in_use(), 0);
+    assert_eq!(released(&state).await, 0);
     // What the budget and caches hold is on /metrics.
     let m = srv.req(Method::GET, "/metrics", None).send().await.unwrap().text().await.unwrap();
     assert!(m.contains("\nkrok_parse_memory_bytes 0\n"), "{m}");
