@@ -275,7 +275,7 @@ impl<'a> Locator<'a> {
                 None => i,
             })
             .collect();
-        let fp_offset_db = if params.learn_device_offset { survey_offsets(map, &pos, &group) } else { vec![0.0; n] };
+        let fp_offset_db = if params.learn_device_offset { survey_offsets(map, &fps, &is_beacon, &pos, &group) } else { vec![0.0; n] };
         let listening: HashSet<usize> = fps.iter().zip(&group).filter(|(f, _)| f.iter().any(|&(b, _)| is_beacon[b as usize])).map(|(_, &g)| g).collect();
         let survey_listened = group.iter().map(|g| listening.contains(g)).collect();
         Locator {
@@ -560,8 +560,10 @@ const MIN_PAIR_DIFFS: usize = 30;
 /// every two surveys with fingerprints taken at one spot (same floor, within
 /// [`COLOCATED_M`]), the median RSSI difference over their shared APs; the surveys'
 /// offsets are the least-squares fit of those pairwise medians (weighted by how many
-/// differences each has), mean zero. Surveys with no co-located partner get 0.
-fn survey_offsets(map: &RadioMap, pos: &[Option<(f64, f64)>], group: &[usize]) -> Vec<f64> {
+/// differences each has), mean zero. Surveys with no co-located partner get 0. `fps` are
+/// the fingerprints' index-ordered readings and `is_beacon` marks the beacons' indices, as
+/// the [`Locator`] keeps them.
+fn survey_offsets(map: &RadioMap, fps: &[Vec<(u32, f64)>], is_beacon: &[bool], pos: &[Option<(f64, f64)>], group: &[usize]) -> Vec<f64> {
     let n = map.fingerprints.len();
     let mut order: Vec<usize> = (0..n).filter(|&i| pos[i].is_some()).collect();
     order.sort_by(|&a, &b| pos[a].map_or(0.0, |p| p.0).total_cmp(&pos[b].map_or(0.0, |p| p.0)));
@@ -578,9 +580,15 @@ fn survey_offsets(map: &RadioMap, pos: &[Option<(f64, f64)>], group: &[usize]) -
             if group[i] == group[j] || fi.floor != fj.floor || (ei - ej).hypot(ni - nj) > COLOCATED_M {
                 continue;
             }
-            let (a, b, fa, fb) = if group[i] < group[j] { (group[i], group[j], fi, fj) } else { (group[j], group[i], fj, fi) };
+            let (a, b, fa, fb) = if group[i] < group[j] { (group[i], group[j], &fps[i], &fps[j]) } else { (group[j], group[i], &fps[j], &fps[i]) };
             let d = diffs.entry((a, b)).or_default();
-            d.extend(fa.rssi.iter().filter(|(b, _)| !b.starts_with(BEACON_PREFIX)).filter_map(|(bssid, ra)| fb.rssi.get(bssid).map(|rb| ra - rb)));
+            // The WiFi APs both heard (a phone's Bluetooth reads apart from its WiFi).
+            let mut at = 0;
+            for &(bssid, ra) in fa.iter().filter(|(b, _)| !is_beacon[*b as usize]) {
+                if let Some(rb) = reading_of(fb, &mut at, bssid) {
+                    d.push(ra - rb);
+                }
+            }
         }
     }
     let pairs: Vec<(usize, usize, f64, f64)> = diffs
